@@ -1,0 +1,1 @@
+"""vsloco.controller"""
