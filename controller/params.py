@@ -1,0 +1,92 @@
+"""Controller parameters (frozen dataclasses; the paper's values as defaults).
+
+Every field says its unit, its default and where the value comes from. TOML files are read only
+at the CLI boundary (`vsloco.studies`), which builds these dataclasses.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+def _positive(name: str, values) -> None:
+    for v in (values if isinstance(values, tuple) else (values,)):
+        if not v > 0:
+            raise ValueError(f"{name}: must be positive, got {v}")
+
+
+def _non_negative(name: str, values) -> None:
+    for v in (values if isinstance(values, tuple) else (values,)):
+        if not v >= 0:
+            raise ValueError(f"{name}: must be non-negative, got {v}")
+
+
+@dataclass(frozen=True)
+class GainParams:
+    """Joint impedance gains, Eq. 9. Pitch-joint triples are [hip pitch, knee pitch, ankle pitch]."""
+
+    kp_high: tuple[float, float, float] = (2000.0, 2000.0, 1000.0)
+    """Nm/rad. Fixed high stiffness of the pitch joints (Sec. 4.2.2.1). Default (2000, 2000, 1000)."""
+    kp_low: tuple[float, float, float] = (600.0, 600.0, 300.0)
+    """Nm/rad. Fixed low stiffness of the pitch joints (Sec. 4.2.2.2). Default (600, 600, 300)."""
+    kd_pitch: tuple[float, float, float] = (40.0, 40.0, 20.0)
+    """Nms/rad. Damping of the pitch joints, constant in every mode (Sec. 4.1). Default (40, 40, 20)."""
+    kp_yaw: tuple[float, float] = (1000.0, 50.0)
+    """Nm/rad. Fixed stiffness of [hip yaw, ankle yaw]; the paper does not give them (our choice:
+    hip yaw as stiff as the hip pitch half-way, ankle yaw soft, it carries almost no load).
+    Default (1000, 50)."""
+    kd_yaw: tuple[float, float] = (20.0, 1.0)
+    """Nms/rad. Damping of [hip yaw, ankle yaw]. Ankle yaw stays below 5 Nms/rad: explicit PD at a
+    1 kHz step diverges above that (reference README, measured). Default (20, 1)."""
+
+    def __post_init__(self) -> None:
+        _non_negative("gains.kp_high", self.kp_high)
+        _non_negative("gains.kp_low", self.kp_low)
+        _non_negative("gains.kd_pitch", self.kd_pitch)
+        _non_negative("gains.kp_yaw", self.kp_yaw)
+        _non_negative("gains.kd_yaw", self.kd_yaw)
+
+
+@dataclass(frozen=True)
+class CartesianStiffnessParams:
+    """Desired Cartesian z-stiffness pattern of Sec. 4.2.1 (Figure 7 A-D)."""
+
+    kz_stance: float = 3.0e4
+    """N/m. Desired z-stiffness of a leg except in the second half of its swing (Sec. 4.2.1). Default 3e4."""
+    kz_late_swing: float = 1.0e4
+    """N/m. Desired z-stiffness in the second half of a swing (Sec. 4.2.1). Default 1e4."""
+
+    def __post_init__(self) -> None:
+        _positive("cartesian_stiffness.kz_stance", self.kz_stance)
+        _positive("cartesian_stiffness.kz_late_swing", self.kz_late_swing)
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Contact-force estimation, Eq. 10 (Sec. 2.4)."""
+
+    cutoff_hz: float = 20.0
+    """Hz. First-order low-pass cut-off on the estimated forces (Sec. 2.4). Default 20."""
+    f_up: float = 50.0
+    """N. Vertical force above which a swing foot is in contact (Sec. 2.1.1, Table 2). Default 50."""
+
+    def __post_init__(self) -> None:
+        _positive("estimator.cutoff_hz", self.cutoff_hz)
+        _positive("estimator.f_up", self.f_up)
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Everything the 200 Hz controller needs that is not a formulation's own parameter."""
+
+    gains: GainParams = field(default_factory=GainParams)
+    cartesian_stiffness: CartesianStiffnessParams = field(default_factory=CartesianStiffnessParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    control_dt: float = 0.005
+    """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005."""
+    stand_height: float = 0.82
+    """m. Nominal pelvis height of the bent-knee stance (our choice, legs bent away from the
+    straight-leg singularity; the straight-leg height is 0.934 m). Default 0.82."""
+
+    def __post_init__(self) -> None:
+        _positive("controller.control_dt", self.control_dt)
+        _positive("controller.stand_height", self.stand_height)

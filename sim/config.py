@@ -1,0 +1,78 @@
+"""The run configuration tree: one typed, frozen tree with the paper's values as defaults.
+
+`RunConfig` composes the simulator's own settings with the controller's (and, once they exist,
+the formulations') parameter dataclasses. TOML overrides are applied at the CLI boundary
+(`vsloco.studies.config_io`), never here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vsloco.controller.params import ControllerParams, _non_negative, _positive
+
+SCENARIOS = ("stand", "walk")
+MODES = ("high", "low", "variable")
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """The simulated world and its multi-rate loop (issue 2, Sec. 2 rates)."""
+
+    physics_dt: float = 0.0005
+    """s. Physics step; the joint impedance is evaluated at every step. Default 0.0005 (2 kHz):
+    the 400 Hz estimator needs a whole number of steps per period, and explicit ankle-yaw PD is
+    stable at 0.5 ms (reference README)."""
+    control_rate_hz: float = 200.0
+    """Hz. Whole-body IK and torque feedforward (Sec. 2, Figure 2). Default 200."""
+    estimator_rate_hz: float = 400.0
+    """Hz. Contact estimation (Sec. 2.4, Figure 2). Default 400."""
+    planner_rate_hz: float = 10.0
+    """Hz. Cartesian motion planner and jerk MPC (Sec. 2.1, Figure 2). Default 10."""
+    friction: float = 0.8
+    """-. Ground friction coefficient. Default 0.8."""
+    torque_noise_std: float = 0.0
+    """Nm. Standard deviation of white noise on the measured joint torques. Default 0."""
+    fall_height: float = 0.55
+    """m. A pelvis lower than this above the ground under it is a fall. Default 0.55."""
+    fall_tilt_deg: float = 30.0
+    """deg. A base tilt larger than this is a fall (issue 2). Default 30."""
+
+    def __post_init__(self) -> None:
+        _positive("sim.physics_dt", self.physics_dt)
+        _positive("sim.control_rate_hz", self.control_rate_hz)
+        _positive("sim.estimator_rate_hz", self.estimator_rate_hz)
+        _positive("sim.planner_rate_hz", self.planner_rate_hz)
+        _non_negative("sim.friction", self.friction)
+        _non_negative("sim.torque_noise_std", self.torque_noise_std)
+        _positive("sim.fall_tilt_deg", self.fall_tilt_deg)
+        for name, rate in (("control_rate_hz", self.control_rate_hz),
+                           ("estimator_rate_hz", self.estimator_rate_hz),
+                           ("planner_rate_hz", self.planner_rate_hz)):
+            steps = 1.0 / (rate * self.physics_dt)
+            if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+                raise ValueError(f"sim.{name}: period must be a whole number of physics steps")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One closed-loop run."""
+
+    scenario: str = "stand"
+    """Which scenario: 'stand' or 'walk'. Default 'stand'."""
+    mode: str = "high"
+    """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2). Default 'high'."""
+    terrain: str = "flat"
+    """'flat', 'steps' or the path of a TOML file listing boxes. Default 'flat'."""
+    duration: float = 5.0
+    """s. Simulated time. Default 5."""
+    seed: int = 0
+    """Seed of every random number in the run (noise). Default 0."""
+    sim: SimParams = field(default_factory=SimParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"scenario: must be one of {', '.join(SCENARIOS)}, got {self.scenario!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
+        _positive("duration", self.duration)
