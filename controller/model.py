@@ -1,0 +1,122 @@
+"""The controller's robot model: a thin pinocchio wrapper in the paper's notation.
+
+State convention (the one convention of the whole project; the simulator maps DART to it):
+
+    q  in R^27 = [base position in world (3), base orientation quaternion x y z w (4), joints (20)]
+    v  in R^26 = [base linear velocity (3), base angular velocity (3), joint velocities (20)]
+                 base velocities expressed in the BASE frame (pinocchio's free-flyer)
+
+Joints are ordered leg by leg (LF, RF, LB, RB), each [hip_yaw, hip_pitch, knee_pitch,
+ankle_pitch, ankle_yaw]. Dynamics: M(q) vdot + h(q, v) = S^T tau + Jc^T f, h = C v + g,
+S = [0_{20x6} I_20], f in R^12 the ground-reaction forces on the feet (world frame, LF RF LB RB).
+
+The contact point of a foot is the lowest point of its wheel sphere (wheel centre minus the
+wheel radius along world z); Jc is the Jacobian of those points' world velocities.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from vsloco.controller.robot_description import (
+    LEG_NAMES, WHEEL_RADIUS, RobotParams, joint_names, pitch_joint_indices, urdf_for, wheel_link_names,
+)
+
+N_JOINTS = 20
+NV = 26
+NQ = 27
+
+
+def _skew(d: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+
+
+class RobotModel:
+    """Kinematics and dynamics of CENTAURO's legs for the controller (pinocchio only, no DART)."""
+
+    def __init__(self, robot: RobotParams | None = None) -> None:
+        self.model = pin.buildModelFromXML(urdf_for(robot), pin.JointModelFreeFlyer())
+        self.data = self.model.createData()
+        names = joint_names()
+        # Pinocchio's joint order follows the URDF tree; map it to the project's, explicitly.
+        idx_v = [self.model.joints[self.model.getJointId(n)].idx_v for n in names]
+        if idx_v != list(range(6, NV)):
+            raise RuntimeError("pinocchio joint order differs from the project's joint order")
+        self.joint_names = names
+        self.pitch = np.array(pitch_joint_indices())
+        self.foot_frames = [self.model.getFrameId(w) for w in wheel_link_names()]
+        self.base_frame = self.model.getFrameId("pelvis")
+        self.mass = float(sum(i.mass for i in self.model.inertias))
+        self.q_min = self.model.lowerPositionLimit[7:].copy()
+        self.q_max = self.model.upperPositionLimit[7:].copy()
+        self.qd_max = self.model.velocityLimit[6:].copy()
+        self.tau_max = self.model.effortLimit[6:].copy()
+        self.S = np.hstack([np.zeros((N_JOINTS, 6)), np.eye(N_JOINTS)])
+        self.leg_names = LEG_NAMES
+
+    # -- state ------------------------------------------------------------------------------
+    def neutral(self) -> np.ndarray:
+        return pin.neutral(self.model)
+
+    def update(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Compute everything the accessors below read, once per control tick."""
+        m, d = self.model, self.data
+        pin.computeAllTerms(m, d, q, v)  # M, h (nle), Jacobians, CoM and its Jacobian
+        pin.updateFramePlacements(m, d)
+        self._q, self._v = q, v
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def mass_matrix(self) -> np.ndarray:
+        M = self.data.M
+        return np.triu(M) + np.triu(M, 1).T
+
+    def nonlinear_effects(self) -> np.ndarray:
+        """h = C(q, v) v + g(q)."""
+        return self.data.nle.copy()
+
+    # -- kinematics -------------------------------------------------------------------------
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Base position (3) and rotation matrix (3x3) in the world."""
+        oMb = self.data.oMf[self.base_frame]
+        return oMb.translation.copy(), oMb.rotation.copy()
+
+    def wheel_centres(self) -> np.ndarray:
+        """4x3 wheel-centre positions (world)."""
+        return np.array([self.data.oMf[f].translation for f in self.foot_frames])
+
+    def feet_positions(self) -> np.ndarray:
+        """4x3 contact-point positions (world): the lowest point of each wheel sphere."""
+        return self.wheel_centres() - np.array([0.0, 0.0, WHEEL_RADIUS])
+
+    def foot_jacobian(self, leg: int) -> np.ndarray:
+        """3x26 Jacobian of leg `leg`'s contact-point velocity in the world frame."""
+        J6 = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)
+        d = np.array([0.0, 0.0, -WHEEL_RADIUS])  # contact point relative to the wheel centre
+        return J6[:3] - _skew(d) @ J6[3:]
+
+    def contact_jacobian(self) -> np.ndarray:
+        """Jc, 12x26: the four feet stacked LF, RF, LB, RB."""
+        return np.vstack([self.foot_jacobian(i) for i in range(4)])
+
+    def com(self) -> np.ndarray:
+        return self.data.com[0].copy()
+
+    def com_jacobian(self) -> np.ndarray:
+        """3x26 Jacobian of the CoM velocity in the world frame."""
+        return self.data.Jcom.copy()
+
+    def base_angular_jacobian(self) -> np.ndarray:
+        """3x26 map from v to the base angular velocity in the world frame."""
+        J6 = pin.getFrameJacobian(self.model, self.data, self.base_frame, pin.LOCAL_WORLD_ALIGNED)
+        return J6[3:]
+
+    def base_jacobian(self) -> np.ndarray:
+        """6x26 map from v to the base [linear, angular] velocity in the world frame."""
+        return pin.getFrameJacobian(self.model, self.data, self.base_frame, pin.LOCAL_WORLD_ALIGNED).copy()
+
+    # -- helpers ----------------------------------------------------------------------------
+    def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        return pin.integrate(self.model, q, v * dt)
+
+    def com_at(self, q: np.ndarray) -> np.ndarray:
+        return pin.centerOfMass(self.model, self.data, q).copy()

@@ -1,0 +1,203 @@
+"""The simulated world: DART with the project's robot description and a terrain of boxes.
+
+DART is the plant; the controller never imports it. This module maps DART's state to the
+controller's convention (`vsloco.controller.model`) explicitly:
+
+- DART's root FreeJoint positions are [rotation vector (3), translation (3)]; its velocities are
+  [angular, linear] velocity of the pelvis, both expressed in the WORLD frame (measured, and
+  tested in tests/test_model_consistency.py).
+- pinocchio's are q = [translation, quaternion xyzw, joints] and v = [linear, angular] in the
+  BASE frame.
+
+With R the base rotation, v_dart = T v_pin where T maps v_lin -> R v_lin and omega -> R omega,
+and generalized forces map as tau_pin = T^T tau_dart.
+
+Ground-truth contact forces (evaluation only) are recovered every physics step from DART's
+generalized constraint forces: Jc_dart^T f = tau_constraint, solved for the 12 foot forces.
+"""
+from __future__ import annotations
+
+import dartpy as dart
+import numpy as np
+
+from vsloco.controller.robot_description import (
+    WHEEL_RADIUS, RobotParams, joint_names, urdf_for, wheel_link_names,
+)
+from vsloco.sim.terrain import Terrain
+
+
+def _skew(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(r))
+    if th < 1e-12:
+        return np.eye(3) + _skew(r)
+    k = _skew(r / th)
+    return np.eye(3) + np.sin(th) * k + (1 - np.cos(th)) * k @ k
+
+
+def _matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
+    c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
+    th = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-9:
+        return w / 2
+    if np.pi - th < 1e-6:  # near pi: axis from the symmetric part
+        axis = np.sqrt(np.maximum((np.diag(R) + 1) / 2, 0.0))
+        axis *= np.sign(w + (w == 0))
+        return axis * th
+    return w * th / (2 * np.sin(th))
+
+
+def quat_to_matrix(qxyzw: np.ndarray) -> np.ndarray:
+    x, y, z, w = qxyzw
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+    """xyzw, w >= 0."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2 * np.sqrt(tr + 1)
+        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, s / 4])
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2 * np.sqrt(1 + R[i, i] - R[j, j] - R[k, k])
+        q = np.zeros(4)
+        q[i] = s / 4
+        q[j] = (R[j, i] + R[i, j]) / s
+        q[k] = (R[k, i] + R[i, k]) / s
+        q[3] = (R[k, j] - R[j, k]) / s
+    return q if q[3] >= 0 else -q
+
+
+def velocity_map(R: np.ndarray) -> np.ndarray:
+    """T (26x26) with v_dart = T v_pin at base rotation R."""
+    T = np.eye(26)
+    T[0:6, 0:6] = 0.0
+    T[0:3, 3:6] = R   # DART angular (world) from pinocchio angular (base)
+    T[3:6, 0:3] = R   # DART linear (world) from pinocchio linear (base)
+    return T
+
+
+class World:
+    """DART world: the robot on a terrain, stepped with joint torques."""
+
+    def __init__(self, terrain: Terrain, *, physics_dt: float = 0.0005, friction: float = 0.8,
+                 robot: RobotParams | None = None) -> None:
+        self.terrain = terrain
+        self.dt = physics_dt
+        mu = terrain.friction if terrain.friction is not None else friction
+        self.friction = mu
+        self.world = dart.simulation.World()
+        self.world.setTimeStep(physics_dt)
+        self.world.setGravity([0.0, 0.0, -9.81])
+        loader = dart.utils.DartLoader()
+        self.skel = loader.parseSkeletonString(urdf_for(robot), "")
+        if self.skel is None:
+            raise RuntimeError("DART could not parse the robot description")
+        self.world.addSkeleton(self.skel)
+        self.skel.disableSelfCollisionCheck()
+        names = joint_names()
+        dof_names = [self.skel.getDof(i).getName() for i in range(self.skel.getNumDofs())]
+        # DART's dof order (tree order) mapped by name to the project's joint order.
+        self.joint_dofs = np.array([dof_names.index(n) for n in names])
+        if dof_names[:6] != ["rootJoint_rot_x", "rootJoint_rot_y", "rootJoint_rot_z",
+                             "rootJoint_pos_x", "rootJoint_pos_y", "rootJoint_pos_z"]:
+            raise RuntimeError(f"unexpected DART root dofs: {dof_names[:6]}")
+        self.wheels = [self.skel.getBodyNode(n) for n in wheel_link_names()]
+        self.pelvis = self.skel.getBodyNode("pelvis")
+        for wheel in self.wheels:
+            for k in range(wheel.getNumShapeNodes()):
+                sn = wheel.getShapeNode(k)
+                if sn.hasDynamicsAspect():
+                    sn.getDynamicsAspect().setFrictionCoeff(mu)
+        self._add_terrain(terrain, mu)
+        self.mass = self.skel.getMass()
+        self.tau_applied = np.zeros(20)
+        self.f_true = np.zeros(12)
+        self._forces = np.zeros(self.skel.getNumDofs())
+
+    def _add_terrain(self, terrain: Terrain, mu: float) -> None:
+        ground = dart.dynamics.Skeleton("terrain")
+        for k, box in enumerate(terrain.boxes):
+            parent = None
+            joint, body = ground.createWeldJointAndBodyNodePair(parent)
+            body.setName(f"box_{k}")
+            tf = dart.math.Isometry3()
+            tf.set_translation(np.array(box.position))
+            joint.setTransformFromParentBodyNode(tf)
+            shape = dart.dynamics.BoxShape(np.array(box.size))
+            sn = body.createShapeNode(shape)
+            sn.createCollisionAspect()
+            sn.createDynamicsAspect().setFrictionCoeff(mu)
+            sn.createVisualAspect()
+        ground.setMobile(False)
+        self.world.addSkeleton(ground)
+        self.ground = ground
+
+    # -- state in the controller's convention ---------------------------------------------
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        R = quat_to_matrix(q[3:7])
+        pos = np.zeros(26)
+        pos[0:3] = _matrix_to_rotvec(R)
+        pos[3:6] = q[0:3]
+        pos[6 + np.arange(20)] = 0.0
+        pos[self.joint_dofs] = q[7:]
+        self.skel.setPositions(pos)
+        vel = velocity_map(R) @ np.concatenate([v[:6], np.zeros(20)])
+        vel[self.joint_dofs] = v[6:]
+        self.skel.setVelocities(vel)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        pos = self.skel.getPositions()
+        vel = self.skel.getVelocities()
+        R = _rotvec_to_matrix(pos[0:3])
+        q = np.empty(27)
+        q[0:3] = pos[3:6]
+        q[3:7] = matrix_to_quat(R)
+        q[7:] = pos[self.joint_dofs]
+        v = np.empty(26)
+        v[0:3] = R.T @ vel[3:6]
+        v[3:6] = R.T @ vel[0:3]
+        v[6:] = vel[self.joint_dofs]
+        return q, v
+
+    def base_rotation(self) -> np.ndarray:
+        return _rotvec_to_matrix(self.skel.getPositions()[0:3])
+
+    # -- stepping ---------------------------------------------------------------------------
+    def _contact_jacobian_dart(self) -> np.ndarray:
+        """12x26 contact-point Jacobian in DART's coordinates (world frame)."""
+        rows = []
+        for wheel in self.wheels:
+            R = wheel.getWorldTransform().rotation()
+            offset = R.T @ np.array([0.0, 0.0, -WHEEL_RADIUS])
+            rows.append(self.skel.getLinearJacobian(wheel, offset, dart.dynamics.Frame.World()))
+        return np.vstack(rows)
+
+    def step(self, tau: np.ndarray) -> None:
+        """One physics step with joint torques `tau` (20, project order), exactly as applied."""
+        self._forces[self.joint_dofs] = tau
+        self.skel.setForces(self._forces)
+        Jc = self._contact_jacobian_dart()  # constraint impulses act at the pre-step state
+        self.world.step()
+        self.tau_applied = np.array(tau, dtype=float)
+        gen = self.skel.getConstraintForces()
+        f, *_ = np.linalg.lstsq(Jc.T, gen, rcond=None)
+        self.f_true = f
+
+    def contact_forces_true(self) -> np.ndarray:
+        """4x3 ground-reaction forces on the feet (world) during the last step. Evaluation only."""
+        return self.f_true.reshape(4, 3)
+
+    @property
+    def time(self) -> float:
+        return self.world.getTime()

@@ -1,0 +1,86 @@
+"""The controller's pinocchio model and the simulator's DART model agree on the same physical state.
+
+The two libraries order and express the floating base differently (sim/world.py): this test
+goes through the explicit mapping, so a wrong mapping fails here.
+"""
+import numpy as np
+import pytest
+
+from vsloco.controller.model import RobotModel
+from vsloco.controller.robot_description import WHEEL_RADIUS
+from vsloco.sim.terrain import flat
+from vsloco.sim.world import World, matrix_to_quat, quat_to_matrix, velocity_map
+
+N_STATES = 20
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return RobotModel(), World(flat())
+
+
+def random_state(rng, model):
+    q = model.neutral()
+    q[:3] = rng.normal(size=3)
+    quat = rng.normal(size=4)
+    q[3:7] = quat / np.linalg.norm(quat)
+    q[7:] = rng.uniform(model.q_min, model.q_max) * 0.8
+    v = rng.normal(size=26)
+    return q, v
+
+
+def test_state_mapping_round_trip(pair):
+    model, world = pair
+    rng = np.random.default_rng(1)
+    for _ in range(N_STATES):
+        q, v = random_state(rng, model)
+        world.set_state(q, v)
+        q2, v2 = world.state()
+        if q2[3:7] @ q[3:7] < 0:
+            q2[3:7] *= -1
+        assert np.allclose(q2, q, atol=1e-10)
+        assert np.allclose(v2, v, atol=1e-10)
+
+
+def test_dynamics_and_kinematics_agree_with_dart(pair):
+    model, world = pair
+    rng = np.random.default_rng(0)
+    for _ in range(N_STATES):
+        q, v = random_state(rng, model)
+        world.set_state(q, v)
+        model.update(q, v)
+        R = quat_to_matrix(q[3:7])
+        T = velocity_map(R)
+        P = np.zeros((26, 26))  # DART dof index -> project index, for the joints
+        P[:6, :6] = np.eye(6)
+        P[world.joint_dofs, 6 + np.arange(20)] = 1.0
+        Tp = P @ T
+        # v_dart = Tp v_pin; with omega_base = v[3:6], dT/dt = R [omega]x on both blocks.
+        Tdot = np.zeros((26, 26))
+        Rd = R @ np.array([[0, -v[5], v[4]], [v[5], 0, -v[3]], [-v[4], v[3], 0]])
+        Tdot[0:3, 3:6] = Rd
+        Tdot[3:6, 0:3] = Rd
+        Md = world.skel.getMassMatrix()
+        hd = world.skel.getCoriolisAndGravityForces()
+        assert np.abs(Tp.T @ Md @ Tp - model.mass_matrix()).max() < 1e-8
+        h_from_dart = Tp.T @ (hd + Md @ (P @ Tdot) @ v)
+        assert np.abs(h_from_dart - model.nonlinear_effects()).max() < 1e-8
+        feet_dart = np.array([w.getWorldTransform().translation() for w in world.wheels])
+        assert np.abs(feet_dart - model.wheel_centres()).max() < 1e-8
+        assert np.abs(feet_dart - np.array([0, 0, WHEEL_RADIUS]) - model.feet_positions()).max() < 1e-8
+        Jc_dart = world._contact_jacobian_dart()
+        assert np.abs(Jc_dart @ Tp - model.contact_jacobian()).max() < 1e-8
+        assert np.abs(world.skel.getCOM() - model.com()).max() < 1e-8
+
+
+def test_pitch_axes_mirror_between_sides(pair):
+    model, _ = pair
+    q = model.neutral()
+    model.update(q, np.zeros(26))
+    J = model.contact_jacobian()
+    # Same joint on mirrored legs: foot x velocity opposite in joint terms (mirrored axes).
+    for a, b in ((0, 1), (2, 3)):
+        for k in (1, 2, 3):
+            ja, jb = 6 + a * 5 + k, 6 + b * 5 + k
+            assert np.isclose(J[3 * a, ja], -J[3 * b, jb], atol=1e-12)
+            assert abs(J[3 * a, ja]) > 1e-3
