@@ -170,6 +170,10 @@ class World:
         v[6:] = vel[self.joint_dofs]
         return q, v
 
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Actuated joint positions and velocities (20 each), cheaper than state()."""
+        return self.skel.getPositions()[self.joint_dofs], self.skel.getVelocities()[self.joint_dofs]
+
     def base_rotation(self) -> np.ndarray:
         return _rotvec_to_matrix(self.skel.getPositions()[0:3])
 

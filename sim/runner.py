@@ -1,0 +1,135 @@
+"""The closed-loop, multi-rate run: DART physics, joint impedance, estimator, controller, planner.
+
+Rates (Figure 2): physics and joint impedance every physics step (default 0.5 ms); contact
+estimation at 400 Hz; the controller at 200 Hz; the planner at 10 Hz. Between controller ticks
+the impedance holds tau_ff, q_des, qd_des, kp and kd from the last tick and is evaluated at
+every physics step on the measured joint state:
+
+    tau = sat(tau_ff + Kp (q_des - q) + Kd (qd_des - qd))     (Eq. 9, saturated at URDF efforts)
+
+The measured joint torque is the applied torque, plus optional white noise (config). Ground-
+truth contact forces are read from the simulator for evaluation only; the controller never sees
+them.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vsloco.controller.estimator import ContactEstimator
+from vsloco.controller.model import RobotModel
+from vsloco.controller.stance import nominal_stance
+from vsloco.controller.stand import StandController
+from vsloco.sim.config import RunConfig
+from vsloco.sim.runlog import (
+    LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, standard_channels, write_summary,
+)
+from vsloco.sim.terrain import get_terrain
+from vsloco.sim.world import World, quat_to_matrix
+
+LOG_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des", "tau_ff",
+                "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact")
+
+
+def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
+    """ZYX roll, pitch, yaw."""
+    pitch = np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
+
+
+def _period_steps(rate_hz: float, dt: float) -> int:
+    return int(round(1.0 / (rate_hz * dt)))
+
+
+def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> np.ndarray:
+    q0 = nominal_stance(model, cfg.controller.stand_height)
+    q0[2] += ground_z
+    return q0
+
+
+def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
+    """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary."""
+    out_dir = Path(out_dir)
+    terrain = get_terrain(cfg.terrain)  # a bad terrain fails before anything is built
+    if cfg.scenario != "stand":
+        raise NotImplementedError(f"scenario '{cfg.scenario}' is not implemented yet (try --scenario stand)")
+    sp = cfg.sim
+    dt = sp.physics_dt
+    model = RobotModel()
+    ground_z = terrain.height_at(0.0, 0.0)
+    q0 = build_initial_state(model, cfg, ground_z)
+    world = World(terrain, physics_dt=dt, friction=sp.friction)
+    world.set_state(q0, np.zeros(26))
+    controller = StandController(model, cfg.controller, q0, cfg.mode)
+    est_steps = _period_steps(sp.estimator_rate_hz, dt)
+    ctrl_steps = _period_steps(sp.control_rate_hz, dt)
+    estimator = ContactEstimator(model, cfg.controller.estimator, est_steps * dt)
+    rng = np.random.default_rng(cfg.seed)
+    tau_max = model.tau_max
+    n_steps = int(round(cfg.duration / dt))
+    log = RunLog(standard_channels(*LOG_CHANNELS), n_steps // ctrl_steps + 2,
+                 meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name})
+
+    base0 = q0[:3].copy()
+    max_drift = 0.0
+    fell, fall_reason = False, ""
+    tick_ms: list[float] = []
+    interrupted = False
+    f_est = np.zeros(12)
+    cmd = None
+    tau = np.zeros(20)
+    bar = Progress(cfg.duration, enabled=progress)
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n_steps):
+            if k % est_steps == 0:
+                q, v = world.state()
+                tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
+                                                if sp.torque_noise_std > 0 else 0.0)
+                f_est = estimator.update(q, v, tau_meas)
+            if k % ctrl_steps == 0:
+                q, v = world.state()
+                t_tick = time.perf_counter()
+                cmd = controller.tick(q, v)
+                tick_ms.append(1e3 * (time.perf_counter() - t_tick))
+                R = quat_to_matrix(q[3:7])
+                rpy = rpy_from_matrix(R)
+                drift = float(np.linalg.norm(q[:3] - base0))
+                max_drift = max(max_drift, drift)
+                log.append(t=k * dt, base_pos=q[:3], base_quat=q[3:7], base_rpy=rpy, q=q[7:], qd=v[6:],
+                           q_des=cmd.q_des, qd_des=cmd.qd_des, tau_ff=cmd.tau_ff, tau=tau, kp=cmd.kp,
+                           kd=cmd.kd, f_des=cmd.f_des, f_est=f_est, f_true=world.f_true,
+                           contact=estimator.in_contact().astype(float))
+                fell, fall_reason = fall_check(q[2] - terrain.height_at(q[0], q[1]), rpy,
+                                               sp.fall_height, sp.fall_tilt_deg)
+                if fell:
+                    break
+                bar.update(k * dt)
+            pos, vel = world.joint_state()
+            tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
+            np.clip(tau, -tau_max, tau_max, out=tau)
+            world.step(tau)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    sim_time = (k + (0 if (fell or interrupted) else 1)) * dt
+    q, _ = world.state()
+    summary = {
+        "scenario": cfg.scenario, "mode": cfg.mode, "terrain": terrain.name,
+        "duration_s": sim_time, "sim_dt": dt, "fell": fell, "fall_reason": fall_reason,
+        "base_final_xyz": q[:3], "base_max_drift_m": max_drift,
+        "realtime_factor": sim_time / wall if wall > 0 else None,
+        "control_tick_median_ms": float(np.median(tick_ms)) if tick_ms else None,
+        "solver_failures": controller.solver_failures, "interrupted": interrupted,
+        "stopped_early": fell or interrupted, "seed": cfg.seed,
+    }
+    log.save(out_dir / LOG_NAME, complete=not interrupted)
+    write_summary(out_dir / SUMMARY_NAME, summary)
+    if interrupted:
+        raise KeyboardInterrupt
+    return summary
