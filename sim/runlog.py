@@ -1,0 +1,320 @@
+"""Run logging: the time-series log, summary.json, the fall check and the progress bar.
+
+numpy only (no DART): the runner appends one row per control tick (200 Hz) and saves the log at
+the end of the run, on a fall, and on Ctrl-C.
+
+Log file schema (`log.npz` in the run folder, `numpy.load(path, allow_pickle=False)` reads it)
+-------------------------------------------------------------------------------------------------
+One array per channel, first axis = control ticks (N rows, t strictly increasing), float64.
+Two extra entries are 0-d unicode arrays holding JSON:
+- `schema`: {channel: {"shape": [...per-row shape...], "unit": str, "description": str}};
+- `meta`:   {"config": <resolved run config as a dict>, "seed": int, "versions": {...},
+             "rows": N, "complete": bool, ...anything the runner adds}.
+A row a channel was not given in holds NaN.
+
+Standard channels (actuated joint index = leg * 5 + j, legs 0..3 = LF, RF, LB, RB, joints
+j = 0..4 = hip yaw, hip pitch, knee pitch, ankle pitch, ankle yaw; per-leg 3-vectors at
+leg * 3 + (x, y, z), world frame):
+
+| channel  | per row | unit    | meaning                                                      |
+| -------- | ------- | ------- | ------------------------------------------------------------ |
+| t        | ()      | s       | simulated time at the tick                                    |
+| base_pos | (3,)    | m       | pelvis origin, world frame                                    |
+| base_quat| (4,)    | -       | pelvis orientation, quaternion x, y, z, w                     |
+| base_rpy | (3,)    | rad     | pelvis roll, pitch, yaw (ZYX)                                 |
+| q        | (20,)   | rad     | measured actuated joint positions                             |
+| qd       | (20,)   | rad/s   | measured actuated joint velocities                            |
+| q_des    | (20,)   | rad     | joint position references (whole-body IK, Eq. 2)              |
+| qd_des   | (20,)   | rad/s   | joint velocity references                                     |
+| tau_ff   | (20,)   | Nm      | feedforward torques (Eq. 8)                                   |
+| tau      | (20,)   | Nm      | torques applied in the last physics step of the tick (Eq. 9)  |
+| kp       | (20,)   | Nm/rad  | joint stiffness gains in use                                  |
+| kd       | (20,)   | Nms/rad | joint damping gains in use                                    |
+| f_des    | (12,)   | N       | desired contact forces (Eq. 6 / Eq. 18)                       |
+| f_est    | (12,)   | N       | estimated contact forces (Eq. 10)                             |
+| f_true   | (12,)   | N       | ground-truth contact forces (evaluation only, never fed back) |
+| contact  | (4,)    | -       | contact state per leg used by the planner, 1.0 / 0.0          |
+| phase    | ()      | -       | planner phase code (Figure 3)                                 |
+| e_tank   | (4,)    | J       | energy in each leg's tank (Eq. 15-18d)                        |
+| epsilon  | (12,)   | Nm      | torque-limit slack of the pitch joints (Eq. 18d)              |
+| kc_z     | (4,)    | N/m     | achieved Cartesian z-stiffness per leg (Eq. 19)               |
+| kc_z_des | (4,)    | N/m     | desired Cartesian z-stiffness per leg (Sec. 4.2.1)            |
+
+Other channels may be added by a scenario: give their unit and description through `info`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping, TextIO
+
+import numpy as np
+
+LOG_NAME = "log.npz"
+SUMMARY_NAME = "summary.json"
+CONFIG_NAME = "config.toml"
+
+LEGS = ("LF", "RF", "LB", "RB")
+JOINTS = ("hip yaw", "hip pitch", "knee pitch", "ankle pitch", "ankle yaw")
+N_JOINTS = len(LEGS) * len(JOINTS)
+
+STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str]] = {
+    "t": ((), "s", "simulated time at the control tick"),
+    "base_pos": ((3,), "m", "pelvis origin, world frame"),
+    "base_quat": ((4,), "-", "pelvis orientation quaternion (x, y, z, w)"),
+    "base_rpy": ((3,), "rad", "pelvis roll, pitch, yaw (ZYX)"),
+    "q": ((N_JOINTS,), "rad", "measured actuated joint positions"),
+    "qd": ((N_JOINTS,), "rad/s", "measured actuated joint velocities"),
+    "q_des": ((N_JOINTS,), "rad", "joint position references (whole-body IK, Eq. 2)"),
+    "qd_des": ((N_JOINTS,), "rad/s", "joint velocity references"),
+    "tau_ff": ((N_JOINTS,), "Nm", "feedforward torques (Eq. 8)"),
+    "tau": ((N_JOINTS,), "Nm", "torques applied in the last physics step of the tick (Eq. 9)"),
+    "kp": ((N_JOINTS,), "Nm/rad", "joint stiffness gains in use"),
+    "kd": ((N_JOINTS,), "Nms/rad", "joint damping gains in use"),
+    "f_des": ((12,), "N", "desired contact forces, world frame (Eq. 6 / Eq. 18)"),
+    "f_est": ((12,), "N", "estimated contact forces, world frame (Eq. 10)"),
+    "f_true": ((12,), "N", "ground-truth contact forces (evaluation only)"),
+    "contact": ((4,), "-", "contact state per leg used by the planner (1 contact, 0 swing)"),
+    "phase": ((), "-", "planner phase code (Figure 3)"),
+    "e_tank": ((4,), "J", "tank energy per leg (Eq. 15-18d)"),
+    "epsilon": ((12,), "Nm", "torque-limit slack of the pitch joints (Eq. 18d)"),
+    "kc_z": ((4,), "N/m", "achieved Cartesian z-stiffness per leg (Eq. 19)"),
+    "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)"),
+}
+
+# The channels every closed-loop run logs (stand and walk); add e_tank etc. for variable mode.
+BASIC_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des",
+                  "tau_ff", "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact", "phase")
+
+# summary.json: these keys first, in this order (issue 2, item 5); the rest sorted after them.
+SUMMARY_KEYS = ("scenario", "mode", "terrain", "duration_s", "sim_dt", "fell", "fall_reason",
+                "base_final_xyz", "base_max_drift_m", "realtime_factor", "control_tick_median_ms")
+
+
+def standard_channels(*names: str) -> dict[str, tuple[int, ...]]:
+    """Per-row shapes of standard channels, e.g. `RunLog(standard_channels(*BASIC_CHANNELS), n)`."""
+    return {name: STANDARD_CHANNELS[name][0] for name in names}
+
+
+class RunLog:
+    """Preallocated per-channel arrays filled one row per control tick.
+
+    `channels` maps a channel name to its per-row shape (() for a scalar). `capacity` is the
+    expected number of rows; the log grows (doubling) if a run writes more.
+    `info` gives (unit, description) for channels that are not standard.
+    """
+
+    def __init__(self, channels: Mapping[str, tuple[int, ...]], capacity: int,
+                 meta: Mapping[str, Any] | None = None,
+                 info: Mapping[str, tuple[str, str]] | None = None) -> None:
+        if "t" not in channels:
+            raise ValueError("RunLog: a log needs the time channel 't'")
+        self.shapes = {name: tuple(int(d) for d in shape) for name, shape in channels.items()}
+        self.schema: dict[str, dict[str, Any]] = {}
+        for name, shape in self.shapes.items():
+            if info and name in info:
+                unit, description = info[name]
+            elif name in STANDARD_CHANNELS:
+                _, unit, description = STANDARD_CHANNELS[name]
+            else:
+                unit, description = "?", ""
+            self.schema[name] = {"shape": list(shape), "unit": unit, "description": description}
+        self.meta: dict[str, Any] = dict(meta or {})
+        self._capacity = max(int(capacity), 1)
+        self._arrays = {name: np.full((self._capacity, *shape), np.nan)
+                        for name, shape in self.shapes.items()}
+        self.rows = 0
+
+    def append(self, **values: Any) -> None:
+        """Write one row; channels not given stay NaN. Values are anything numpy can assign."""
+        n = self.rows
+        if n == self._capacity:
+            self._grow()
+        arrays = self._arrays
+        try:
+            for name, value in values.items():
+                arrays[name][n] = value
+        except KeyError as exc:
+            raise KeyError(f"RunLog.append: unknown channel {exc.args[0]!r}") from None
+        self.rows = n + 1
+
+    def _grow(self) -> None:
+        new_capacity = 2 * self._capacity
+        for name, arr in self._arrays.items():
+            bigger = np.full((new_capacity, *arr.shape[1:]), np.nan)
+            bigger[: self._capacity] = arr
+            self._arrays[name] = bigger
+        self._capacity = new_capacity
+
+    def __len__(self) -> int:
+        return self.rows
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The rows written so far of one channel (a view)."""
+        return self._arrays[name][: self.rows]
+
+    def save(self, path: Path | str, complete: bool = True, **meta: Any) -> Path:
+        """Write the rows so far to `path` (.npz); `complete=False` marks a partial log (fall
+        stops are complete: the run ended as designed). The file is written to a temporary
+        name and renamed, so an interrupted save never leaves a truncated log."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        full_meta = {**self.meta, **meta, "rows": self.rows, "complete": bool(complete)}
+        full_meta.setdefault("versions", versions())
+        entries = {name: arr[: self.rows] for name, arr in self._arrays.items()}
+        entries["schema"] = np.array(json.dumps(self.schema, sort_keys=True))
+        entries["meta"] = np.array(json.dumps(_jsonable(full_meta), sort_keys=True))
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **entries)
+        os.replace(tmp, path)
+        return path
+
+
+def load_log(path: Path | str) -> dict[str, Any]:
+    """The log's channels as arrays, plus "schema" and "meta" as parsed dicts."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        out: dict[str, Any] = {name: data[name] for name in data.files
+                               if name not in ("schema", "meta")}
+        out["schema"] = json.loads(str(data["schema"])) if "schema" in data.files else {}
+        out["meta"] = json.loads(str(data["meta"])) if "meta" in data.files else {}
+    return out
+
+
+def versions() -> dict[str, str]:
+    """Versions of what shaped the run; modules are reported only if already imported."""
+    out = {"python": platform.python_version(), "numpy": np.__version__}
+    try:
+        from importlib.metadata import version
+        out["vsloco"] = version("vsloco")
+    except Exception:  # not installed as a distribution: the log still saves
+        out["vsloco"] = "unknown"
+    for module in ("dartpy", "pinocchio", "casadi"):
+        mod = sys.modules.get(module)
+        if mod is not None:
+            out[module] = str(getattr(mod, "__version__", "unknown"))
+    return out
+
+
+# --------------------------------------------------------------------------- summary.json
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None  # JSON has no NaN / inf
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_summary(path: Path | str, summary: Mapping[str, Any]) -> Path:
+    """Write `summary` as JSON: numpy types converted, NaN/inf as null, SUMMARY_KEYS first in
+    their documented order, then the other keys sorted."""
+    path = Path(path)
+    ordered = {k: summary[k] for k in SUMMARY_KEYS if k in summary}
+    ordered.update({k: summary[k] for k in sorted(summary) if k not in ordered})
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(ordered), indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+# --------------------------------------------------------------------------- fall check
+
+
+def fall_check(base_height_above_ground: float, rpy, fall_height: float,
+               fall_tilt_deg: float) -> tuple[bool, str]:
+    """(fell, reason): base lower than `fall_height` above the ground under it, or base z axis
+    tilted more than `fall_tilt_deg` from vertical (issue 2). `rpy` is ZYX roll, pitch, yaw;
+    the tilt is acos(cos(roll) cos(pitch)), independent of yaw. Reason is "" when standing."""
+    if not base_height_above_ground >= fall_height:  # NaN counts as a fall
+        return True, (f"base height {base_height_above_ground:.3f} m below "
+                      f"{fall_height:.3f} m")
+    roll, pitch = float(rpy[0]), float(rpy[1])
+    cos_tilt = max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))
+    tilt_deg = math.degrees(math.acos(cos_tilt))
+    if not tilt_deg <= fall_tilt_deg:
+        return True, f"base tilt {tilt_deg:.1f} deg over {fall_tilt_deg:.1f} deg"
+    return False, ""
+
+
+# --------------------------------------------------------------------------- progress bar
+
+
+class Progress:
+    """Progress bar on stderr in simulated time: `update(t)` each tick, `close()` at the end.
+
+    On a terminal it redraws one line with '\\r' at most `max_hz` times a second; otherwise it
+    prints a line every `line_interval_s` seconds of wall time. Silent when not enabled."""
+
+    def __init__(self, total_s: float, enabled: bool = True, stream: TextIO | None = None,
+                 max_hz: float = 5.0, line_interval_s: float = 10.0, width: int = 30) -> None:
+        self.total_s = float(total_s)
+        self.enabled = bool(enabled)
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.width = width
+        self._period = 1.0 / max_hz if self.tty else line_interval_s
+        self._start = time.perf_counter()
+        self._next = self._start + self._period
+        self._last_t = 0.0
+
+    def update(self, sim_t: float) -> None:
+        if not self.enabled:
+            return
+        self._last_t = sim_t
+        now = time.perf_counter()
+        if now < self._next:
+            return
+        self._next = now + self._period
+        self._draw(sim_t, now)
+
+    def line(self, sim_t: float, now: float | None = None) -> str:
+        now = time.perf_counter() if now is None else now
+        frac = min(max(sim_t / self.total_s, 0.0), 1.0) if self.total_s > 0 else 1.0
+        wall = now - self._start
+        rtf = sim_t / wall if wall > 0 else float("inf")
+        filled = int(round(frac * self.width))
+        bar = "#" * filled + "-" * (self.width - filled)
+        return (f"[{bar}] {sim_t:7.2f}/{self.total_s:.2f} s {100 * frac:5.1f}%  "
+                f"real-time factor {rtf:5.2f}x")
+
+    def _draw(self, sim_t: float, now: float) -> None:
+        text = self.line(sim_t, now)
+        if self.tty:
+            self.stream.write("\r" + text)
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """Draw the final state and end the line."""
+        if not self.enabled:
+            return
+        self._draw(self._last_t, time.perf_counter())
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+        self.enabled = False
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

@@ -1,0 +1,380 @@
+"""Reading and writing the run configuration tree (`vsloco.sim.config.RunConfig`) as TOML.
+
+The loader is generic over nested frozen dataclasses: it walks `dataclasses.fields` and their
+resolved type hints, so a sub-tree added to `RunConfig` later (formulation parameters, planner,
+MPC) is read and written with no change here.
+
+Rules (issue 2, item 7):
+- a key that is not a field is an error naming its dotted path;
+- values are type-checked against the field's annotation: ints are accepted for floats, lists for
+  tuples (of the annotated length), but a bool is never an int or a float and an int is never a
+  bool;
+- validation in the dataclasses' `__post_init__` (ValueError) surfaces with its message;
+- a missing file or a TOML syntax error is one line naming the file.
+Every failure is a `ConfigError` whose message is a single line.
+
+`config_to_dict` and `dump_toml` write the resolved tree back, so that
+`vsloco sim --config runs/X/config.toml` repeats run X.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import re
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, Mapping
+
+from vsloco.sim.config import RunConfig
+
+
+class ConfigError(Exception):
+    """Bad configuration input; the message is one line naming the key or the file."""
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def load_config(path: Path | str | None, overrides: Mapping[str, Any] | None = None,
+                cls: type = RunConfig) -> RunConfig:
+    """The `RunConfig` of the defaults, updated by the TOML file `path` (if any), then by
+    `overrides` (command-line flags; they win over the file).
+
+    `overrides` maps dotted keys ("controller.gains.kp_high") or nested dicts to values;
+    a value of None means "not given" and is skipped.
+    """
+    data: dict[str, Any] = {}
+    source = None
+    if path is not None:
+        source = str(path)
+        data = _read_toml(Path(path))
+    cli_keys: set[str] = set()
+    for key, value in (overrides or {}).items():
+        if value is None:
+            continue
+        _merge_dotted(data, key, value, cli_keys)
+    return _build(cls, data, "", _Origin(source, cli_keys))
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"config: file not found: {path}") from None
+    except OSError as exc:
+        raise ConfigError(f"config: cannot read {path}: {_one_line(exc.strerror or exc)}") from None
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"config: {path} is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config: {path} is not valid TOML: {_one_line(exc)}") from None
+
+
+def _merge_dotted(data: dict, key: str, value: Any, cli_keys: set[str]) -> None:
+    if isinstance(value, Mapping):
+        for sub, sub_value in value.items():
+            _merge_dotted(data, f"{key}.{sub}", sub_value, cli_keys)
+        return
+    parts = key.split(".")
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"config: {'.'.join(parts[:i + 1])}: is a value, not a table "
+                              f"(override {key!r})")
+        node = child
+    node[parts[-1]] = value
+    cli_keys.add(key)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Origin:
+    """Where the raw values came from, for error messages."""
+
+    file: str | None
+    cli_keys: set[str]
+
+    def of(self, key: str) -> str:
+        if key in self.cli_keys:
+            return " (command line)"
+        return f" in {self.file}" if self.file else ""
+
+    def any(self) -> str:
+        return f" (config {self.file})" if self.file else ""
+
+
+def _build(cls: type, data: Any, prefix: str, origin: _Origin):
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"config: {prefix}: expected a table, got {_describe(data)}{origin.of(prefix)}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for key in data:
+        if key not in fields:
+            dotted = _join(prefix, key)
+            raise ConfigError(f"config: unknown key {dotted!r}{origin.of(dotted)}")
+    kwargs = {}
+    for name, value in data.items():
+        dotted = _join(prefix, name)
+        tp = hints[name]
+        sub = _dataclass_of(tp)
+        if sub is not None:
+            kwargs[name] = _build(sub, value, dotted, origin)
+        else:
+            kwargs[name] = _coerce(value, tp, dotted, origin)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ConfigError(f"config: {_qualify(str(exc), prefix, fields)}{origin.any()}") from None
+
+
+def _qualify(message: str, prefix: str, fields: Mapping[str, Any]) -> str:
+    """Give a validation message the full dotted key: a dataclass knows only its own name
+    (`gains.kp_high`), the tree knows where it sits (`controller.gains.kp_high`)."""
+    message = _one_line(message)
+    head, sep, rest = message.partition(":")
+    if sep and re.fullmatch(r"[A-Za-z_][\w.]*", head):
+        leaf = head.rsplit(".", 1)[-1]
+        if leaf in fields:
+            return f"{_join(prefix, leaf)}:{rest}"
+    return message
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def _is_dataclass_type(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _dataclass_of(tp: Any) -> type | None:
+    """The dataclass a field holds: `Params` or an optional `Params | None`."""
+    if _is_dataclass_type(tp):
+        return tp
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        classes = [a for a in typing.get_args(tp) if _is_dataclass_type(a)]
+        if len(classes) == 1:
+            return classes[0]
+    return None
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    if isinstance(value, Mapping):
+        return "a table"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_type_name(args[0])}s"
+        if len(set(args)) == 1:
+            return f"a list of {len(args)} {_type_name(args[0])}s"
+        return f"a list [{', '.join(_type_name(a) for a in args)}]"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in args)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if tp is type(None):
+        return "none"
+    return getattr(tp, "__name__", str(tp))
+
+
+class _Mismatch(Exception):
+    pass
+
+
+def _coerce(value: Any, tp: Any, key: str, origin: _Origin) -> Any:
+    try:
+        return _convert(value, tp)
+    except _Mismatch:
+        raise ConfigError(f"config: {key}: expected {_type_name(tp)}, got {_describe(value)}"
+                          f"{origin.of(key)}") from None
+
+
+def _convert(value: Any, tp: Any) -> Any:
+    if tp is Any:
+        return value
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        for arg in args:
+            try:
+                return _convert(value, arg)
+            except _Mismatch:
+                pass
+        raise _Mismatch
+    if origin is typing.Literal:
+        if value in args and type(value) in {type(a) for a in args}:
+            return value
+        raise _Mismatch
+    if origin is tuple or tp is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise _Mismatch
+        if not args:
+            return tuple(value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0]) for v in value)
+        if len(value) != len(args):
+            raise _Mismatch
+        return tuple(_convert(v, a) for v, a in zip(value, args))
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise _Mismatch
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise _Mismatch
+    if tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise _Mismatch
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise _Mismatch
+    if tp is type(None):
+        if value is None:
+            return None
+        raise _Mismatch
+    if isinstance(tp, type) and issubclass(tp, Path):
+        if isinstance(value, (str, Path)):
+            return Path(value)
+        raise _Mismatch
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        try:
+            return tp(value)
+        except ValueError:
+            raise _Mismatch from None
+    raise TypeError(f"config_io: unsupported field type {tp!r}")
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """The tree as nested dicts of TOML-ready values (tuples as lists, paths as strings);
+    fields that are None are left out (TOML has no null; the default applies on reading)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if value is None:
+            continue
+        out[f.name] = _plain(value)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return config_to_dict(value)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, enum.Enum):
+        return value.value
+    if hasattr(value, "item") and callable(value.item):  # numpy scalar
+        return value.item()
+    return value
+
+
+def dump_toml(data: Mapping[str, Any]) -> str:
+    """TOML text for nested dicts of str, int, float, bool and lists of them
+    (scalars of a table first, then its sub-tables as [a.b] headers)."""
+    lines: list[str] = []
+    _dump_table(data, [], lines)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def save_config(cfg: Any, path: Path | str) -> Path:
+    """Write `cfg` as TOML to `path` (read back by `load_config`)."""
+    path = Path(path)
+    path.write_text("# vsloco run configuration (resolved; `vsloco sim --config` this file)\n"
+                    + dump_toml(config_to_dict(cfg)), encoding="utf-8")
+    return path
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _key(name: str) -> str:
+    return name if _BARE_KEY.fullmatch(name) else _toml_str(name)
+
+
+def _dump_table(table: Mapping[str, Any], path: list[str], lines: list[str]) -> None:
+    scalars = [(k, v) for k, v in table.items() if not isinstance(v, Mapping)]
+    tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
+    if path and (scalars or not tables):
+        lines.append("")
+        lines.append("[" + ".".join(_key(p) for p in path) + "]")
+    for k, v in scalars:
+        lines.append(f"{_key(k)} = {_toml_value(v)}")
+    for k, v in tables:
+        _dump_table(v, path + [k], lines)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)  # shortest repr round-trips exactly; always has '.', 'e' or both
+    if isinstance(v, str):
+        return _toml_str(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"dump_toml: cannot write {type(v).__name__} {v!r}")
+
+
+def _toml_str(s: str) -> str:
+    out = ['"']
+    for ch in s:
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def find_key(name: str, cls: type = RunConfig) -> str | None:
+    """The dotted path of the first field called `name` in the tree (breadth first), or None.
+
+    Lets the CLI map a flag to wherever the lead puts its field (e.g. `touchdown_adaptation`)."""
+    queue: list[tuple[type, str]] = [(cls, "")]
+    while queue:
+        current, prefix = queue.pop(0)
+        hints = typing.get_type_hints(current)
+        for f in dataclasses.fields(current):
+            if f.name == name:
+                return _join(prefix, f.name)
+            sub = _dataclass_of(hints[f.name])
+            if sub is not None:
+                queue.append((sub, _join(prefix, f.name)))
+    return None
