@@ -303,11 +303,11 @@ class Progress:
             self.stream.write(text + "\n")
         self.stream.flush()
 
-    def close(self) -> None:
-        """Draw the final state and end the line."""
+    def close(self, sim_t: float | None = None) -> None:
+        """Draw the final state (at `sim_t` if given, else the last update) and end the line."""
         if not self.enabled:
             return
-        self._draw(self._last_t, time.perf_counter())
+        self._draw(self._last_t if sim_t is None else sim_t, time.perf_counter())
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()

@@ -1,7 +1,294 @@
-"""The `vsloco` command (placeholder until the CLI lands)."""
+"""The `vsloco` command.
+
+    vsloco sim [--scenario stand|walk] [--duration S] [--mode high|low|variable]
+               [--terrain flat|steps|FILE.toml] [--distance M] [--no-touchdown-adaptation]
+               [--config FILE] [--out DIR] [--seed N] [--no-progress] [--no-figures]
+    vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
+    vsloco study NAME
+
+Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
+Flags override the `--config` TOML file, which overrides the defaults of `RunConfig`.
+Heavy modules (the DART runner, solvers) are imported inside the commands, so `--help` and
+input errors are fast and do not need DART.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
 import sys
+import time
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Sequence
+
+PROG = "vsloco"
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
-def main(argv=None) -> int:
-    print("vsloco: not yet implemented", file=sys.stderr)
-    return 2
+class BadInput(Exception):
+    """Input the CLI rejects before running anything; the message is one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block): 'vsloco: error: ...', status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{PROG}: error: {' '.join(message.split())}\n")
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _number(kind: type, minimum: float, what: str):
+    """An argparse type: `kind` parsed from text, at least `minimum` (NaN rejected)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
+        if not value >= minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {text}")
+        return value
+    return parse
+
+
+_non_negative_float = _number(float, 0.0, "a number")
+_positive_int = _number(int, 1, "an integer")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from vsloco.sim.config import MODES, SCENARIOS
+
+    parser = _Parser(prog=PROG, description="Variable-stiffness quadruped locomotion "
+                     "(Zhao et al. 2022) in simulation.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    sim = sub.add_parser("sim", help="run one closed-loop simulation, leave a run folder")
+    sim.add_argument("--scenario", choices=SCENARIOS, default=None,
+                     help="scenario (default: the config's, 'stand')")
+    sim.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
+                     help="simulated time in seconds")
+    sim.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode")
+    sim.add_argument("--terrain", default=None, metavar="flat|steps|FILE.toml",
+                     help="built-in terrain name or a TOML terrain file")
+    sim.add_argument("--distance", type=_non_negative_float, default=None, metavar="M",
+                     help="goal walking distance on flat ground in metres (walk scenario)")
+    sim.add_argument("--no-touchdown-adaptation", action="store_true",
+                     help="ignore contact events in the planner (Sec. 4.2.2.3)")
+    sim.add_argument("--config", type=Path, default=None, metavar="FILE",
+                     help="TOML file overriding the default configuration")
+    sim.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="run folder (default runs/<scenario>-<YYYYmmdd-HHMMSS>/)")
+    sim.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
+    sim.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sim.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    sim.set_defaults(func=cmd_sim)
+
+    gen = sub.add_parser("generate", help="generate and build the C code of every formulation")
+    gen.set_defaults(func=cmd_generate)
+
+    ver = sub.add_parser("verify", help="check every formulation against cvxpy")
+    ver.add_argument("--instances", type=_positive_int, default=None, metavar="N",
+                     help="random instances per formulation")
+    ver.set_defaults(func=cmd_verify)
+
+    bench = sub.add_parser("bench", help="time the generated solvers")
+    bench.add_argument("--json", type=Path, default=None, metavar="FILE",
+                       help="also write the timings as JSON")
+    bench.add_argument("--instances", type=_positive_int, default=None, metavar="N",
+                       help="random instances per formulation")
+    bench.set_defaults(func=cmd_bench)
+
+    study = sub.add_parser("study", help="run a named study (e.g. 'paper'; not implemented yet)")
+    study.add_argument("name", metavar="NAME")
+    study.set_defaults(func=cmd_study)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
+        return int(exc.code or 0)
+    if args.command is None:
+        return _fail("a command is required: sim, generate, verify, bench or study "
+                     "(see vsloco --help)")
+    try:
+        return int(args.func(args))
+    except BadInput as exc:
+        return _fail(str(exc))
+
+
+# --------------------------------------------------------------------------- sim
+
+
+def resolve_config(args: argparse.Namespace):
+    """The run's `RunConfig`: defaults < --config FILE < flags. Raises BadInput."""
+    from vsloco.studies.config_io import ConfigError, find_key, load_config
+
+    overrides: dict[str, Any] = {
+        "scenario": args.scenario, "mode": args.mode, "terrain": args.terrain,
+        "duration": args.duration, "seed": args.seed,
+    }
+    flag_keys = (("--distance", "distance", args.distance),
+                 ("--no-touchdown-adaptation", "touchdown_adaptation",
+                  False if args.no_touchdown_adaptation else None))
+    for flag, name, value in flag_keys:
+        if value is None:
+            continue
+        key = find_key(name)
+        if key is None:
+            raise BadInput(f"{flag}: the configuration has no '{name}' key yet")
+        overrides[key] = value
+    try:
+        cfg = load_config(args.config, overrides)
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
+    terrain = check_terrain(cfg.terrain)
+    if terrain != cfg.terrain:
+        cfg = dataclasses.replace(cfg, terrain=terrain)
+    return cfg
+
+
+def _terrain_module() -> ModuleType | None:
+    return _optional_module("vsloco.sim.terrain")
+
+
+def _terrain_error_types() -> tuple[type[BaseException], ...]:
+    mod = _terrain_module()
+    err = getattr(mod, "TerrainError", None) if mod is not None else None
+    return (err,) if isinstance(err, type) and issubclass(err, BaseException) else ()
+
+
+def check_terrain(spec: str) -> str:
+    """Load the terrain once before the run, so a bad name or file is input error, not a crash
+    mid-run. A file comes back as an absolute path: the saved config then repeats the run
+    from any folder. Raises BadInput with the loader's one-line message."""
+    mod = _terrain_module()
+    if mod is None:
+        raise BadInput("the terrain loader (vsloco.sim.terrain) is not available yet")
+    try:
+        mod.get_terrain(spec)
+    except (ValueError, OSError) as exc:  # TerrainError is a ValueError
+        raise BadInput(" ".join(str(exc).split()) or f"terrain {spec!r}: cannot be loaded") from None
+    path = Path(spec)
+    return str(path.resolve()) if path.is_file() else spec
+
+
+def default_out_dir(scenario: str, root: Path = Path("runs")) -> Path:
+    base = root / f"{scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out, k = base, 1
+    while out.exists():
+        k += 1
+        out = base.with_name(f"{base.name}-{k}")
+    return out
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
+    from vsloco.studies.config_io import save_config
+
+    cfg = resolve_config(args)
+    runner = _optional_module("vsloco.sim.runner")
+    if runner is None:
+        return _fail("the simulation runner (vsloco.sim.runner) is not available yet")
+    out_dir = args.out if args.out is not None else default_out_dir(cfg.scenario)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    save_config(cfg, out_dir / CONFIG_NAME)
+    terrain_errors = _terrain_error_types()
+    try:
+        summary = runner.run(cfg, out_dir, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted: partial log in {out_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except NotImplementedError as exc:
+        return _fail(str(exc) or f"scenario {cfg.scenario!r} is not implemented yet")
+    except terrain_errors as exc:  # the world builder may reject a terrain the loader accepted
+        return _fail(f"terrain: {exc}")
+
+    figures: list[Path] = []
+    log_path = out_dir / LOG_NAME
+    if not args.no_figures and log_path.exists():
+        from vsloco.studies.figures import make_figures
+        try:
+            figures = make_figures(log_path, out_dir)
+        except KeyboardInterrupt:
+            print(f"interrupted while drawing figures: log in {out_dir}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+    print(format_summary(summary or {}, out_dir, len(figures)))
+    return 0
+
+
+def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -> str:
+    """A few human lines: what ran, whether it fell, drift, speed, where the folder is."""
+    def num(key: str, fmt: str) -> str:
+        value = summary.get(key)
+        return format(value, fmt) if isinstance(value, (int, float)) else "?"
+
+    fell = summary.get("fell")
+    if fell:
+        reason = summary.get("fall_reason") or "fall"
+        outcome = f"FELL at t = {num('duration_s', '.2f')} s ({reason})"
+    elif fell is None:
+        outcome = "fall status unknown"
+    else:
+        outcome = f"no fall in {num('duration_s', '.2f')} s"
+    head = (f"{summary.get('scenario', '?')} | mode {summary.get('mode', '?')} | "
+            f"terrain {summary.get('terrain', '?')}: {outcome}")
+    stats = (f"max base drift {num('base_max_drift_m', '.3g')} m | "
+             f"real-time factor {num('realtime_factor', '.2f')}x | "
+             f"control tick median {num('control_tick_median_ms', '.2f')} ms")
+    figs = f" ({n_figures} figures)" if n_figures else ""
+    return f"{head}\n{stats}\nrun folder: {out_dir}{figs}"
+
+
+# --------------------------------------------------------------------------- others
+
+
+def _optional_module(name: str) -> ModuleType | None:
+    """Import `name`, or None if that module itself does not exist (an ImportError raised
+    inside an existing module is a bug and propagates)."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and (name == exc.name or name.startswith(exc.name + ".")):
+            return None
+        raise
+
+
+def _call(module: str, function: str, **kwargs: Any) -> int:
+    mod = _optional_module(module)
+    fn = getattr(mod, function, None) if mod is not None else None
+    if fn is None:
+        return _fail(f"{module}.{function} is not available yet")
+    rc = fn(**{k: v for k, v in kwargs.items() if v is not None})
+    return 0 if rc is None else int(rc)
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    return _call("vsloco.studies.verify", "generate_all")
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    return _call("vsloco.studies.verify", "verify_all", n_instances=args.instances)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    return _call("vsloco.studies.bench", "bench_all", json_path=args.json,
+                 n_instances=args.instances)
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    return _fail(f"study {args.name!r}: not implemented yet")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,7 +1,7 @@
 """PNG figures of one run, drawn from its saved log (`vsloco.sim.runlog` schema).
 
 Figures (each only if the channels it needs are in the log):
-- base.png: base position and horizontal drift from the start over time;
+- base.png: base position and its drift from the start over time;
 - joint_tracking.png: pitch-joint tracking errors q_des - q per leg (like the paper's Figure 10);
 - contact_forces.png: desired / estimated / ground-truth vertical contact force per leg, swing
   periods shaded from `contact` (like Figure 6 A-D);
@@ -71,9 +71,9 @@ def _base(log: dict[str, Any]) -> Figure:
     for i, name in enumerate("xyz"):
         axes[i].plot(t, pos[:, i])
         axes[i].set_ylabel(f"base {name} [m]")
-    drift = np.linalg.norm(pos[:, :2] - pos[0, :2], axis=1)
+    drift = np.linalg.norm(pos - pos[0], axis=1)  # as summary.json's base_max_drift_m
     axes[3].plot(t, drift, color="C3")
-    axes[3].set_ylabel("horizontal drift [m]")
+    axes[3].set_ylabel("drift |p - p(0)| [m]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
     for ax in axes[2:]:

@@ -1,0 +1,286 @@
+"""The `vsloco` command: bad input exits 2 with one line, runs leave a folder, Ctrl-C exits 130.
+
+Most tests swap in a fake runner (no DART); the ones marked `real` run the actual runner for a
+fraction of a second and are skipped when it cannot be imported.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from test_runlog import write_synthetic_log
+from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, SUMMARY_NAME, load_log, write_summary
+from vsloco.studies import cli
+from vsloco.studies.config_io import find_key, load_config
+
+
+def _bad(capsys, argv, *names):
+    """Run main(argv): exit 2, one stderr line starting 'vsloco: error:' naming `names`."""
+    rc = cli.main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("vsloco: error: ")
+    assert "Traceback" not in err
+    for name in names:
+        assert str(name) in lines[0]
+    return lines[0]
+
+
+class FakeRunner:
+    """Stands in for vsloco.sim.runner: records its calls, writes a log and summary.json."""
+
+    def __init__(self, raise_exc=None):
+        self.calls = []
+        self.raise_exc = raise_exc
+
+    def run(self, cfg, out_dir, progress=True):
+        self.calls.append((cfg, out_dir, progress))
+        write_synthetic_log(out_dir / LOG_NAME, rows=60)
+        if self.raise_exc is not None:
+            raise self.raise_exc
+        summary = {"scenario": cfg.scenario, "mode": cfg.mode, "terrain": cfg.terrain,
+                   "duration_s": cfg.duration, "sim_dt": cfg.sim.physics_dt, "fell": False,
+                   "base_final_xyz": [0.0, 0.0, 0.82], "base_max_drift_m": 0.001,
+                   "realtime_factor": 3.0, "control_tick_median_ms": 1.0}
+        write_summary(out_dir / SUMMARY_NAME, summary)
+        return summary
+
+
+@pytest.fixture
+def fake_runner(monkeypatch):
+    def install(raise_exc=None):
+        runner = FakeRunner(raise_exc)
+        module = types.ModuleType("vsloco.sim.runner")
+        module.run = runner.run
+        monkeypatch.setitem(sys.modules, "vsloco.sim.runner", module)
+        return runner
+    return install
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_unknown_config_key(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[controller.gains]\nkp_hgh = [1, 2, 3]\n")
+    _bad(capsys, ["sim", "--config", str(path)], "controller.gains.kp_hgh", path)
+
+
+def test_wrong_config_type(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('duration = "five"\n')
+    _bad(capsys, ["sim", "--config", str(path)], "duration", "float")
+
+
+def test_negative_stiffness(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[controller.gains]\nkp_high = [-1, 2000, 1000]\n")
+    _bad(capsys, ["sim", "--config", str(path)], "controller.gains.kp_high")
+
+
+def test_e_max_not_positive(capsys, tmp_path):
+    key = find_key("e_max") or find_key("E_max")
+    if key is None:
+        pytest.skip("RunConfig has no E_max field yet (the lead adds the stiffness_qp params)")
+    table, _, leaf = key.rpartition(".")
+    path = tmp_path / "c.toml"
+    path.write_text((f"[{table}]\n" if table else "") + f"{leaf} = 0.0\n")
+    _bad(capsys, ["sim", "--config", str(path)], leaf)
+
+
+def test_missing_config_file(capsys, tmp_path):
+    path = tmp_path / "absent.toml"
+    _bad(capsys, ["sim", "--config", str(path)], path)
+
+
+def test_config_does_not_parse(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("duration = \n")
+    _bad(capsys, ["sim", "--config", str(path)], path)
+
+
+def test_terrain_file_does_not_parse(capsys, tmp_path):
+    pytest.importorskip("vsloco.sim.terrain")
+    path = tmp_path / "bad.toml"
+    path.write_text("[[box]\nposition = [0, 0\n")
+    _bad(capsys, ["sim", "--terrain", str(path)], path)
+
+
+def test_terrain_file_missing(capsys, tmp_path):
+    pytest.importorskip("vsloco.sim.terrain")
+    path = tmp_path / "absent.toml"
+    _bad(capsys, ["sim", "--terrain", str(path)], path)
+
+
+@pytest.mark.parametrize("argv, name", [
+    (["sim", "--mode", "stiff"], "--mode"),
+    (["sim", "--duration", "-1"], "--duration"),
+    (["sim", "--seed", "x"], "--seed"),
+    (["sim", "--bogus"], "--bogus"),
+    (["verify", "--instances", "0"], "--instances"),
+    (["frobnicate"], "frobnicate"),
+    ([], "command"),
+    (["study", "paper"], "paper"),
+])
+def test_bad_flags(capsys, argv, name):
+    _bad(capsys, argv, name)
+
+
+def test_flag_without_config_field_is_input_error(capsys, fake_runner, tmp_path):
+    runner = fake_runner()
+    for flag, name in (("--distance", "distance"), ("--no-touchdown-adaptation",
+                                                    "touchdown_adaptation")):
+        key = find_key(name)
+        argv = ["sim", flag] + (["3.0"] if flag == "--distance" else [])
+        argv += ["--out", str(tmp_path / name), "--no-figures"]
+        if key is None:
+            _bad(capsys, argv, flag)
+        else:
+            assert cli.main(argv) == 0
+            cfg = runner.calls[-1][0]
+            value = cfg
+            for part in key.split("."):
+                value = getattr(value, part)
+            assert value == (3.0 if flag == "--distance" else False)
+
+
+def test_help_is_fast_and_needs_no_dart():
+    code = ("import sys; from vsloco.studies.cli import main; rc = main(['--help']); "
+            "heavy = [m for m in ('dartpy', 'pinocchio', 'casadi') if m in sys.modules]; "
+            "print(rc, heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.stdout.strip().endswith("0 []"), out.stdout + out.stderr
+
+
+def test_config_error_as_subprocess(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[sim]\nphysics_dtt = 0.001\n")
+    out = subprocess.run([sys.executable, "-m", "vsloco.studies.cli", "sim", "--config",
+                          str(path)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        f"vsloco: error: config: unknown key 'sim.physics_dtt' in {path}"]
+
+
+# --------------------------------------------------------------------------- sim plumbing
+
+
+def test_sim_leaves_run_folder(capsys, fake_runner, tmp_path):
+    runner = fake_runner()
+    config = tmp_path / "in.toml"
+    config.write_text('duration = 2\nmode = "low"\nseed = 4\n')
+    out = tmp_path / "run"
+    rc = cli.main(["sim", "--config", str(config), "--mode", "variable", "--out", str(out),
+                   "--no-progress"])
+    assert rc == 0
+    cfg, out_dir, progress = runner.calls[0]
+    assert (cfg.mode, cfg.duration, cfg.seed) == ("variable", 2.0, 4)  # flag beats file
+    assert out_dir == out and progress is False
+    assert {p.name for p in out.iterdir()} >= {LOG_NAME, SUMMARY_NAME, CONFIG_NAME,
+                                              "base.png", "contact_forces.png"}
+    # the saved config repeats the run
+    assert load_config(out / CONFIG_NAME, {}) == cfg
+    stdout = capsys.readouterr().out
+    assert str(out) in stdout and "no fall" in stdout and "3.00x" in stdout
+
+
+def test_default_out_dir_and_no_figures(fake_runner, tmp_path, monkeypatch):
+    fake_runner()
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["sim", "--no-figures", "--no-progress"]) == 0
+    assert cli.main(["sim", "--no-figures", "--no-progress"]) == 0
+    runs = sorted((tmp_path / "runs").iterdir())
+    assert len(runs) == 2  # same second: the second folder gets a suffix, nothing overwritten
+    assert all(r.name.startswith("stand-") for r in runs)
+    assert not list(runs[0].glob("*.png"))
+
+
+def test_interrupt_exits_130_with_partial_log(capsys, fake_runner, tmp_path):
+    fake_runner(raise_exc=KeyboardInterrupt())
+    out = tmp_path / "run"
+    assert cli.main(["sim", "--out", str(out)]) == 130
+    assert f"interrupted: partial log in {out}" in capsys.readouterr().err
+    assert len(load_log(out / LOG_NAME)["t"]) == 60
+
+
+def test_not_implemented_exits_2(capsys, fake_runner, tmp_path):
+    fake_runner(raise_exc=NotImplementedError("scenario 'walk' is not implemented yet"))
+    _bad(capsys, ["sim", "--scenario", "walk", "--out", str(tmp_path)], "walk")
+
+
+def test_missing_runner_exits_2(capsys, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "vsloco.sim.runner", None)  # import fails: "missing"
+    _bad(capsys, ["sim", "--out", str(tmp_path / "r")], "vsloco.sim.runner")
+
+
+# --------------------------------------------------------------------------- other commands
+
+
+def test_generate_verify_bench_delegate(monkeypatch, tmp_path):
+    calls = []
+    verify = types.ModuleType("vsloco.studies.verify")
+    verify.generate_all = lambda: calls.append(("generate",)) or 0
+    verify.verify_all = lambda **kw: calls.append(("verify", kw)) or 1
+    bench = types.ModuleType("vsloco.studies.bench")
+    bench.bench_all = lambda **kw: calls.append(("bench", kw)) or 0
+    monkeypatch.setitem(sys.modules, "vsloco.studies.verify", verify)
+    monkeypatch.setitem(sys.modules, "vsloco.studies.bench", bench)
+    assert cli.main(["generate"]) == 0
+    assert cli.main(["verify", "--instances", "7"]) == 1  # their exit code is passed on
+    assert cli.main(["verify"]) == 1
+    assert cli.main(["bench", "--json", str(tmp_path / "b.json"), "--instances", "3"]) == 0
+    assert calls == [("generate",), ("verify", {"n_instances": 7}), ("verify", {}),
+                     ("bench", {"json_path": tmp_path / "b.json", "n_instances": 3})]
+
+
+@pytest.mark.parametrize("argv, module", [(["generate"], "vsloco.studies.verify"),
+                                          (["verify"], "vsloco.studies.verify"),
+                                          (["bench"], "vsloco.studies.bench")])
+def test_missing_study_module_exits_2(capsys, monkeypatch, argv, module):
+    monkeypatch.setitem(sys.modules, module, None)
+    _bad(capsys, argv, module)
+
+
+# --------------------------------------------------------------------------- real runner
+
+
+@pytest.fixture
+def real_runner():
+    pytest.importorskip("dartpy")
+    return pytest.importorskip("vsloco.sim.runner")
+
+
+def test_real_stand_run_reproduces_from_saved_config(capsys, real_runner, tmp_path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    argv = ["sim", "--scenario", "stand", "--duration", "0.2", "--no-progress", "--no-figures"]
+    assert cli.main(argv + ["--out", str(first)]) == 0
+    assert cli.main(["sim", "--config", str(first / CONFIG_NAME), "--out", str(second),
+                     "--no-progress", "--no-figures"]) == 0
+    summary = json.loads((first / SUMMARY_NAME).read_text())
+    for key in ("scenario", "mode", "terrain", "duration_s", "sim_dt", "fell", "base_final_xyz",
+                "base_max_drift_m", "realtime_factor", "control_tick_median_ms"):
+        assert key in summary
+    a, b = load_log(first / LOG_NAME), load_log(second / LOG_NAME)
+    channels = set(a) - {"schema", "meta"}
+    assert channels == set(b) - {"schema", "meta"} and "t" in channels
+    for name in channels:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_real_walk_not_implemented_exits_2(capsys, real_runner, tmp_path):
+    from vsloco.sim.config import SCENARIOS
+    if "walk" not in SCENARIOS:
+        pytest.skip("no walk scenario in the config")
+    rc = cli.main(["sim", "--scenario", "walk", "--out", str(tmp_path), "--no-progress"])
+    err = capsys.readouterr().err
+    if rc == 0:
+        pytest.skip("walking is implemented now")
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
