@@ -50,9 +50,16 @@ class StandController:
         self.model = model
         self.q_des = q_nominal[7:].copy()
         self.kp, self.kd = pitch_gains(params, mode)
-        self.solver_failures = 0
 
-    def tick(self, q: np.ndarray, v: np.ndarray) -> Command:
+    total_solver_failures = 0
+
+    def planner_tick(self, t: float) -> None:
+        """Standing has no plan."""
+
+    def finished(self, t: float) -> bool:
+        return False
+
+    def tick(self, t: float, q: np.ndarray, v: np.ndarray, contact: np.ndarray) -> Command:
         m = self.model
         m.update(q, v)
         f = least_squares_forces(m)

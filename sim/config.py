@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from vsloco.controller.params import ControllerParams, _non_negative, _positive
+from vsloco.controller.planner import PlannerParams
 
 SCENARIOS = ("stand", "walk")
 MODES = ("high", "low", "variable")
@@ -67,8 +68,14 @@ class RunConfig:
     """s. Simulated time. Default 5."""
     seed: int = 0
     """Seed of every random number in the run (noise). Default 0."""
+    distance: float = 1.5
+    """m. Walk goal on flat ground: the base travels this far forward. Default 1.5."""
+    steps_goal_x: float = 2.0
+    """m. Walk goal on the steps terrain: base x at which all four feet are on the top step
+    (its riser is at x = 1.40 m, the back feet 0.25 m behind the base). Default 2.0."""
     sim: SimParams = field(default_factory=SimParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
+    planner: PlannerParams = field(default_factory=PlannerParams)
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -76,3 +83,4 @@ class RunConfig:
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
         _positive("duration", self.duration)
+        _positive("distance", self.distance)

@@ -13,6 +13,7 @@ them.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from vsloco.controller.estimator import ContactEstimator
 from vsloco.controller.model import RobotModel
 from vsloco.controller.stance import nominal_stance
 from vsloco.controller.stand import StandController
+from vsloco.controller.walk import WalkController
 from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import (
     LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, standard_channels, write_summary,
@@ -49,12 +51,20 @@ def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> n
     return q0
 
 
+def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
+    if cfg.scenario == "stand":
+        return StandController(model, cfg.controller, q0, cfg.mode)
+    from vsloco.controller.solvers import load_solvers
+    solvers = load_solvers({"jerk_mpc": None, "ik_cascade": None, "force_qp": None})
+    goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
+    # The planner's goal is on the feet's mean x, which runs with the base's.
+    return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal)
+
+
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary."""
     out_dir = Path(out_dir)
     terrain = get_terrain(cfg.terrain)  # a bad terrain fails before anything is built
-    if cfg.scenario != "stand":
-        raise NotImplementedError(f"scenario '{cfg.scenario}' is not implemented yet (try --scenario stand)")
     sp = cfg.sim
     dt = sp.physics_dt
     model = RobotModel()
@@ -62,15 +72,17 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     q0 = build_initial_state(model, cfg, ground_z)
     world = World(terrain, physics_dt=dt, friction=sp.friction)
     world.set_state(q0, np.zeros(26))
-    controller = StandController(model, cfg.controller, q0, cfg.mode)
+    controller = make_controller(cfg, model, q0, terrain)
     est_steps = _period_steps(sp.estimator_rate_hz, dt)
     ctrl_steps = _period_steps(sp.control_rate_hz, dt)
+    plan_steps = _period_steps(sp.planner_rate_hz, dt)
     estimator = ContactEstimator(model, cfg.controller.estimator, est_steps * dt)
     rng = np.random.default_rng(cfg.seed)
     tau_max = model.tau_max
     n_steps = int(round(cfg.duration / dt))
     log = RunLog(standard_channels(*LOG_CHANNELS), n_steps // ctrl_steps + 2,
-                 meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name})
+                 meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name,
+                       "config": dataclasses.asdict(cfg)})
 
     base0 = q0[:3].copy()
     max_drift = 0.0
@@ -90,10 +102,12 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
                 tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
                                                 if sp.torque_noise_std > 0 else 0.0)
                 f_est = estimator.update(q, v, tau_meas)
+            if k % plan_steps == 0:
+                controller.planner_tick(k * dt)
             if k % ctrl_steps == 0:
                 q, v = world.state()
                 t_tick = time.perf_counter()
-                cmd = controller.tick(q, v)
+                cmd = controller.tick(k * dt, q, v, estimator.in_contact())
                 tick_ms.append(1e3 * (time.perf_counter() - t_tick))
                 R = quat_to_matrix(q[3:7])
                 rpy = rpy_from_matrix(R)
@@ -107,6 +121,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
                                                sp.fall_height, sp.fall_tilt_deg)
                 if fell:
                     break
+                if controller.finished(k * dt):
+                    break
                 bar.update(k * dt)
             pos, vel = world.joint_state()
             tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
@@ -114,10 +130,9 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
             world.step(tau)
     except KeyboardInterrupt:
         interrupted = True
-    finally:
-        bar.close()
     wall = time.perf_counter() - wall0
     sim_time = (k + (0 if (fell or interrupted) else 1)) * dt
+    bar.close(sim_time)
     q, _ = world.state()
     summary = {
         "scenario": cfg.scenario, "mode": cfg.mode, "terrain": terrain.name,
@@ -125,7 +140,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "base_final_xyz": q[:3], "base_max_drift_m": max_drift,
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "control_tick_median_ms": float(np.median(tick_ms)) if tick_ms else None,
-        "solver_failures": controller.solver_failures, "interrupted": interrupted,
+        "solver_failures": controller.total_solver_failures, "interrupted": interrupted,
         "stopped_early": fell or interrupted, "seed": cfg.seed,
     }
     log.save(out_dir / LOG_NAME, complete=not interrupted)

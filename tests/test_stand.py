@@ -78,8 +78,8 @@ def test_a_fall_stops_the_run_early_and_says_so(tmp_path, monkeypatch):
     cfg = RunConfig(duration=5.0, controller=dataclasses.replace(ControllerParams(), gains=limp))
 
     class Limp(runner.StandController):
-        def tick(self, q, v):
-            cmd = super().tick(q, v)
+        def tick(self, t, q, v, contact):
+            cmd = super().tick(t, q, v, contact)
             cmd.tau_ff = np.zeros(20)
             return cmd
 

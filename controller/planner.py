@@ -1,0 +1,231 @@
+"""Cartesian motion planner of a blind quasi-static crawl (Sec. 2.1, 2.1.1, Figure 3).
+
+Finite state machine per swing: ALL_STANCE (t_a) -> SWING (t_s) -> [CONTACT_SEARCH] -> ALL_STANCE
+for the next leg, swing order LF, RB, RF, LB. Time-driven transitions, plus contact-driven ones
+(touchdown adaptation, Sec. 2.1.1):
+
+- early touchdown: a contact during the landing half of the swing truncates the swing at once;
+  the foot stays where it touched and the FSM moves to ALL_STANCE;
+- late touchdown: no contact after t_s, the foot keeps descending at constant speed
+  (CONTACT_SEARCH) until contact.
+
+On every touchdown the planner takes the measured foot position as the new foothold (it re-syncs
+its internal model with the measured configuration) and the next MPC solve replans from there.
+Without adaptation the planner ignores contact signals and goes from SWING to ALL_STANCE after
+t_s, with the foothold it planned (Sec. 4.2.2.3).
+
+The planner does not know the terrain: footholds are planned at the lift-off height, as if the
+ground continued flat. The swing foot follows two quintic segments in z (lift to the apex, land),
+with a quintic in x and y over the whole swing.
+
+The CoM reference comes from the jerk MPC (Eq. 1); this module builds its inputs from the gait
+schedule (support polygons and references for every step of the horizon) and evaluates its
+solution between planner ticks.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SWING_ORDER = (0, 3, 1, 2)
+"""LF, RB, RF, LB (Sec. 2.1) as leg indices (LF 0, RF 1, LB 2, RB 3)."""
+
+ALL_STANCE, SWING, CONTACT_SEARCH, DONE = 0, 1, 2, 3
+PHASE_NAMES = {ALL_STANCE: "all-stance", SWING: "swing", CONTACT_SEARCH: "contact search", DONE: "done"}
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """The crawl's timing and geometry. The paper gives no values; ours are documented choices."""
+
+    t_all_stance: float = 0.5
+    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.5."""
+    t_swing: float = 1.0
+    """s. Nominal swing duration t_s (Figure 3). Default 1.0."""
+    step_length: float = 0.20
+    """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.20."""
+    swing_apex: float = 0.12
+    """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12."""
+    search_speed: float = 0.05
+    """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05."""
+    contact_window: float = 0.5
+    """-. Fraction of the swing after which a contact counts as a touchdown (the landing
+    segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5."""
+    polygon_margin: float = 0.04
+    """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04."""
+    touchdown_adaptation: bool = True
+    """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
+
+    def __post_init__(self) -> None:
+        for name in ("t_all_stance", "t_swing", "step_length", "swing_apex", "search_speed"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.contact_window < 1.0:
+            raise ValueError(f"planner.contact_window: must be in [0, 1), got {self.contact_window}")
+        if self.polygon_margin < 0:
+            raise ValueError(f"planner.polygon_margin: must be non-negative, got {self.polygon_margin}")
+
+
+def quintic(s: float) -> tuple[float, float]:
+    """Minimum-jerk blend on [0, 1]: value and derivative w.r.t. s (zero vel/acc at both ends)."""
+    s = min(max(s, 0.0), 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
+
+
+def swing_reference(p0: np.ndarray, p1: np.ndarray, apex: float, t_s: float, tau: float):
+    """Foot position and velocity at time `tau` into a swing from p0 to p1 (Sec. 2.1)."""
+    b, db = quintic(tau / t_s)
+    pos = p0 + (p1 - p0) * b
+    vel = (p1 - p0) * db / t_s
+    half = t_s / 2
+    z_top = max(p0[2], p1[2]) + apex
+    if tau < half:
+        bz, dbz = quintic(tau / half)
+        pos[2] = p0[2] + (z_top - p0[2]) * bz
+        vel[2] = (z_top - p0[2]) * dbz / half
+    else:
+        bz, dbz = quintic((tau - half) / half)
+        pos[2] = z_top + (p1[2] - z_top) * bz
+        vel[2] = (p1[2] - z_top) * dbz / half
+    return pos, vel
+
+
+def convex_halfplanes(points: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray]:
+    """Half-planes a . p <= b (k_max rows, unused rows padded 0 . p <= 1) of the convex hull of
+    2-D points (3 or 4 feet in a crawl, convex by construction)."""
+    c = points.mean(axis=0)
+    order = np.argsort(np.arctan2(points[:, 1] - c[1], points[:, 0] - c[0]))
+    pts = points[order]
+    A = np.zeros((k_max, 2))
+    b = np.ones(k_max)
+    for r in range(len(pts)):
+        p, q = pts[r], pts[(r + 1) % len(pts)]
+        n = np.array([q[1] - p[1], p[0] - q[0]])  # outward normal of a counter-clockwise edge
+        n /= np.linalg.norm(n)
+        A[r], b[r] = n, n @ p
+    return A, b
+
+
+class CrawlPlanner:
+    """The FSM and its references. `feet` are the planner's footholds (world, contact points)."""
+
+    def __init__(self, params: PlannerParams, feet: np.ndarray, goal_x: float) -> None:
+        self.p = params
+        self.feet = np.array(feet, dtype=float)
+        self.goal_x = goal_x
+        self.phase = ALL_STANCE
+        self.phase_t0 = 0.0
+        self.order_index = 0
+        self.swing_leg = -1
+        self.swing_p0 = np.zeros(3)
+        self.swing_p1 = np.zeros(3)
+        self.swing_foot = np.zeros(3)
+        self.touchdowns: list[dict] = []
+        self.contact_mask = np.ones(4, dtype=bool)
+
+    # -- gait schedule ----------------------------------------------------------------------
+    @property
+    def next_leg(self) -> int:
+        return SWING_ORDER[self.order_index % 4]
+
+    def _target(self, leg: int, p0: np.ndarray) -> np.ndarray:
+        p1 = p0.copy()
+        p1[0] += self.p.step_length
+        return p1
+
+    def done(self) -> bool:
+        return self.phase == DONE
+
+    def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray) -> None:
+        """Advance the FSM at time t with the contact flags (per foot) from the estimator."""
+        p = self.p
+        tau = t - self.phase_t0
+        if self.phase == ALL_STANCE and tau >= p.t_all_stance:
+            if self.feet[:, 0].mean() + 1e-9 >= self.goal_x:
+                self.phase = DONE
+                return
+            leg = self.next_leg
+            self.swing_leg = leg
+            self.swing_p0 = self.feet[leg].copy()
+            self.swing_p1 = self._target(leg, self.swing_p0)
+            self.swing_foot = self.swing_p0.copy()
+            self.phase, self.phase_t0 = SWING, t
+            self.contact_mask = np.ones(4, dtype=bool)
+            self.contact_mask[leg] = False
+            return
+        if self.phase == SWING:
+            leg = self.swing_leg
+            if p.touchdown_adaptation and tau >= p.contact_window * p.t_swing and contact[leg]:
+                self._touchdown(t, leg, measured_feet[leg], "early" if tau < p.t_swing else "nominal")
+            elif tau >= p.t_swing:
+                if p.touchdown_adaptation:
+                    self.phase, self.phase_t0 = CONTACT_SEARCH, t
+                    self.swing_foot = self.swing_p1.copy()
+                else:
+                    self._touchdown(t, leg, self.swing_p1, "blind")
+            return
+        if self.phase == CONTACT_SEARCH:
+            leg = self.swing_leg
+            if contact[leg]:
+                self._touchdown(t, leg, measured_feet[leg], "late")
+
+    def _touchdown(self, t: float, leg: int, foothold: np.ndarray, kind: str) -> None:
+        self.feet[leg] = foothold
+        self.touchdowns.append({"t": t, "leg": leg, "kind": kind, "pos": np.array(foothold)})
+        self.order_index += 1
+        self.phase, self.phase_t0 = ALL_STANCE, t
+        self.swing_leg = -1
+        self.contact_mask = np.ones(4, dtype=bool)
+
+    # -- references at the control rate ---------------------------------------------------
+    def feet_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """4x3 foot positions and velocities: stance feet stationary, the swing foot on its curve."""
+        pos, vel = self.feet.copy(), np.zeros((4, 3))
+        if self.phase == SWING:
+            pos[self.swing_leg], vel[self.swing_leg] = swing_reference(
+                self.swing_p0, self.swing_p1, self.p.swing_apex, self.p.t_swing, t - self.phase_t0)
+        elif self.phase == CONTACT_SEARCH:
+            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, self.p.search_speed * (t - self.phase_t0)])
+            vel[self.swing_leg] = [0.0, 0.0, -self.p.search_speed]
+        return pos, vel
+
+    def swing_progress(self, t: float) -> float:
+        """Fraction of the nominal swing elapsed (0 outside swings; >= 1 in contact search)."""
+        if self.phase == SWING:
+            return (t - self.phase_t0) / self.p.t_swing
+        return 1.0 if self.phase == CONTACT_SEARCH else 0.0
+
+    # -- MPC inputs -----------------------------------------------------------------------
+    def horizon_support(self, t: float, dt: float, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For each MPC step k = 1..n: (support feet xy (m x 2), all feet xy (4 x 2)), by rolling
+        the nominal schedule forward from the current phase (future swings land as planned)."""
+        p = self.p
+        feet = self.feet[:, :2].copy()
+        phase, t0, idx, leg = self.phase, self.phase_t0, self.order_index, self.swing_leg
+        target = self.swing_p1[:2].copy() if leg >= 0 else None
+        out = []
+        for k in range(1, n + 1):
+            tk = t + k * dt
+            # Advance the nominal schedule up to tk.
+            while True:
+                if phase == ALL_STANCE and tk - t0 >= p.t_all_stance and feet[:, 0].mean() < self.goal_x:
+                    leg = SWING_ORDER[idx % 4]
+                    target = feet[leg] + np.array([p.step_length, 0.0])
+                    phase, t0 = SWING, t0 + p.t_all_stance
+                elif phase in (SWING, CONTACT_SEARCH) and tk - t0 >= p.t_swing:
+                    feet[leg] = target
+                    idx += 1
+                    phase, t0, leg = ALL_STANCE, max(t0 + p.t_swing, t), -1
+                else:
+                    break
+            if phase in (SWING, CONTACT_SEARCH):
+                support = np.delete(feet, leg, axis=0)
+            else:
+                nxt = SWING_ORDER[idx % 4]
+                support = feet  # all four in contact; the reference moves toward the next triangle
+                support_next = np.delete(feet, nxt, axis=0)
+                out.append((support, feet.copy(), support_next.mean(axis=0)))
+                continue
+            out.append((support, feet.copy(), support.mean(axis=0)))
+        return out

@@ -1,0 +1,187 @@
+"""The blind crawl controller (Sec. 2): planner + jerk MPC at 10 Hz, whole-body IK and torque
+feedforward at 200 Hz.
+
+- CoM reference: the jerk MPC (Eq. 1) solved at every planner tick from the reference CoM state;
+  between ticks the CoM reference is the MPC's triple integrator evaluated at the control time.
+- Whole-body IK (Eq. 2): level 1 = CoM, base orientation, feet; level 2 = posture. The IK
+  integrates an internal reference model q_ref (as CartesIO does) and hands q_des = q_ref,
+  qd_des = qd to the joint impedance. On every touchdown the internal model is re-synced with
+  the measured configuration (Sec. 2.1.1).
+- Feedforward (Eq. 6-8): the contact-force QP at the measured state, tau_ff = S (h - Jc^T f_d).
+
+A failed solve never reaches the joints: the controller keeps the last good solution (IK: zero
+velocity, i.e. hold the reference; forces: the last good forces, or the least-squares split if
+none), counts the failure and the run reports it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsloco.controller.model import RobotModel
+from vsloco.controller.params import ControllerParams
+from vsloco.controller.planner import CrawlPlanner, PlannerParams, convex_halfplanes
+from vsloco.controller.solvers import solved
+from vsloco.controller.stand import Command, least_squares_forces, pitch_gains
+
+
+def _rot_error(R: np.ndarray) -> np.ndarray:
+    """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2."""
+    return -0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+
+
+@dataclass(frozen=True)
+class WalkGains:
+    """Closed-loop gains of the IK's task references (xd = xd_ref + K (x_ref - x)), 1/s."""
+
+    com: float = 20.0
+    base_orientation: float = 20.0
+    feet: float = 50.0
+    posture: float = 2.0
+
+
+class WalkController:
+    """One crawl: `planner_tick` at 10 Hz, `tick` at 200 Hz. Solvers are callables by name."""
+
+    def __init__(self, model: RobotModel, params: ControllerParams, planner_params: PlannerParams,
+                 q0: np.ndarray, mode: str, solvers: dict, goal_x: float,
+                 mpc_dt: float = 0.1, mpc_horizon: int = 60, mpc_halfplanes: int = 4,
+                 gains: WalkGains = WalkGains()) -> None:
+        self.model = model
+        self.params = params
+        self.dt = params.control_dt
+        self.solvers = solvers
+        self.mode = mode
+        self.kp, self.kd = pitch_gains(params, mode if mode != "variable" else "high")
+        self.gains = gains
+        self.q_nom = q0[7:].copy()
+        self.q_ref = q0.copy()
+        model.update(q0, np.zeros(26))
+        feet = model.feet_positions()
+        self.com_height = model.com()[2] - feet[:, 2].mean()
+        self.base_height = q0[2] - feet[:, 2].mean()
+        self.com_offset = model.com()[:2] - feet[:, :2].mean(axis=0)
+        self.planner = CrawlPlanner(planner_params, feet, goal_x)
+        self.mpc_dt, self.mpc_n, self.mpc_k = mpc_dt, mpc_horizon, mpc_halfplanes
+        self.com_state = np.zeros((2, 3))   # [x, xd, xdd] per horizontal axis, reference
+        self.com_state[:, 0] = model.com()[:2]
+        self.mpc_t0 = 0.0
+        self.mpc_jerk = np.zeros((mpc_horizon, 2))
+        self.f_last = least_squares_forces(model)
+        self.solver_failures = {"jerk_mpc": 0, "ik_cascade": 0, "force_qp": 0}
+        self.resyncs = 0
+        self._n_touchdowns = 0
+        self._done_t: float | None = None
+
+    # -- references ---------------------------------------------------------------------------
+    def _com_at(self, t: float) -> np.ndarray:
+        """Reference CoM [pos, vel, acc] (2x3) at t from the last MPC solution."""
+        x = self.com_state.copy()
+        tau = t - self.mpc_t0
+        k = 0
+        while tau > 1e-12 and k < self.mpc_n:
+            h = min(tau, self.mpc_dt)
+            j = self.mpc_jerk[k]
+            x = np.stack([x[:, 0] + h * x[:, 1] + h * h / 2 * x[:, 2] + h**3 / 6 * j,
+                          x[:, 1] + h * x[:, 2] + h * h / 2 * j,
+                          x[:, 2] + h * j], axis=1)
+            tau -= h
+            k += 1
+        return x
+
+    def planner_tick(self, t: float) -> None:
+        """10 Hz: solve the jerk MPC (Eq. 1) over the gait schedule from the reference CoM state."""
+        x0 = self._com_at(t)
+        support = self.planner.horizon_support(t, self.mpc_dt, self.mpc_n)
+        n, k = self.mpc_n, self.mpc_k
+        A = np.zeros((n * k, 2))
+        b = np.zeros(n * k)
+        zmp_ref = np.zeros((n, 2))
+        xb_ref = np.zeros((n, 2))
+        for i, (sup, feet, ref) in enumerate(support):
+            Ai, bi = convex_halfplanes(sup, k)
+            A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = Ai, bi
+            zmp_ref[i] = ref
+            xb_ref[i] = feet.mean(axis=0)
+        out = self.solvers["jerk_mpc"](x0=x0, zmp_ref=zmp_ref, xb_ref=xb_ref, com_height=self.com_height,
+                                       com_offset=self.com_offset, polygon_a=A, polygon_b=b,
+                                       margin=self.planner.p.polygon_margin)
+        if not solved(out, "jerk"):
+            self.solver_failures["jerk_mpc"] += 1
+            return  # keep following the previous plan
+        self.com_state, self.mpc_t0, self.mpc_jerk = x0, t, out["jerk"].reshape(n, 2)
+
+    # -- 200 Hz -------------------------------------------------------------------------------
+    def tick(self, t: float, q: np.ndarray, v: np.ndarray, contact: np.ndarray) -> Command:
+        m = self.model
+        m.update(q, v)
+        measured_feet = m.feet_positions()
+        self.planner.step(t, contact, measured_feet)
+        if len(self.planner.touchdowns) != self._n_touchdowns:
+            self._n_touchdowns = len(self.planner.touchdowns)
+            self.q_ref = q.copy()  # re-sync the internal model with the measured configuration
+            self.resyncs += 1
+        qd_cmd = self._ik(t)
+        m.update(q, v)
+        f = self._forces(m, t)
+        tau_ff = m.nonlinear_effects()[6:] - m.contact_jacobian()[:, 6:].T @ f
+        return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
+                       kp=self.kp, kd=self.kd, f_des=f)
+
+    def _ik(self, t: float) -> np.ndarray:
+        m, g = self.model, self.gains
+        m.update(self.q_ref, np.zeros(26))
+        com = self._com_at(t)
+        feet_ref, feet_vel = self.planner.feet_reference(t)
+        ground = self.planner.feet[:, 2].mean()
+        com_z_ref = ground + self.com_height
+        com_now = m.com()
+        com_pos_ref = np.array([com[0, 0], com[1, 0], com_z_ref])
+        com_vel_ref = np.array([com[0, 1], com[1, 1], 0.0])
+        _, R = m.base_pose()
+        J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian()])
+        xd1 = np.concatenate([
+            com_vel_ref + g.com * (com_pos_ref - com_now),
+            g.base_orientation * _rot_error(R),
+            (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
+        ])
+        J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])
+        xd2 = g.posture * (self.q_nom - self.q_ref[7:])
+        # A reference past a joint limit would make the limit rows ill-posed: clamp it first.
+        self.q_ref[7:] = np.clip(self.q_ref[7:], m.q_min, m.q_max)
+        out = self.solvers["ik_cascade"](J1=J1, xd1=xd1, J2=J2, xd2=xd2, q_joint=self.q_ref[7:],
+                                         q_min=m.q_min, q_max=m.q_max, qd_max=m.qd_max)
+        if solved(out, "qd"):
+            qd = out["qd"].ravel()
+        else:
+            self.solver_failures["ik_cascade"] += 1
+            qd = np.zeros(26)  # hold the reference where it is
+        self.q_ref = m.integrate(self.q_ref, qd, self.dt)
+        return qd
+
+    def _forces(self, m: RobotModel, t: float) -> np.ndarray:
+        mask = self.planner.contact_mask.astype(float)
+        feet = m.feet_positions()
+        com = m.com()
+        com_acc = np.zeros(3)
+        com_acc[:2] = self._com_at(t)[:, 2]
+        out = self.solvers["force_qp"](p_foot_com=(feet - com).ravel(), mass=m.mass, com_acc_des=com_acc,
+                                       jc_act=m.contact_jacobian()[:, 6:], contact_mask=mask)
+        if not solved(out, "f_contact"):
+            self.solver_failures["force_qp"] += 1
+            return self.f_last
+        self.f_last = out["f_contact"].ravel()
+        return self.f_last
+
+    def finished(self, t: float, settle: float = 1.0) -> bool:
+        """The planner reached its goal and the robot had `settle` seconds to come to rest."""
+        if not self.planner.done():
+            return False
+        if self._done_t is None:
+            self._done_t = t
+        return t - self._done_t >= settle
+
+    @property
+    def total_solver_failures(self) -> int:
+        return int(sum(self.solver_failures.values()))

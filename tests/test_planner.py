@@ -1,0 +1,119 @@
+"""The crawl planner's state machine (Figure 3) and touchdown adaptation (Sec. 2.1.1)."""
+import numpy as np
+import pytest
+
+from vsloco.controller.planner import (
+    ALL_STANCE, CONTACT_SEARCH, DONE, SWING, SWING_ORDER, CrawlPlanner, PlannerParams,
+    convex_halfplanes, quintic, swing_reference,
+)
+
+FEET = np.array([[0.25, 0.22, 0.0], [0.25, -0.22, 0.0], [-0.25, 0.22, 0.0], [-0.25, -0.22, 0.0]])
+DT = 0.005
+
+
+def run_until(planner, t, t_end, contact_fn, feet_fn=None):
+    while t < t_end:
+        feet = feet_fn(t) if feet_fn else planner.feet_reference(t)[0]
+        planner.step(t, contact_fn(t), feet)
+        t += DT
+    return t
+
+
+def test_quintic_and_swing_curve_endpoints():
+    assert quintic(0.0) == (0.0, 0.0) and quintic(1.0) == (1.0, 0.0)
+    p0, p1 = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])
+    start, v0 = swing_reference(p0, p1, 0.12, 1.0, 0.0)
+    mid, _ = swing_reference(p0, p1, 0.12, 1.0, 0.5)
+    end, v1 = swing_reference(p0, p1, 0.12, 1.0, 1.0)
+    assert np.allclose(start, p0) and np.allclose(end, p1)
+    assert np.allclose(v0, 0) and np.allclose(v1, 0)
+    assert np.isclose(mid[2], 0.12) and mid[2] > 0.06  # clears a 6 cm riser
+
+
+def test_swing_velocity_is_the_derivative_of_position():
+    p0, p1 = np.array([0.1, 0.2, 0.0]), np.array([0.3, 0.2, 0.05])
+    for tau in (0.1, 0.3, 0.7, 0.9):
+        h = 1e-6
+        a, _ = swing_reference(p0, p1, 0.12, 1.0, tau - h)
+        b, _ = swing_reference(p0, p1, 0.12, 1.0, tau + h)
+        _, v = swing_reference(p0, p1, 0.12, 1.0, tau)
+        assert np.allclose((b - a) / (2 * h), v, atol=1e-5)
+
+
+def test_halfplanes_contain_the_centroid_and_exclude_far_points():
+    tri = FEET[[1, 2, 3], :2]
+    A, b = convex_halfplanes(tri, 4)
+    assert np.all(A @ tri.mean(axis=0) < b)
+    assert np.any(A @ np.array([0.5, 0.5]) > b)
+    assert np.allclose(A[3], 0) and b[3] > 0  # padding row, always satisfied
+    for p in tri:
+        assert np.all(A @ p <= b + 1e-12)
+
+
+def test_nominal_crawl_follows_the_swing_order_and_reaches_the_goal():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=0.2)
+    # Contact comes exactly at the nominal end of each swing.
+    def contact(t):
+        c = np.ones(4, bool)
+        if planner.phase == SWING and t - planner.phase_t0 < p.t_swing:
+            c[planner.swing_leg] = False
+        return c
+    run_until(planner, 0.0, 30.0, contact)
+    legs = [td["leg"] for td in planner.touchdowns]
+    assert legs[:4] == list(SWING_ORDER)
+    assert planner.phase == DONE
+    assert planner.feet[:, 0].mean() >= 0.2
+
+
+def test_early_touchdown_truncates_the_swing_at_the_contact():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    assert planner.phase == SWING and planner.swing_leg == SWING_ORDER[0]
+    leg = planner.swing_leg
+    step_top = 0.06  # an unknown step under the landing foot
+    def feet(t):
+        return planner.feet_reference(t)[0]
+    def contact(t):
+        c = np.ones(4, bool)
+        pos = planner.feet_reference(t)[0][leg]
+        c[leg] = t - planner.phase_t0 > 0.5 * p.t_swing and pos[2] <= step_top
+        return c
+    run_until(planner, t, t + p.t_swing, contact, feet)
+    td = planner.touchdowns[0]
+    assert td["kind"] == "early" and td["t"] < p.t_all_stance + p.t_swing
+    assert abs(td["pos"][2] - step_top) < 0.01  # the foothold is where it touched
+    assert planner.phase == ALL_STANCE
+
+
+def test_late_touchdown_searches_downward_at_constant_speed():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    leg = planner.swing_leg
+    no_contact = lambda t: np.array([i != leg for i in range(4)])
+    t = run_until(planner, t, p.t_all_stance + p.t_swing + 0.2, no_contact)
+    assert planner.phase == CONTACT_SEARCH
+    pos, vel = planner.feet_reference(t)
+    assert np.isclose(vel[leg, 2], -p.search_speed) and pos[leg, 2] < 0.0
+    planner.step(t, np.ones(4, bool), pos)
+    assert planner.touchdowns[-1]["kind"] == "late" and planner.phase == ALL_STANCE
+
+
+def test_without_adaptation_contacts_are_ignored():
+    p = PlannerParams(touchdown_adaptation=False)
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    t = run_until(planner, t, p.t_all_stance + 0.9 * p.t_swing, lambda t: np.ones(4, bool))
+    assert planner.phase == SWING  # contact on the swing foot did not end the swing
+    run_until(planner, t, p.t_all_stance + p.t_swing + 2 * DT, lambda t: np.zeros(4, bool))
+    td = planner.touchdowns[0]
+    assert td["kind"] == "blind"
+    # The planned foothold, not a measured one: lift-off height, one step length ahead.
+    assert np.allclose(td["pos"], FEET[td["leg"]] + np.array([p.step_length, 0.0, 0.0]))
+
+
+def test_bad_planner_params_name_the_key():
+    with pytest.raises(ValueError, match="planner.t_swing"):
+        PlannerParams(t_swing=0.0)
