@@ -2,7 +2,11 @@
 
 * ``solve_reference_jerk_mpc``: Eq. 1 and 1a in cvxpy with explicit state variables per step
   and the LIP dynamics as equality constraints (the CasADi model condenses them away).
-* ``solve_reference_ik_cascade``: Eq. 2, 2a, 2b in cvxpy as two separate solves.
+* ``solve_reference_ik_cascade``: Eq. 2, 2a, 2b in cvxpy as two separate solves, Eq. 2b as
+  the equality it is (the CasADi model eliminates it through the null space of J1).
+
+Each cvxpy model is parameterized (DPP), built once per Params and re-solved, so benchmarking
+it against the generated solvers is fair.
 * ``solve_ipopt_jerk_mpc`` / ``solve_ipopt_ik_cascade``: a third opinion, casadi nlpsol
   (Ipopt) on the formulation's own ``declare(params)``.
 
@@ -36,47 +40,67 @@ def _solve(prob: cp.Problem) -> None:
 
 # ---------------------------------------------------------------- jerk MPC (Eq. 1, 1a)
 
-def solve_reference_jerk_mpc(params: jerk_mpc.Params, instance: dict) -> dict[str, np.ndarray]:
-    """Eq. 1-1a: states s_k = [x, xd, xdd] per axis at t_{k0}, ..., t_{k0+N} as variables,
-    triple-integrator dynamics over one period with constant jerk as equalities."""
-    inst = jerk_mpc.check_instance(params, instance)
-    n, dt, kh = params.horizon, params.dt, params.n_halfplanes
-    pos = cp.Variable((n + 1, 2))
-    vel = cp.Variable((n + 1, 2))
-    acc = cp.Variable((n + 1, 2))
-    jerk = cp.Variable((n, 2))
-    z, g = float(inst["com_height"][0, 0]), params.gravity
-    offset = inst["com_offset"].reshape(2)
-    cons = [pos[0] == inst["x0"][:, 0], vel[0] == inst["x0"][:, 1], acc[0] == inst["x0"][:, 2]]
-    # exact integration of a constant jerk over [t_k, t_k + dt]
-    cons += [
-        pos[1:] == pos[:-1] + dt * vel[:-1] + dt ** 2 / 2 * acc[:-1] + dt ** 3 / 6 * jerk,
-        vel[1:] == vel[:-1] + dt * acc[:-1] + dt ** 2 / 2 * jerk,
-        acc[1:] == acc[:-1] + dt * jerk,
-    ]
-    zmp = pos[1:] - (z / g) * acc[1:]  # LIP: x_zmp = x_com - z / g * xdd_com
-    base = pos[1:] - np.ones((n, 1)) @ offset.reshape(1, 2)  # base centre = CoM - offset
-    a = inst["polygon_a"].reshape(n, kh, 2)
-    b = inst["polygon_b"].reshape(n, kh)
-    margin = float(inst["margin"][0, 0])
-    for k in range(n):
-        # Eq. 1a: ZMP in the support polygon, each edge moved inwards by the margin
-        cons.append(a[k] @ zmp[k] <= b[k] - margin * np.linalg.norm(a[k], axis=1))
-    jerk_cost = params.alpha / 2 * cp.sum_squares(jerk)
-    zmp_cost = params.beta / 2 * cp.sum_squares(zmp - inst["zmp_ref"])
-    base_cost = params.gamma / 2 * cp.sum_squares(base - inst["xb_ref"])
-    prob = cp.Problem(cp.Minimize(jerk_cost + zmp_cost + base_cost), cons)
-    _solve(prob)
-    zmp_v = pos.value[1:] - (z / g) * acc.value[1:]
-    slack = np.concatenate([b[k] - margin * np.linalg.norm(a[k], axis=1) - a[k] @ zmp_v[k]
-                            for k in range(n)])
-    return {
-        "com_pos": pos.value[1:], "com_vel": vel.value[1:], "com_acc": acc.value[1:],
-        "jerk": jerk.value, "zmp": zmp_v, "base_pos": pos.value[1:] - offset,
-        "jerk_cost": float(jerk_cost.value), "zmp_cost": float(zmp_cost.value),
-        "base_cost": float(base_cost.value), "cost": float(prob.value),
-        "polygon_slack": slack,
-    }
+class JerkMpcReference:
+    """Eq. 1-1a as a parameterized (DPP) cvxpy problem, built once per Params.
+
+    States s_k = [x, xd, xdd] per axis at t_{k0}, ..., t_{k0+N} are variables, the exact
+    integration of a constant jerk over one period is an equality per step, the ZMP is a
+    variable tied to the LIP relation, and each polygon row is a . zmp_k <= b - margin |a|.
+    """
+
+    def __init__(self, params: jerk_mpc.Params):
+        self.params = params
+        n, dt, kh = params.horizon, params.dt, params.n_halfplanes
+        self.pos, self.vel, self.acc = (cp.Variable((n + 1, 2)) for _ in range(3))
+        self.jerk = cp.Variable((n, 2))
+        self.zmp = cp.Variable((n, 2))
+        self.s0 = cp.Parameter((3, 2))            # x0 transposed: rows pos, vel, acc
+        self.z_over_g = cp.Parameter(nonneg=True)  # com_height / gravity
+        self.offset = cp.Parameter((1, 2))         # CoM - base centre
+        self.zmp_ref, self.xb_ref = cp.Parameter((n, 2)), cp.Parameter((n, 2))
+        self.normals = cp.Parameter((n * kh, 2))
+        self.bound = cp.Parameter(n * kh)          # b - margin |a|
+        pos, vel, acc, jerk, zmp = self.pos, self.vel, self.acc, self.jerk, self.zmp
+        cons = [pos[0] == self.s0[0], vel[0] == self.s0[1], acc[0] == self.s0[2]]
+        # exact integration of a constant jerk over [t_k, t_k + dt]
+        cons += [
+            pos[1:] == pos[:-1] + dt * vel[:-1] + dt ** 2 / 2 * acc[:-1] + dt ** 3 / 6 * jerk,
+            vel[1:] == vel[:-1] + dt * acc[:-1] + dt ** 2 / 2 * jerk,
+            acc[1:] == acc[:-1] + dt * jerk,
+            zmp == pos[1:] - self.z_over_g * acc[1:],  # LIP: x_zmp = x_com - z / g xdd_com
+        ]
+        # Eq. 1a: row r of the polygon constrains the ZMP of step r // K
+        step_of_row = np.kron(np.eye(n), np.ones((kh, 1)))
+        cons.append(cp.sum(cp.multiply(self.normals, step_of_row @ zmp), axis=1) <= self.bound)
+        base = pos[1:] - np.ones((n, 1)) @ self.offset  # base centre = CoM - offset
+        self.terms = {
+            "jerk_cost": params.alpha / 2 * cp.sum_squares(jerk),
+            "zmp_cost": params.beta / 2 * cp.sum_squares(zmp - self.zmp_ref),
+            "base_cost": params.gamma / 2 * cp.sum_squares(base - self.xb_ref),
+        }
+        self.problem = cp.Problem(cp.Minimize(sum(self.terms.values())), cons)
+        assert self.problem.is_dpp()
+
+    def __call__(self, instance: dict) -> dict[str, np.ndarray]:
+        inst = jerk_mpc.check_instance(self.params, instance)
+        self.s0.value = inst["x0"].T
+        self.z_over_g.value = float(inst["com_height"][0, 0]) / self.params.gravity
+        self.offset.value = inst["com_offset"].reshape(1, 2)
+        self.zmp_ref.value, self.xb_ref.value = inst["zmp_ref"], inst["xb_ref"]
+        a = inst["polygon_a"]
+        bound = inst["polygon_b"].ravel() - float(inst["margin"][0, 0]) * np.linalg.norm(a, axis=1)
+        self.normals.value, self.bound.value = a, bound
+        _solve(self.problem)
+        pos = self.pos.value[1:]
+        zmp = pos - self.z_over_g.value * self.acc.value[1:]
+        kh = self.params.n_halfplanes
+        return {
+            "com_pos": pos, "com_vel": self.vel.value[1:], "com_acc": self.acc.value[1:],
+            "jerk": self.jerk.value, "zmp": zmp, "base_pos": pos - self.offset.value,
+            **{k: float(t.value) for k, t in self.terms.items()},
+            "cost": float(self.problem.value),
+            "polygon_slack": bound - np.sum(a * np.repeat(zmp, kh, axis=0), axis=1),
+        }
 
 
 # ---------------------------------------------------------------- IK cascade (Eq. 2-2b)
@@ -89,32 +113,62 @@ def _ik_bounds(params: ik_cascade.Params, inst: dict):
     return lo, hi
 
 
+class IkCascadeReference:
+    """Eq. 2 for i = 1, then Eq. 2 for i = 2 with Eq. 2b J1 qd2 = J1 qd1* (the equality as
+    written); Eq. 2a on both. Two parameterized (DPP) cvxpy problems, solved one after the
+    other, built once per Params."""
+
+    def __init__(self, params: ik_cascade.Params):
+        self.params = params
+        nv, nj, nb, lam = params.nv, params.n_joints, params.n_base, params.lam
+        self.j1, self.xd1 = cp.Parameter((params.n_task1, nv)), cp.Parameter(params.n_task1)
+        self.j2, self.xd2 = cp.Parameter((params.n_task2, nv)), cp.Parameter(params.n_task2)
+        self.lo, self.hi = cp.Parameter(nj), cp.Parameter(nj)
+        self.keep = cp.Parameter(params.n_task1)  # J1 qd1*
+        self.qd1, self.qd2 = cp.Variable(nv), cp.Variable(nv)
+
+        def level(j, xd, qd, extra):
+            cost = cp.sum_squares(j @ qd - xd) + lam * cp.sum_squares(qd)  # Eq. 2
+            cons = [qd[nb:] >= self.lo, qd[nb:] <= self.hi] + extra          # Eq. 2a
+            return cp.Problem(cp.Minimize(cost), cons)
+
+        self.p1 = level(self.j1, self.xd1, self.qd1, [])
+        self.p2 = level(self.j2, self.xd2, self.qd2, [self.j1 @ self.qd2 == self.keep])  # Eq. 2b
+        assert self.p1.is_dpp() and self.p2.is_dpp()
+
+    def __call__(self, instance: dict) -> dict[str, np.ndarray]:
+        inst = ik_cascade.check_instance(self.params, instance)
+        j1, xd1 = inst["J1"], inst["xd1"].reshape(-1)
+        j2, xd2 = inst["J2"], inst["xd2"].reshape(-1)
+        self.j1.value, self.xd1.value, self.j2.value, self.xd2.value = j1, xd1, j2, xd2
+        self.lo.value, self.hi.value = _ik_bounds(self.params, inst)
+        _solve(self.p1)
+        qd1 = self.qd1.value.copy()
+        self.keep.value = j1 @ qd1
+        _solve(self.p2)
+        qd = self.qd2.value.copy()
+        return {
+            "qd1": qd1, "qd": qd,
+            "task1_error": j1 @ qd - xd1, "task2_error": j2 @ qd - xd2,
+            "cost1": float(self.p1.value), "cost2": float(self.p2.value),
+            "cost": float(self.p2.value),
+        }
+
+
+@lru_cache(maxsize=16)
+def reference_model(name: str, params):
+    """The cvxpy model of ``name`` for ``params`` (built once, re-solved per instance)."""
+    return {"jerk_mpc": JerkMpcReference, "ik_cascade": IkCascadeReference}[name](params)
+
+
+def solve_reference_jerk_mpc(params: jerk_mpc.Params, instance: dict) -> dict[str, np.ndarray]:
+    """Eq. 1-1a solved by clarabel (see JerkMpcReference)."""
+    return reference_model(jerk_mpc.NAME, params)(instance)
+
+
 def solve_reference_ik_cascade(params: ik_cascade.Params, instance: dict) -> dict[str, np.ndarray]:
-    """Eq. 2 for i = 1, then Eq. 2 for i = 2 with Eq. 2b J1 qd2 = J1 qd1*; Eq. 2a on both."""
-    inst = ik_cascade.check_instance(params, instance)
-    lam = params.lam
-    j1, xd1 = inst["J1"], inst["xd1"].reshape(-1)
-    j2, xd2 = inst["J2"], inst["xd2"].reshape(-1)
-    lo, hi = _ik_bounds(params, inst)
-    n_base = params.nv - params.n_joints
-
-    qd1 = cp.Variable(params.nv)
-    cost1 = cp.sum_squares(j1 @ qd1 - xd1) + lam * cp.sum_squares(qd1)
-    p1 = cp.Problem(cp.Minimize(cost1), [qd1[n_base:] >= lo, qd1[n_base:] <= hi])
-    _solve(p1)
-    qd1_star = qd1.value
-
-    qd2 = cp.Variable(params.nv)
-    cost2 = cp.sum_squares(j2 @ qd2 - xd2) + lam * cp.sum_squares(qd2)
-    p2 = cp.Problem(cp.Minimize(cost2), [qd2[n_base:] >= lo, qd2[n_base:] <= hi,
-                                         j1 @ qd2 == j1 @ qd1_star])
-    _solve(p2)
-    qd = qd2.value
-    return {
-        "qd1": qd1_star, "qd": qd,
-        "task1_error": j1 @ qd - xd1, "task2_error": j2 @ qd - xd2,
-        "cost1": float(p1.value), "cost2": float(p2.value), "cost": float(p2.value),
-    }
+    """Eq. 2-2b solved by clarabel (see IkCascadeReference)."""
+    return reference_model(ik_cascade.NAME, params)(instance)
 
 
 # ---------------------------------------------------------------- Ipopt third opinion

@@ -1,0 +1,185 @@
+"""IK cascade (Eq. 2, 2a, 2b): agreement with an independent cvxpy model, KKT, priority
+(level 2 does not change level-1 tasks), joint bounds, degenerate level-1 vertices,
+generated C == interpreted."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from vsloco.formulations import codegen, ik_cascade, qp_build
+from vsloco.studies import reference_motion
+
+N_INSTANCES = 20
+
+
+def rel_diff(a, b) -> float:
+    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
+    return float(np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b))))
+
+
+def outputs(fun, inst) -> dict:
+    return {k: np.array(v).ravel() for k, v in fun.call(inst).items()}
+
+
+def bounds(params, inst):
+    """Eq. 2a written out again: position limits over dt and velocity limits."""
+    q = inst["q_joint"]
+    lo = np.maximum(-inst["qd_max"], (inst["q_min"] - q) / params.dt)
+    hi = np.minimum(inst["qd_max"], (inst["q_max"] - q) / params.dt)
+    return lo, hi
+
+
+def n_active(params, inst, qd, tol=1e-9):
+    lo, hi = bounds(params, inst)
+    qj = qd[params.n_base:]
+    return int(np.sum((qj - lo < tol) | (hi - qj < tol)))
+
+
+def degenerate_instance(rng, params):
+    """Most joints within 0.1 mrad of a limit (bounds of 0.02 rad/s) and fast task references:
+    level 1 ends on more active bounds than the null space of J1 has dimensions."""
+    inst = ik_cascade.random_instance(rng, params)
+    nj = params.n_joints
+    near = rng.permutation(nj)[:16]
+    upper = rng.random(16) < 0.5
+    inst["q_joint"][near] = np.where(upper, inst["q_max"][near] - 1e-4, inst["q_min"][near] + 1e-4)
+    inst["xd1"] = rng.normal(0.0, 1.0, params.n_task1)
+    return inst
+
+
+@pytest.fixture(scope="module")
+def params():
+    return ik_cascade.Params()
+
+
+@pytest.fixture(scope="module")
+def fun(params):
+    return ik_cascade.build(params)
+
+
+@pytest.fixture(scope="module")
+def solved(params, fun):
+    rng = np.random.default_rng(20220302)
+    cases = []
+    for i in range(N_INSTANCES):
+        inst = (degenerate_instance(rng, params) if i % 4 == 0
+                else ik_cascade.random_instance(rng, params))
+        cases.append((inst, outputs(fun, inst)))
+    return cases
+
+
+def test_agrees_with_cvxpy_reference(params, solved):
+    worst = {}
+    for inst, out in solved:
+        ref = reference_motion.solve_reference_ik_cascade(params, inst)
+        for key, val in ref.items():
+            worst[key] = max(worst.get(key, 0.0), rel_diff(out[key], val))
+    assert set(worst) >= {"qd1", "qd", "cost1", "cost2", "task1_error", "task2_error"}
+    assert max(worst.values()) <= 1e-5, worst
+
+
+def test_degenerate_level1_vertices_are_covered_and_solved(params, solved):
+    n_free = params.nv - params.n_task1
+    degenerate = [(inst, out) for inst, out in solved if n_active(params, inst, out["qd1"]) > n_free]
+    assert degenerate, "no instance with more active bounds than null-space dimensions"
+    for _, out in degenerate:
+        assert out["success"].item() == 1
+
+
+def test_kkt_residuals_and_success(solved):
+    for _, out in solved:
+        assert out["success1"].item() == 1 and out["success2"].item() == 1
+        for level in ("1", "2"):
+            assert out["stationarity" + level].item() <= 1e-8
+            assert out["primal_infeasibility" + level].item() <= 1e-9
+            assert out["complementarity" + level].item() <= 1e-9
+
+
+def test_level2_keeps_level1_tasks(solved):
+    """Eq. 2b: J1 qd2* = J1 qd1*, so the level-1 task error is the same after level 2."""
+    for inst, out in solved:
+        j1 = inst["J1"]
+        np.testing.assert_allclose(j1 @ out["qd"], j1 @ out["qd1"], atol=1e-9)
+        np.testing.assert_allclose(out["task1_error"], j1 @ out["qd1"] - inst["xd1"], atol=1e-9)
+        assert out["level1_drift"].item() <= 1e-9
+
+
+def test_level2_improves_posture_over_level1(params, solved):
+    """qd1* is feasible for level 2, so level 2 can only lower its own objective."""
+    n_better = 0
+    for inst, out in solved:
+        def cost2(qd):
+            return np.sum((inst["J2"] @ qd - inst["xd2"]) ** 2) + params.lam * np.sum(qd ** 2)
+        assert out["cost2"].item() <= cost2(out["qd1"]) + 1e-9
+        assert out["cost2"].item() == pytest.approx(cost2(out["qd"]), rel=1e-9, abs=1e-12)
+        n_better += out["cost2"].item() < cost2(out["qd1"]) - 1e-6
+    assert n_better > 0
+
+
+def test_joint_bounds_on_both_levels(params, solved):
+    for inst, out in solved:
+        lo, hi = bounds(params, inst)
+        for qd in (out["qd1"], out["qd"]):
+            qj = qd[params.n_base:]
+            assert np.all(qj >= lo - 1e-9) and np.all(qj <= hi + 1e-9)
+            # one control period later the joints are still inside their position limits
+            q_next = inst["q_joint"] + params.dt * qj
+            assert np.all(q_next >= inst["q_min"] - 1e-11) and np.all(q_next <= inst["q_max"] + 1e-11)
+
+
+def test_nullspace_basis():
+    rng = np.random.default_rng(5)
+    j1 = rng.normal(size=(18, 26))
+    z = np.array(ik_cascade.nullspace_basis(ca.DM(j1)))
+    assert z.shape == (26, 8)
+    np.testing.assert_allclose(j1 @ z, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z, np.eye(8), atol=1e-12)
+    j1[5] = j1[2]  # rank deficient: still finite, orthonormal and in the null space
+    z = np.array(ik_cascade.nullspace_basis(ca.DM(j1)))
+    assert np.all(np.isfinite(z))
+    np.testing.assert_allclose(j1 @ z, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z, np.eye(8), atol=1e-12)
+
+
+def test_explicit_qp_data_equals_differentiated(params):
+    rng = np.random.default_rng(7)
+    inst = ik_cascade.random_instance(rng, params)
+    inst["qd1_star"] = rng.normal(size=params.nv)
+    for decl in ik_cascade.declare(params):
+        vals = {k: inst[k] for k in decl.p_names()}
+        e = qp_build.qp_data_function(decl, "explicit").call(vals)
+        d = qp_build.qp_data_function(decl, "ad", from_ad=True).call(vals)
+        for key in e:
+            np.testing.assert_allclose(np.array(e[key]), np.array(d[key]), atol=1e-10, err_msg=key)
+
+
+def test_ipopt_third_opinion(params, solved):
+    for inst, out in solved[1:4]:
+        ipo = reference_motion.solve_ipopt_ik_cascade(params, inst)
+        assert rel_diff(out["qd1"], ipo["qd1"]) <= 1e-5
+        assert rel_diff(out["qd"], ipo["qd"]) <= 1e-5
+
+
+def test_generated_c_equals_interpreted(fun, solved, tmp_path):
+    c_path = codegen.generate(fun, tmp_path)
+    gen = codegen.load(codegen.compile_shared(c_path, "daqp"), fun.name())
+    assert gen.name_in() == fun.name_in() and gen.name_out() == fun.name_out()
+    for inst, out in solved[:5]:
+        g = outputs(gen, inst)
+        for key in out:
+            np.testing.assert_allclose(g[key], out[key], atol=1e-12, rtol=1e-10, err_msg=key)
+
+
+def test_params_validation():
+    with pytest.raises(ValueError, match="^lam:"):
+        ik_cascade.Params(lam=0.0)
+    with pytest.raises(ValueError, match="^n_task1:"):
+        ik_cascade.Params(n_task1=26)
+    with pytest.raises(ValueError, match="^dt:"):
+        ik_cascade.Params(dt=-1.0)
+
+
+def test_bad_input_names_the_input(params):
+    inst = ik_cascade.random_instance(np.random.default_rng(0), params)
+    del inst["qd_max"]
+    with pytest.raises(qp_build.FormulationError, match="qd_max"):
+        ik_cascade.check_instance(params, inst)
