@@ -5,19 +5,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from vsloco.formulations import codegen, ik_cascade, qp_build
+from motion_checks import (assert_explicit_data_matches_ad, assert_generated_matches_interpreted,
+                           rel_diff, solve_cases)
+from vsloco.formulations import ik_cascade, qp_build
 from vsloco.studies import reference_motion
 
 N_INSTANCES = 20
-
-
-def rel_diff(a, b) -> float:
-    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
-    return float(np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b))))
-
-
-def outputs(fun, inst) -> dict:
-    return {k: np.array(v).ravel() for k, v in fun.call(inst).items()}
 
 
 def bounds(params, inst):
@@ -58,13 +51,9 @@ def fun(params):
 
 @pytest.fixture(scope="module")
 def solved(params, fun):
-    rng = np.random.default_rng(20220302)
-    cases = []
-    for i in range(N_INSTANCES):
-        inst = (degenerate_instance(rng, params) if i % 4 == 0
-                else ik_cascade.random_instance(rng, params))
-        cases.append((inst, outputs(fun, inst)))
-    return cases
+    def make(rng, i):  # every fourth instance degenerate
+        return degenerate_instance(rng, params) if i % 4 == 0 else ik_cascade.random_instance(rng, params)
+    return solve_cases(fun, make, N_INSTANCES, seed=20220302, flat=True)
 
 
 def test_agrees_with_cvxpy_reference(params, solved):
@@ -145,11 +134,7 @@ def test_explicit_qp_data_equals_differentiated(params):
     inst = ik_cascade.random_instance(rng, params)
     inst["qd1_star"] = rng.normal(size=params.nv)
     for decl in ik_cascade.declare(params):
-        vals = {k: inst[k] for k in decl.p_names()}
-        e = qp_build.qp_data_function(decl, "explicit").call(vals)
-        d = qp_build.qp_data_function(decl, "ad", from_ad=True).call(vals)
-        for key in e:
-            np.testing.assert_allclose(np.array(e[key]), np.array(d[key]), atol=1e-10, err_msg=key)
+        assert_explicit_data_matches_ad(decl, inst)
 
 
 def test_ipopt_third_opinion(params, solved):
@@ -160,13 +145,7 @@ def test_ipopt_third_opinion(params, solved):
 
 
 def test_generated_c_equals_interpreted(fun, solved, tmp_path):
-    c_path = codegen.generate(fun, tmp_path)
-    gen = codegen.load(codegen.compile_shared(c_path, "daqp"), fun.name())
-    assert gen.name_in() == fun.name_in() and gen.name_out() == fun.name_out()
-    for inst, out in solved[:5]:
-        g = outputs(gen, inst)
-        for key in out:
-            np.testing.assert_allclose(g[key], out[key], atol=1e-12, rtol=1e-10, err_msg=key)
+    assert_generated_matches_interpreted(fun, solved[:5], tmp_path, flat=True)
 
 
 def test_params_validation():

@@ -3,21 +3,14 @@ support polygon, LIP consistency, generated C == interpreted, closed-loop crawl.
 import numpy as np
 import pytest
 
-from vsloco.formulations import codegen, jerk_mpc, qp_build
+from motion_checks import (assert_explicit_data_matches_ad, assert_generated_matches_interpreted,
+                           outputs, rel_diff, solve_cases)
+from vsloco.formulations import jerk_mpc, qp_build
 from vsloco.formulations.instances_motion import (NOMINAL_FEET, crawl_schedule,
                                                   polygon_halfplanes)
 from vsloco.studies import reference_motion
 
 N_INSTANCES = 20
-
-
-def rel_diff(a, b) -> float:
-    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
-    return float(np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b))))
-
-
-def outputs(fun, inst) -> dict:
-    return {k: np.array(v) for k, v in fun.call(inst).items()}
 
 
 @pytest.fixture(scope="module")
@@ -32,12 +25,8 @@ def fun(params):
 
 @pytest.fixture(scope="module")
 def solved(params, fun):
-    rng = np.random.default_rng(20220301)
-    cases = []
-    for _ in range(N_INSTANCES):
-        inst = jerk_mpc.random_instance(rng, params)
-        cases.append((inst, outputs(fun, inst)))
-    return cases
+    return solve_cases(fun, lambda rng, i: jerk_mpc.random_instance(rng, params), N_INSTANCES,
+                       seed=20220301)
 
 
 def test_agrees_with_cvxpy_reference(params, solved):
@@ -93,15 +82,9 @@ def test_trajectories_follow_the_lip(params, solved):
 
 def test_explicit_qp_data_equals_differentiated(params):
     decl = jerk_mpc.declare(params)
-    explicit = qp_build.qp_data_function(decl, "explicit")
-    by_ad = qp_build.qp_data_function(decl, "ad", from_ad=True)
     rng = np.random.default_rng(3)
     for _ in range(3):
-        inst = jerk_mpc.random_instance(rng, params)
-        e, d = explicit.call(inst), by_ad.call(inst)
-        for key in e:
-            np.testing.assert_allclose(np.array(e[key]), np.array(d[key]), atol=1e-10, rtol=1e-12,
-                                       err_msg=key)
+        assert_explicit_data_matches_ad(decl, jerk_mpc.random_instance(rng, params))
 
 
 def test_ipopt_third_opinion(params, solved):
@@ -111,14 +94,8 @@ def test_ipopt_third_opinion(params, solved):
         assert rel_diff(out["cost"], ipo["cost"]) <= 1e-6
 
 
-def test_generated_c_equals_interpreted(params, fun, solved, tmp_path):
-    c_path = codegen.generate(fun, tmp_path)
-    gen = codegen.load(codegen.compile_shared(c_path, "daqp"), fun.name())
-    assert gen.name_in() == fun.name_in() and gen.name_out() == fun.name_out()
-    for inst, out in solved[:5]:
-        g = outputs(gen, inst)
-        for key in out:
-            np.testing.assert_allclose(g[key], out[key], atol=1e-12, rtol=1e-10, err_msg=key)
+def test_generated_c_equals_interpreted(fun, solved, tmp_path):
+    assert_generated_matches_interpreted(fun, solved[:5], tmp_path)
 
 
 def test_closed_loop_crawl_advances_with_zmp_in_support(params, fun):
