@@ -17,7 +17,9 @@ Eq. 2b is imposed by parametrizing level 2 over the null space of J1 (qd = qd1* 
 ``declare``), an equivalent allowed by Issue 3 because DAQP fails on degenerate instances of
 the equality form; qd1* is feasible for level 2 (z = 0), so level 2 is feasible whenever
 level 1 is. One casadi Function solves both levels (two conic calls in one graph). The
-verification model (studies/reference_motion.py) keeps Eq. 2b as written.
+verification model (studies/reference_motion.py) keeps Eq. 2b as written. Each level's QP
+data are written out in matrix form (``declare(...)[i].data``), which keeps the generated C
+at 0.2 MB (about 2 s of gcc -O2) instead of 4 MB of differentiated SX.
 """
 from __future__ import annotations
 

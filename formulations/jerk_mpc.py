@@ -19,7 +19,16 @@ shrunk by ``margin`` (a_r . zmp_k <= b_r - margin |a_r|). Unused rows are padded
 caller with a zero normal and b_r >= 0 (always satisfied).
 
 Decision variables: the 2N jerks only (dynamics condensed), which gives a small dense QP
-(120 variables, 240 rows at the defaults) suited to DAQP.
+(120 variables, 240 rows at the defaults) suited to DAQP. The QP data are written out in
+matrix form from constant condensed-LIP matrices (``declare(...).data``) rather than obtained
+by differentiating the cost: the generated C is then under 1 MB and compiles in about a
+second (differentiated SX data: 4.7 MB, two minutes of gcc -O2).
+
+Weights: the paper gives no values for Eq. 1. Measured on a closed-loop crawl with 10 cm
+steps (t_a 0.5 s, t_s 1.0 s, margin 2 cm; zmp_ref jumps between support centroids):
+alpha 1e-1 / 1e-2 / 1e-3 give peak jerk 1.0 / 1.0 / 2.2 m/s^3, peak CoM acceleration
+0.13 / 0.28 / 0.40 m/s^2 and ZMP error to its reference 9 / 6 / 4 cm RMS, the ZMP touching
+the shrunk polygon on 3 / 1 / 0 % of the steps. Defaults alpha 1e-2, beta 1, gamma 0.1.
 """
 from __future__ import annotations
 
@@ -46,10 +55,11 @@ class Params:
     dt: float = 0.1
     """s, planner period; default 0.1 (planner runs at 10 Hz, Fig. 2 / Sec. 2.1)."""
     t_all_stance: float = 0.5
-    """s, all-stance phase duration t_a (Fig. 3); default 0.5, project choice (paper gives none).
-    Used only to check that the horizon covers a crawl cycle."""
+    """s, all-stance phase duration t_a (Sec. 2.1.1; the caption of Fig. 3 swaps the names);
+    default 0.5, project choice (paper gives none). Used only to check that the horizon covers
+    a crawl cycle (and by the instance generator)."""
     t_swing: float = 1.0
-    """s, swing phase duration t_s (Fig. 3); default 1.0, project choice (paper gives none)."""
+    """s, swing phase duration t_s (Sec. 2.1.1); default 1.0, project choice (paper gives none)."""
     n_legs: int = 4
     """-, legs swung one at a time in a crawl cycle; default 4 (quadruped, Sec. 2.1)."""
     horizon: int = 60
@@ -58,13 +68,13 @@ class Params:
     n_halfplanes: int = 4
     """-, max half-planes K per step's support polygon; default 4 (quadrilateral, Eq. 1a)."""
     alpha: float = 1e-2
-    """s^6/m^2-scaled weight on jerk^2 (Eq. 1); default 1e-2, project choice (paper gives none):
-    smooth CoM without letting the ZMP lag its reference by more than a few cm."""
+    """cost per (m/s^3)^2, weight on |jerk|^2 (Eq. 1); default 1e-2, project choice (paper
+    gives none; see the module docstring for the measured trade-off)."""
     beta: float = 1.0
-    """1/m^2-scaled weight on ZMP tracking (Eq. 1); default 1.0, project choice."""
+    """cost per m^2, weight on ZMP tracking (Eq. 1); default 1.0, project choice."""
     gamma: float = 0.1
-    """1/m^2-scaled weight on base-centre tracking (Eq. 1); default 0.1, project choice:
-    a weak pull toward the feet's centre that ZMP tracking dominates during swing."""
+    """cost per m^2, weight on base-centre tracking (Eq. 1); default 0.1, project choice:
+    a weak pull of the base toward the feet's centre, dominated by ZMP tracking."""
     gravity: float = 9.81
     """m/s^2, gravity in the LIP ZMP relation zmp = x - z/g xdd; default 9.81."""
     kkt_tol: float = 1e-6
