@@ -113,10 +113,56 @@ def _ik_bounds(params: ik_cascade.Params, inst: dict):
     return lo, hi
 
 
+def polish_least_squares(j, xd, lam, n_base, lo, hi, x, dual_lo, dual_hi, eq=None):
+    """Exact active-set refinement of an interior-point solution of
+    min |J x - xd|^2 + lam |x|^2  s.t.  lo <= x[n_base:] <= hi  (and E x = e if ``eq``).
+
+    With lambda = 1e-4 the IK objective is ill-conditioned (curvature 2e-4 along the null
+    space of J1) and clarabel, even at 1e-12 tolerances, returns points up to ~1e-5 away from
+    the optimum there. Starting from the bounds clarabel reports active (positive multiplier),
+    solve the KKT equations exactly, move violated bounds in and wrong-signed ones out (a few
+    rounds); accept only a point satisfying every KKT condition, else return ``x`` unchanged.
+    Returns (x, polished?).
+    """
+    nv = j.shape[1]
+    h2 = 2.0 * (j.T @ j + lam * np.eye(nv))
+    g2 = 2.0 * j.T @ xd
+    e_mat, e_rhs = eq if eq is not None else (np.zeros((0, nv)), np.zeros(0))
+    scale = max(1.0, float(np.max(np.abs(dual_lo), initial=0)), float(np.max(np.abs(dual_hi), initial=0)))
+    act_lo = dual_lo > 1e-7 * scale
+    act_hi = (dual_hi > 1e-7 * scale) & ~act_lo
+    tol = 1e-10 * max(1.0, float(np.max(np.abs(x))))
+    for _ in range(5):
+        idx = np.concatenate([np.where(act_lo)[0], np.where(act_hi)[0]])
+        rows = np.zeros((len(idx), nv))
+        rows[np.arange(len(idx)), n_base + idx] = 1.0
+        c = np.vstack([e_mat, rows])
+        d = np.concatenate([e_rhs, lo[act_lo], hi[act_hi]])
+        kkt = np.block([[h2, c.T], [c, np.zeros((len(d), len(d)))]])
+        if np.linalg.matrix_rank(c) < len(d):
+            return x, False  # degenerate active set: multipliers not unique
+        sol = np.linalg.solve(kkt, np.concatenate([g2, d]))
+        xp, nu = sol[:nv], sol[nv:][len(e_rhs):]
+        n_lo = int(act_lo.sum())
+        # Lagrangian f + nu' (C x - d): nu <= 0 on an active lower bound, >= 0 on an upper
+        wrong_lo = np.zeros_like(act_lo)
+        wrong_lo[np.where(act_lo)[0]] = nu[:n_lo] > 1e-9 * scale
+        wrong_hi = np.zeros_like(act_hi)
+        wrong_hi[np.where(act_hi)[0]] = nu[n_lo:] < -1e-9 * scale
+        qj = xp[n_base:]
+        viol_lo, viol_hi = qj < lo - tol, qj > hi + tol
+        if not (wrong_lo.any() or wrong_hi.any() or viol_lo.any() or viol_hi.any()):
+            return xp, True
+        act_lo = (act_lo & ~wrong_lo) | viol_lo
+        act_hi = (act_hi & ~wrong_hi) | viol_hi
+    return x, False
+
+
 class IkCascadeReference:
     """Eq. 2 for i = 1, then Eq. 2 for i = 2 with Eq. 2b J1 qd2 = J1 qd1* (the equality as
     written); Eq. 2a on both. Two parameterized (DPP) cvxpy problems, solved one after the
-    other, built once per Params."""
+    other by clarabel, built once per Params; each clarabel solution is refined by
+    ``polish_least_squares`` (counts in ``self.polished`` / ``self.raw``)."""
 
     def __init__(self, params: ik_cascade.Params):
         self.params = params
@@ -126,6 +172,7 @@ class IkCascadeReference:
         self.lo, self.hi = cp.Parameter(nj), cp.Parameter(nj)
         self.keep = cp.Parameter(params.n_task1)  # J1 qd1*
         self.qd1, self.qd2 = cp.Variable(nv), cp.Variable(nv)
+        self.polished = self.raw = 0
 
         def level(j, xd, qd, extra):
             cost = cp.sum_squares(j @ qd - xd) + lam * cp.sum_squares(qd)  # Eq. 2
@@ -136,22 +183,30 @@ class IkCascadeReference:
         self.p2 = level(self.j2, self.xd2, self.qd2, [self.j1 @ self.qd2 == self.keep])  # Eq. 2b
         assert self.p1.is_dpp() and self.p2.is_dpp()
 
+    def _solve_level(self, prob, qd, j, xd, lo, hi, eq=None):
+        _solve(prob)
+        x, ok = polish_least_squares(j, xd, self.params.lam, self.params.n_base, lo, hi, qd.value,
+                                     prob.constraints[0].dual_value, prob.constraints[1].dual_value,
+                                     eq)
+        self.polished += ok
+        self.raw += not ok
+        cost = float(np.sum((j @ x - xd) ** 2) + self.params.lam * np.sum(x ** 2))
+        return x, cost
+
     def __call__(self, instance: dict) -> dict[str, np.ndarray]:
         inst = ik_cascade.check_instance(self.params, instance)
         j1, xd1 = inst["J1"], inst["xd1"].reshape(-1)
         j2, xd2 = inst["J2"], inst["xd2"].reshape(-1)
+        lo, hi = _ik_bounds(self.params, inst)
         self.j1.value, self.xd1.value, self.j2.value, self.xd2.value = j1, xd1, j2, xd2
-        self.lo.value, self.hi.value = _ik_bounds(self.params, inst)
-        _solve(self.p1)
-        qd1 = self.qd1.value.copy()
+        self.lo.value, self.hi.value = lo, hi
+        qd1, cost1 = self._solve_level(self.p1, self.qd1, j1, xd1, lo, hi)
         self.keep.value = j1 @ qd1
-        _solve(self.p2)
-        qd = self.qd2.value.copy()
+        qd, cost2 = self._solve_level(self.p2, self.qd2, j2, xd2, lo, hi, (j1, j1 @ qd1))
         return {
             "qd1": qd1, "qd": qd,
             "task1_error": j1 @ qd - xd1, "task2_error": j2 @ qd - xd2,
-            "cost1": float(self.p1.value), "cost2": float(self.p2.value),
-            "cost": float(self.p2.value),
+            "cost1": cost1, "cost2": cost2, "cost": cost2,
         }
 
 
