@@ -1,0 +1,247 @@
+"""Stiffness-and-force QP, Eq. 18, 18a-18e, 19-22, and the tank update Eq. 23-24
+(Zhao et al. 2022, Section 3.2, reduced to the 12 pitch joints and the z axis as in Sec. 4.1).
+
+Decision variables (Sec. 4.1): contact forces ``f_contact`` (12), stiffness rates ``kp_dot``
+(12 pitch joints, Nm/rad/s) and torque-limit slacks ``tau_limit_slack`` = epsilon (12).
+The stiffness used in every term is kp = kp_prev + dT kp_dot (Sec. 3.2).
+
+Objective (Eq. 18)::
+
+    alpha1 ||A_f f - b_f||^2 + alpha2 ||f||_W^2            (Eq. 6 part, see force_qp)
+  + alpha3 ||A_p kp - kc_des||^2                           (Eq. 19-20, z axis per leg)
+  + alpha4 ||N kp - beta q_err^2||^2,  N = I - A_p^+ A_p   (Eq. 21-22)
+  + alpha5 ||kp_dot||^2 + alpha6 ||epsilon||^2
+
+Choices where the extracted text is ambiguous, and why:
+
+* alpha5 regularizes ``kp_dot`` (not kp). Eq. 18 prints ||k_p||^2, but Sec. 4.1 states that the
+  decision variables are f, K_p_dot and epsilon, and Sec. 3.2 says alpha5 is there "to
+  regularize and smooth the stiffness profiles": smoothing is a penalty on the rate. A penalty
+  on kp itself would pull every stiffness towards kp_min even when all stiffness tasks are
+  met; with the rate penalty the stiffness holds its value when the tasks are met
+  (``tests/test_stiffness_qp.py`` checks that property).
+* Cartesian stiffness (Eq. 19 reduced to z, Sec. 4.1): K^C_zz,i = sum_j (J_i^+)_{j,z}^2 kp_j for
+  leg i, linear in kp: A_p kp with A_p (4 x 12) whose row i is nonzero only on leg i's three
+  pitch joints. The controller computes the entries from J^+ of each leg and passes ``a_p``;
+  entries outside the leg blocks are ignored (masked), so A_p and N stay consistent.
+  Because A_p is block diagonal with one row a_i per leg, N = blockdiag(I3 - a_i a_i'/(a_i'a_i))
+  exactly (Eq. 21), which keeps N symbolic; ``a_p_eps`` guards a zero row.
+* Torque (Eq. 8, 9, 18d), pitch rows only and linear in the decision variables:
+  tau = h_act[pitch] - (J_c S^T)[:, pitch]' f + kp * q_err + kd * qd_err, with the controller's
+  sign convention q_err = q_d - q and qd_err = qd_d - qd (Eq. 9: feedback torque
+  K_P (q_d - q)). |tau| <= (1 + epsilon) tau_c is written as two one-sided rows per joint.
+* Tank rows (Eq. 18e): derived from Eq. 14-15. With V = 1/2 qd_err' M qd_err + 1/2 q_err' Kp q_err,
+  dV/dt = qd_err' tau_e + 1/2 q_err' Kp_dot q_err - qd_err' Kd qd_err (the PDF's
+  "1/2 qd' Kp qd" is an extraction artifact: it is dimensionally a power only with q_err on
+  both sides). Over one servo step dT the non-passive energy must be covered by the tank:
+      1/2 dT sum_j kp_dot_j q_err_j^2 - dT sum_j kd_j qd_err_j^2 <= E_i        (per leg i)
+  i.e. Eq. 18e multiplied by dT, so the row is in joules. The errors enter squared, so the
+  row does not depend on the sign convention of q_err. Output ``tank_rows`` is the row's
+  left side minus E_i (<= 0 when satisfied); the solver sees the row divided by the norm of its
+  coefficients (so ``lam_g`` of the tank rows is per unit of that scaled row).
+* The tank update (Eq. 23-24) is the plain function :func:`tank_update`, consistent with the row.
+
+Feasibility: kp_dot = 0, f = 0 and a large epsilon satisfy every row whenever
+kp_prev >= kp_min and e_tank >= 0, so the QP is always feasible for valid inputs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import force_qp
+from .qp_build import QpDeclaration
+
+NAME = "stiffness_qp"
+
+
+def _nonneg_tuple(name: str, value, n: int) -> None:
+    arr = np.asarray(value, float)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name}: must be {n} finite positive numbers, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Params(force_qp.Params):
+    """Parameters of the stiffness-and-force QP (Eq. 18); force fields are as in force_qp."""
+
+    joints_per_leg: int = 5
+    "actuated joints per leg, ordered hip_yaw, hip_pitch, knee_pitch, ankle_pitch, ankle_yaw"
+    pitch_joints: tuple[int, ...] = (1, 2, 3)
+    "indices of the modulated pitch joints inside a leg (Sec. 4.1, Fig. 4)"
+    alpha3: float = 1.0
+    "weight of the Cartesian z-stiffness tracking term, Table 2"
+    alpha4: float = 1.0
+    "weight of the nullspace stiffness term, Table 2"
+    alpha5: float = 0.1
+    "weight of the stiffness-rate regularization ||kp_dot||^2, Table 2 (see module docstring)"
+    alpha6: float = 1e6
+    "weight of the torque-limit slacks ||epsilon||^2, Table 2"
+    beta: float = 1e5
+    "Nm/rad^3, gain of the nullspace target kp_track = beta q_err^2 (Eq. 22), Table 2"
+    kp_min: float = 100.0
+    "Nm/rad, lower bound of every pitch stiffness (Eq. 18b), Table 2"
+    dt: float = 0.005
+    "s, servo period Delta T (Sec. 3.2, Table 2)"
+    e_max: float = 5.0
+    "J, tank capacity E_max (Eq. 23), Table 2"
+    tau_c_leg: tuple[float, ...] = (123.0, 123.0, 46.0)
+    "Nm, continuous torque limit per leg (hip pitch, knee pitch, ankle pitch), Sec. 4.1"
+    kd_leg: tuple[float, ...] = (40.0, 40.0, 20.0)
+    "Nms/rad, constant pitch damping per leg (Sec. 4.1)"
+    a_p_eps: float = 1e-9
+    "(N/m / (Nm/rad))^2, guard of a_i'a_i in N = I - a a'/(a'a) for an all-zero A_p row"
+    tank_row_eps: float = 1e-12
+    "J/(Nm/rad/s), guard of the tank-row normalization when a leg's q_err is all zero"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        force_qp._positive_int("joints_per_leg", self.joints_per_leg)
+        if self.n_act != self.n_feet * self.joints_per_leg:
+            raise ValueError(f"n_act: must equal n_feet * joints_per_leg, got {self.n_act!r}")
+        pj = tuple(self.pitch_joints)
+        if not pj or len(set(pj)) != len(pj) or any(not (0 <= j < self.joints_per_leg) for j in pj):
+            raise ValueError(f"pitch_joints: must be distinct indices in [0, joints_per_leg), got {pj!r}")
+        for name in ("alpha3", "alpha4", "alpha5", "alpha6", "beta", "kp_min", "dt", "e_max", "a_p_eps",
+                     "tank_row_eps"):
+            force_qp._positive(name, getattr(self, name))
+        _nonneg_tuple("tau_c_leg", self.tau_c_leg, len(pj))
+        _nonneg_tuple("kd_leg", self.kd_leg, len(pj))
+
+    @property
+    def n_pitch(self) -> int:
+        return self.n_feet * len(self.pitch_joints)
+
+    @property
+    def pitch_index(self) -> list[int]:
+        """Actuated indices of the pitch joints, leg by leg (contract: leg*5 + [1, 2, 3])."""
+        return [leg * self.joints_per_leg + j for leg in range(self.n_feet) for j in self.pitch_joints]
+
+    @property
+    def tau_c(self) -> np.ndarray:
+        return np.tile(np.asarray(self.tau_c_leg, float), self.n_feet)
+
+    @property
+    def kd(self) -> np.ndarray:
+        return np.tile(np.asarray(self.kd_leg, float), self.n_feet)
+
+
+def _symbols(p: Params) -> dict[str, ca.SX]:
+    n, npitch = p.n_feet, p.n_pitch
+    sym = force_qp.force_symbols(p)
+    sym.update({
+        "h_act": ca.SX.sym("h_act", p.n_act),        # Nm, S h (nonlinear effects, actuated rows)
+        "kp_prev": ca.SX.sym("kp_prev", npitch),     # Nm/rad, stiffness of the previous step
+        "q_err": ca.SX.sym("q_err", npitch),         # rad, q_d - q of the pitch joints
+        "qd_err": ca.SX.sym("qd_err", npitch),       # rad/s, qd_d - qd of the pitch joints
+        "a_p": ca.SX.sym("a_p", n, npitch),          # (N/m)/(Nm/rad), Eq. 20 z rows
+        "kc_des": ca.SX.sym("kc_des", n),            # N/m, desired z stiffness per leg
+        "e_tank": ca.SX.sym("e_tank", n),            # J, tank energy per leg
+    })
+    return sym
+
+
+def _problem(p: Params, x: ca.SX, sym: dict[str, ca.SX]):
+    """Terms, rows, bounds and extra outputs of Eq. 18 for x = [f, kp_dot, epsilon]."""
+    n, npl, npitch = p.n_feet, len(p.pitch_joints), p.n_pitch
+    f, kp_dot, eps = x[:3 * n], x[3 * n:3 * n + npitch], x[3 * n + npitch:]
+    blk = force_qp.contact_force_block(p, f, sym)
+    kp = sym["kp_prev"] + p.dt * kp_dot
+
+    # A_p restricted to its leg blocks, and N (Eq. 21) per block.
+    a_rows, n_blocks = [], []
+    for i in range(n):
+        a_i = sym["a_p"][i, i * npl:(i + 1) * npl].T
+        a_rows.append(ca.horzcat(ca.DM.zeros(1, i * npl), a_i.T, ca.DM.zeros(1, (n - 1 - i) * npl)))
+        n_blocks.append(ca.SX.eye(npl) - (a_i @ a_i.T) / (ca.dot(a_i, a_i) + p.a_p_eps))
+    a_p = ca.vertcat(*a_rows)
+    null_proj = ca.diagcat(*n_blocks)
+    kc_z = a_p @ kp
+    kp_track = p.beta * sym["q_err"] ** 2
+
+    terms = dict(blk["terms"])
+    terms["cost_cart_stiffness"] = p.alpha3 * ca.sumsqr(kc_z - sym["kc_des"])
+    terms["cost_null_stiffness"] = p.alpha4 * ca.sumsqr(null_proj @ kp - kp_track)
+    terms["cost_stiffness_rate"] = p.alpha5 * ca.sumsqr(kp_dot)
+    terms["cost_tau_slack"] = p.alpha6 * ca.sumsqr(eps)
+
+    pidx = p.pitch_index
+    kd, tau_c = ca.DM(p.kd), ca.DM(p.tau_c)
+    tau = (sym["h_act"][pidx] - sym["jc_act"][:, pidx].T @ f
+           + kp * sym["q_err"] + kd * sym["qd_err"])
+    # tank: energy drawn by the stiffness change minus damping dissipation, per leg, in J
+    draw = 0.5 * p.dt * kp_dot * sym["q_err"] ** 2 - p.dt * kd * sym["qd_err"] ** 2
+    tank_lhs = ca.vertcat(*[ca.sum1(draw[i * npl:(i + 1) * npl]) for i in range(n)])
+    # The row's coefficients 1/2 dT q_err^2 are ~1e-6 for small errors, below DAQP's pivot
+    # tolerance (1e-6), which would then skip the row: the solver sees it scaled to unit norm.
+    coef = 0.5 * p.dt * sym["q_err"] ** 2
+    row_norm = ca.vertcat(*[ca.norm_2(coef[i * npl:(i + 1) * npl]) for i in range(n)]) + p.tank_row_eps
+
+    inf_t = ca.inf * ca.DM.ones(npitch)
+    inf_n = ca.inf * ca.DM.ones(n)
+    prob = {
+        "terms": terms,
+        "g": ca.vertcat(blk["g"], tau - tau_c * eps, tau + tau_c * eps, tank_lhs / row_norm),
+        "lbg": ca.vertcat(blk["lbg"], -inf_t, -tau_c, -inf_n),
+        "ubg": ca.vertcat(blk["ubg"], tau_c, inf_t, sym["e_tank"] / row_norm),
+        "lbx": ca.vertcat(blk["lbx"], (p.kp_min - sym["kp_prev"]) / p.dt, ca.DM.zeros(npitch)),
+        "ubx": ca.vertcat(blk["ubx"], inf_t, inf_t),
+    }
+    outputs = {"kp_pitch": kp, "tau_pitch": tau, "kc_z": kc_z,
+               "tank_rows": tank_lhs - sym["e_tank"], "wrench_residual": blk["wrench_residual"]}
+    return prob, outputs
+
+
+def row_groups(params: Params | None = None) -> dict[str, slice]:
+    """Named blocks of the constraint rows (and of ``lam_g``)."""
+    p = params or Params()
+    nf, npitch = 4 * p.n_feet, p.n_pitch
+    return {"friction": slice(0, nf), "tau_limit_upper": slice(nf, nf + npitch),
+            "tau_limit_lower": slice(nf + npitch, nf + 2 * npitch),
+            "tank_rows": slice(nf + 2 * npitch, nf + 2 * npitch + p.n_feet)}
+
+
+def declare(params: Params | None = None) -> QpDeclaration:
+    """The QP of Eq. 18 / 18a-18e as a declaration (no solver); x = [f, kp_dot, epsilon]."""
+    p = params or Params()
+    x = ca.SX.sym("x", 3 * p.n_feet + 2 * p.n_pitch)
+    sym = _symbols(p)
+    prob, _ = _problem(p, x, sym)
+    return QpDeclaration(x=x, p=sym, f=sum(prob["terms"].values()), g=prob["g"], lbg=prob["lbg"],
+                         ubg=prob["ubg"], lbx=prob["lbx"], ubx=prob["ubx"], terms=prob["terms"])
+
+
+def build(params: Params | None = None, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
+    """casadi.Function ``stiffness_qp``. Inputs: p_foot_com, mass, com_acc_des, jc_act,
+    contact_mask, h_act, kp_prev, q_err, qd_err, a_p, kc_des, e_tank. Outputs: f_contact,
+    kp_dot, tau_limit_slack, cost, the cost_* terms, kp_pitch, tau_pitch, kc_z, tank_rows,
+    wrench_residual, lam_x, lam_g, KKT residuals and success (see force_qp.qp_function)."""
+    p = params or Params()
+    decl = declare(p)
+    _, outputs = _problem(p, decl.x, decl.p)
+    parts = {"f_contact": 3 * p.n_feet, "kp_dot": p.n_pitch, "tau_limit_slack": p.n_pitch}
+    return force_qp.qp_function(NAME, decl, parts, outputs, p.kkt_tol, solver, solver_options)
+
+
+def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float) -> np.ndarray:
+    """Energy tanks after one step, Eq. 23-24 (per leg), consistent with the tank rows.
+
+    E0_i = E_i + dt (qd_err_i' Kd_i qd_err_i - 1/2 q_err_i' Kp_dot_i q_err_i); E_i <- min(E0_i, e_max).
+    The printed Eq. 24 has "qd' Kp qd"; like Eq. 18e it is read as q_err' Kp_dot q_err (Eq. 15).
+    Arrays q_err, qd_err, kp_dot, kd have one entry per modulated joint, leg by leg; e_tank one
+    per leg. E0 is also floored at 0: the tank row keeps E0 >= 0 up to the solver's primal
+    tolerance, and a negative tank would make the next QP's row unsatisfiable.
+    """
+    e = np.asarray(e_tank, float)
+    n = e.shape[0]
+    q, qd, kd_, kpd = (np.asarray(v, float).reshape(n, -1) for v in (q_err, qd_err, kd, kp_dot))
+    e0 = e + dt * (np.sum(kd_ * qd ** 2, axis=1) - 0.5 * np.sum(kpd * q ** 2, axis=1))
+    return np.clip(e0, 0.0, e_max)
+
+
+def random_instance(rng: np.random.Generator, params: Params | None = None) -> dict[str, np.ndarray]:
+    """A seeded random feasible instance (see instances.py)."""
+    from .instances import stiffness_qp_instance
+    return stiffness_qp_instance(rng, params or Params())

@@ -1,0 +1,99 @@
+"""`vsloco bench` body: solve times of generated C, interpreted CasADi and cvxpy + clarabel.
+
+For each formulation the same seeded random instances are solved by
+* the generated library (FastCall, i.e. casadi's Function.buffer),
+* the interpreted casadi Function through the same FastCall path (so the ratio isolates code
+  generation) and through a plain keyword call (the usual Python call, for reference),
+* the cvxpy + clarabel reference model (parameterized problems re-solved, without the
+  verification-only polishing stage; for models rebuilt per instance the time includes
+  cvxpy's problem construction).
+Times are wall-clock per solve (time.perf_counter) after a warm-up call (a warm-up pass over
+all instances for the parameterized cvxpy models, which compile once per stance pattern). No timing claim
+is checked anywhere in the test suite: this is a benchmark, not a test.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vsloco.formulations import codegen, registry
+from vsloco.formulations.runtime import FastCall
+
+
+def _times(fn, instances, warm_all: bool = False) -> np.ndarray:
+    # warm-up: first-call allocations; with warm_all every instance once (cvxpy compiles one
+    # problem per stance pattern on first sight, which is setup, not solve time)
+    for inst in instances if warm_all else instances[:1]:
+        fn(inst)
+    out = np.empty(len(instances))
+    for k, inst in enumerate(instances):
+        t0 = time.perf_counter()
+        fn(inst)
+        out[k] = time.perf_counter() - t0
+    return out * 1e6
+
+
+def _stats(us: np.ndarray) -> tuple[float, float]:
+    return float(np.median(us)), float(np.percentile(us, 99))
+
+
+def bench_formulation(name: str, n_instances: int = 100, seed: int = 1, cache_dir=None,
+                      build: bool = True) -> dict:
+    from vsloco.studies import reference_models as refs
+
+    module = registry.get(name)
+    params = module.Params()
+    rng = np.random.default_rng(seed)
+    instances = [module.random_instance(rng, params) for _ in range(n_instances)]
+    fun, kind = codegen.get_solver(module, params, cache_dir, build=build, log=lambda *_: None)
+    gen = FastCall(fun, kind)
+    interp_fun = module.build(params)
+    interp = FastCall(interp_fun, "interpreted")
+    ref = refs.bench_reference(name, params)
+    t_gen = _times(lambda i: gen(**i), instances)
+    t_int = _times(lambda i: interp(**i), instances)
+    t_kw = _times(lambda i: interp_fun(**i), instances)
+    t_cvx = _times(ref, instances, warm_all=name in refs.PARAMETERIZED)
+    row = {"instances": n_instances, "generated_kind": kind}
+    for key, t in (("generated", t_gen), ("interpreted", t_int), ("interpreted_call", t_kw),
+                   ("cvxpy", t_cvx)):
+        row[f"{key}_median_us"], row[f"{key}_p99_us"] = _stats(t)
+    row["cvxpy_over_generated"] = row["cvxpy_median_us"] / row["generated_median_us"]
+    row["interpreted_over_generated"] = row["interpreted_median_us"] / row["generated_median_us"]
+    return row
+
+
+def format_table(rows: dict[str, dict]) -> str:
+    def pair(r, key):
+        return f"{r[key + '_median_us']:.0f}/{r[key + '_p99_us']:.0f}"
+
+    head = (f"{'formulation':<14}{'n':>5}{'generated med/p99 us':>23}{'interp med/p99 us':>21}"
+            f"{'interp call med us':>20}{'cvxpy med/p99 us':>20}{'cvxpy/gen':>11}{'interp/gen':>11}")
+    lines = [head, "-" * len(head)]
+    for name, r in rows.items():
+        gen = pair(r, "generated") + ("" if r["generated_kind"] == "generated" else " (interp!)")
+        lines.append(f"{name:<14}{r['instances']:>5}{gen:>23}{pair(r, 'interpreted'):>21}"
+                     f"{r['interpreted_call_median_us']:>20.0f}{pair(r, 'cvxpy'):>20}"
+                     f"{r['cvxpy_over_generated']:>10.1f}x{r['interpreted_over_generated']:>10.1f}x")
+    return "\n".join(lines)
+
+
+def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=None,
+              formulations=None, build: bool = True, log=print) -> int:
+    """Print the benchmark table; with ``json_path`` also write it as JSON (one object per
+    formulation with generated_median_us, generated_p99_us, interpreted_median_us,
+    cvxpy_median_us, instances, and further keys). Returns 0."""
+    if not isinstance(n_instances, (int, np.integer)) or n_instances < 2:
+        raise ValueError(f"instances: must be an integer >= 2, got {n_instances!r}")
+    rows = {name: bench_formulation(name, n_instances, seed, cache_dir, build)
+            for name in (formulations or registry.names())}
+    log(format_table(rows))
+    log("times per solve in microseconds (median/p99); generated and interp use "
+        "Function.buffer, 'interp call' the plain keyword call")
+    if json_path is not None:
+        Path(json_path).write_text(json.dumps(rows, indent=2) + "\n")
+        log(f"wrote {json_path}")
+    return 0
