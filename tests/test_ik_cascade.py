@@ -162,3 +162,31 @@ def test_bad_input_names_the_input(params):
     del inst["qd_max"]
     with pytest.raises(qp_build.FormulationError, match="qd_max"):
         ik_cascade.check_instance(params, inst)
+
+
+def test_reference_refinement_is_kkt_checked(params):
+    """The clarabel refinement never worsens the objective, stays feasible, and a wrong
+    starting active set is either repaired to the same optimum or rejected."""
+    rng = np.random.default_rng(11)
+    model = reference_motion.reference_model(ik_cascade.NAME, params)
+    inst = degenerate_instance(rng, params)
+    inst["q_joint"][:4] = 0.5 * (inst["q_min"][:4] + inst["q_max"][:4])  # some room to move
+    model(inst)  # sets the parameters, solves with clarabel
+    lo, hi = bounds(params, inst)
+    model.p1.solve(solver="CLARABEL", **reference_motion.CLARABEL_OPTS)
+    raw = model.qd1.value.copy()
+    duals = [c.dual_value for c in model.p1.constraints]
+    j1, xd1 = inst["J1"], inst["xd1"]
+
+    def cost(qd):
+        return np.sum((j1 @ qd - xd1) ** 2) + params.lam * np.sum(qd ** 2)
+
+    good, ok = reference_motion.polish_least_squares(j1, xd1, params.lam, params.n_base, lo, hi,
+                                                     raw, *duals)
+    assert ok
+    assert cost(good) <= cost(raw) + 1e-12
+    assert np.all(good[params.n_base:] >= lo - 1e-10) and np.all(good[params.n_base:] <= hi + 1e-10)
+    assert np.max(np.abs(good - raw)) < 1e-4
+    wrong, ok = reference_motion.polish_least_squares(j1, xd1, params.lam, params.n_base, lo, hi, raw,
+                                                      np.ones_like(duals[0]), np.zeros_like(duals[1]))
+    assert (ok and np.max(np.abs(wrong - good)) < 1e-9) or (not ok and wrong is raw)
