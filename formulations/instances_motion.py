@@ -1,7 +1,7 @@
 """Seeded random FEASIBLE instances for the motion formulations (jerk MPC, IK cascade).
 
-Each generator returns a dict keyed by the casadi Function's input names. ``GENERATORS``
-maps formulation NAME -> generator(rng, params) for the shared registry in instances.py.
+Each generator returns a dict keyed by the casadi Function's input names; the modules'
+``random_instance`` (reached through instances.random_instance) call them.
 """
 from __future__ import annotations
 
@@ -168,8 +168,3 @@ def random_ik_cascade_instance(rng: np.random.Generator, params) -> dict[str, np
         "qd_max": rng.uniform(2.0, 9.0, nj),
     }
 
-
-GENERATORS = {
-    "jerk_mpc": random_jerk_mpc_instance,
-    "ik_cascade": random_ik_cascade_instance,
-}
