@@ -148,22 +148,29 @@ def declare(params: Params | None = None) -> QpDeclaration:
 def qp_function(name: str, decl: QpDeclaration, parts: dict[str, int], outputs: dict[str, ca.SX],
                 kkt_tol: float, solver: str, solver_options: dict | None) -> ca.Function:
     """One casadi.Function for a declared QP: inputs are the declaration's parameters; outputs
-    the decision pieces ``parts`` (name -> length, in the order of ``decl.x``), ``cost``, the
+    the decision pieces ``parts`` (name -> length, in the order of ``decl.x``; projected on the
+    simple bounds), ``cost`` (the objective evaluated at that point), the
     cost terms, ``outputs`` (SX in x and the parameters), ``lam_x``, ``lam_g``, the KKT
     residuals ``stationarity``, ``primal_infeasibility``, ``complementarity`` and ``success``
     (1 when all three are below ``kkt_tol``), all computed inside the Function so generated
     code reports them too."""
     p_mx = [ca.MX.sym(k, s.sparsity()) for k, s in decl.p.items()]
     res = qp_build.solve_declared(decl, name, p_mx, solver, solver_options)
+    # DAQP can leave a variable at an active bound off it by ~1e-13; projecting on the simple
+    # bounds makes a swing foot's force exactly zero (its bounds are [0, 0]).
+    bounds = ca.Function(name + "_bounds", decl.p_list(), [decl.lbx, decl.ubx])
+    lbx, ubx = bounds(*p_mx)
+    x = ca.fmin(ca.fmax(res.x, lbx), ubx)
     post_names = list(decl.terms) + list(outputs)
     post = ca.Function(name + "_post", [decl.x] + decl.p_list(),
-                       list(decl.terms.values()) + list(outputs.values()))
+                       [decl.f] + list(decl.terms.values()) + list(outputs.values()))
+    post_out = post(x, *p_mx)
     out, k = {}, 0
     for part, size in parts.items():
-        out[part] = res.x[k:k + size]
+        out[part] = x[k:k + size]
         k += size
-    out["cost"] = res.cost
-    out.update(zip(post_names, post(res.x, *p_mx)))
+    out["cost"] = post_out[0]  # the objective at x (no cancellation against its constant part)
+    out.update(zip(post_names, post_out[1:]))
     out.update(lam_x=res.lam_x, lam_g=res.lam_g, stationarity=res.stationarity,
                primal_infeasibility=res.primal_infeasibility, complementarity=res.complementarity,
                success=qp_build.success_flag(res, kkt_tol))

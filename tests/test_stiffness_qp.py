@@ -1,0 +1,179 @@
+"""Stiffness-and-force QP (Eq. 18, 18a-e, 19-22) and the tank update (Eq. 23-24)."""
+import numpy as np
+import pytest
+
+import factories as fx
+from vsloco.formulations import qp_build, stiffness_qp
+from vsloco.formulations.stiffness_qp import Params, row_groups, tank_update
+from vsloco.studies.reference_models import StiffnessQPReference
+from vsloco.studies.verify import rel_diff
+
+NAME = "stiffness_qp"
+P = Params()
+
+
+@pytest.fixture(scope="module")
+def cases():
+    fun = fx.interpreted(NAME)
+    return [(inst, fx.solve(fun, inst)) for inst in fx.instances(NAME)]
+
+
+def _solve(inst, params=None):
+    fun = fx.interpreted(NAME) if params is None else stiffness_qp.build(params)
+    return fx.solve(fun, inst)
+
+
+def _storage_increase(inst, out, params=P):
+    """Per leg: 1/2 q_err' (Kp_new - Kp_prev) q_err, the change of V (Eq. 14) from stiffness."""
+    dk = out["kp_pitch"] - inst["kp_prev"]
+    return (0.5 * dk * inst["q_err"] ** 2).reshape(params.n_feet, -1).sum(axis=1)
+
+
+def _torque_feasible(inst, params=P):
+    """Set h_act so that (f from a first solve, kp_dot = 0, eps = 0) has zero pitch torque:
+    a feasible torque budget known without trusting the solver."""
+    f = _solve(inst, params)["f_contact"]
+    pidx = params.pitch_index
+    h = inst["h_act"].copy()
+    h[pidx] = (inst["jc_act"][:, pidx].T @ f - inst["kp_prev"] * inst["q_err"]
+               - params.kd * inst["qd_err"])
+    return {**inst, "h_act": h}
+
+
+def _stiffen_with_tank(e_tank, seed=3):
+    inst = fx.instances(NAME, 1, seed=seed)[0]
+    inst.update(q_err=np.full(P.n_pitch, 0.03) * np.tile([1.0, -1.0, 1.0], 4),
+                qd_err=np.zeros(P.n_pitch), contact_mask=np.ones(4),
+                kc_des=3.0 * inst["a_p"] @ inst["kp_prev"], e_tank=np.full(4, e_tank))
+    return _torque_feasible(inst)
+
+
+def test_params_validation_names_the_field():
+    for kw, field in [({"alpha6": 0.0}, "alpha6"), ({"kp_min": -1.0}, "kp_min"),
+                      ({"tau_c_leg": (1.0, 2.0)}, "tau_c_leg"), ({"n_act": 19}, "n_act"),
+                      ({"pitch_joints": (1, 1, 2)}, "pitch_joints"), ({"dt": 0.0}, "dt")]:
+        with pytest.raises(ValueError, match=f"^{field}:"):
+            Params(**kw)
+
+
+def test_pitch_indices_follow_the_contract():
+    assert P.pitch_index == [leg * 5 + j for leg in range(4) for j in (1, 2, 3)]
+
+
+def test_hessian_strictly_convex(cases):
+    data = qp_build.qp_data_function(stiffness_qp.declare(P), "d")
+    for inst, _ in cases:
+        assert np.min(np.linalg.eigvalsh(np.array(data(**inst)["h"]))) > 0.0
+
+
+def test_kkt_and_bounds(cases):
+    for inst, out in cases:
+        assert out["success"][0] == 1.0
+        stat, primal, comp = fx.kkt_from_data(NAME, inst, out)
+        assert max(stat, primal, comp) < 1e-6
+        assert np.all(out["kp_pitch"] >= P.kp_min - 1e-9)       # Eq. 18b
+        assert np.all(out["tau_limit_slack"] >= 0.0)              # Eq. 18c
+        assert np.all(out["tank_rows"] <= 1e-9)                   # Eq. 18e
+        assert np.all(np.abs(out["tau_pitch"]) <= (1 + out["tau_limit_slack"]) * P.tau_c + 1e-7)
+
+
+def test_swing_leg_forces_exactly_zero(cases):
+    swings = 0
+    for inst, out in cases:
+        f = out["f_contact"].reshape(-1, 3)
+        for i in np.flatnonzero(inst["contact_mask"] == 0):
+            swings += 1
+            assert np.all(f[i] == 0.0)
+    assert swings > 0
+
+
+def test_torque_and_stiffness_outputs_follow_the_sign_convention(cases):
+    """tau = h - Jc^T f + kp (q_d - q) + kd (qd_d - qd) on the pitch rows (Eq. 8, 9)."""
+    for inst, out in cases:
+        kp = inst["kp_prev"] + P.dt * out["kp_dot"]
+        np.testing.assert_allclose(out["kp_pitch"], kp, rtol=1e-12)
+        pidx = P.pitch_index
+        tau = (inst["h_act"][pidx] - inst["jc_act"][:, pidx].T @ out["f_contact"]
+               + kp * inst["q_err"] + P.kd * inst["qd_err"])
+        np.testing.assert_allclose(out["tau_pitch"], tau, atol=1e-9)
+        np.testing.assert_allclose(out["kc_z"], inst["a_p"] @ kp, rtol=1e-10)
+
+
+def test_empty_tank_binds_and_storage_increase_stays_in_the_tank():
+    inst = _stiffen_with_tank(0.0)
+    out = _solve(inst)
+    lam = out["lam_g"][row_groups(P)["tank_rows"]]
+    np.testing.assert_allclose(out["tank_rows"], 0.0, atol=1e-9)   # the row binds ...
+    assert np.all(lam > 0)                                          # ... and is active
+    assert np.all(_storage_increase(inst, out) <= 1e-9)             # no energy from nowhere
+    # with full tanks the same demand is tracked better: the row was what limited it
+    full = _solve({**inst, "e_tank": np.full(4, P.e_max)})
+    assert full["cost_cart_stiffness"][0] < out["cost_cart_stiffness"][0]
+    assert np.max(_storage_increase(inst, full)) > 1e-3
+
+
+def test_small_tank_budget_is_spent_not_exceeded():
+    e = 2e-3
+    inst = _stiffen_with_tank(e)
+    out = _solve(inst)
+    dv = _storage_increase(inst, out)
+    assert np.all(dv <= e + 1e-9)
+    np.testing.assert_allclose(dv, e, rtol=1e-6)  # the demand uses what the tank holds
+
+
+def test_tank_update_matches_the_rows(cases):
+    for inst, out in cases:
+        e_next = tank_update(inst["e_tank"], inst["q_err"], inst["qd_err"], out["kp_dot"],
+                             P.kd, P.dt, P.e_max)
+        np.testing.assert_allclose(e_next, np.clip(-out["tank_rows"], 0.0, P.e_max), atol=1e-9)
+        assert np.all(-out["tank_rows"] >= -1e-9)  # the QP never overdraws the tank
+
+
+def test_tank_update_clips_at_capacity_and_charges_by_damping():
+    q = np.zeros(12)
+    qd = np.full(12, 0.5)
+    e = tank_update(np.full(4, 1.0), q, qd, np.zeros(12), P.kd, P.dt, P.e_max)
+    np.testing.assert_allclose(e, 1.0 + P.dt * (40 + 40 + 20) * 0.25)
+    e = tank_update(np.full(4, 4.999), q, qd, np.zeros(12), P.kd, P.dt, P.e_max)
+    np.testing.assert_allclose(e, P.e_max)
+    # stiffening at a position error draws 1/2 dt kp_dot q^2
+    e = tank_update(np.full(4, 1.0), np.full(12, 0.1), np.zeros(12), np.full(12, 100.0), P.kd,
+                    P.dt, P.e_max)
+    np.testing.assert_allclose(e, 1.0 - 3 * 0.5 * P.dt * 100.0 * 0.01)
+
+
+def test_large_alpha6_and_feasible_budget_gives_zero_slack():
+    for inst in fx.instances(NAME, 5, seed=11):
+        inst = _torque_feasible(inst)
+        out = _solve(inst)
+        assert np.max(out["tau_limit_slack"]) < 1e-4  # at most 0.01 % over tau_c
+        weak = _solve(inst, Params(alpha6=1e-6))  # the slack term is what keeps it at zero
+        assert np.max(weak["tau_limit_slack"]) >= np.max(out["tau_limit_slack"])
+
+
+def test_infeasible_torque_budget_uses_the_slack():
+    inst = fx.instances(NAME, 1, seed=4)[0]
+    h = inst["h_act"].copy()
+    h[P.pitch_index] += 3.0 * P.tau_c
+    out = _solve({**inst, "h_act": h})
+    assert np.max(out["tau_limit_slack"]) > 0.5
+    assert np.all(np.abs(out["tau_pitch"]) <= (1 + out["tau_limit_slack"]) * P.tau_c + 1e-6)
+
+
+def test_alpha5_penalizes_the_rate_so_met_tasks_hold_the_stiffness():
+    """Module docstring: alpha5 regularizes kp_dot. With the Cartesian target met and no
+    nullspace demand the stiffness stays where it is (a penalty on kp would pull it down)."""
+    params = Params(alpha4=1e-12)
+    inst = fx.instances(NAME, 1, seed=8)[0]
+    inst.update(kc_des=inst["a_p"] @ inst["kp_prev"], e_tank=np.full(4, P.e_max))
+    inst = _torque_feasible(inst, params)
+    out = _solve(inst, params)
+    assert np.max(np.abs(out["kp_pitch"] - inst["kp_prev"])) < 1e-6 * np.max(inst["kp_prev"])
+
+
+def test_agrees_with_cvxpy_reference(cases):
+    ref = StiffnessQPReference(P)
+    for inst, out in cases:
+        r = ref(inst)
+        for key in ("f_contact", "kp_dot", "tau_limit_slack", "kp_pitch", "cost"):
+            assert rel_diff(out[key], r[key]) < 1e-6, key
