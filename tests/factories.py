@@ -3,7 +3,9 @@ verify): parameters, seeded feasible instances, solved cases, one generated libr
 formulation per test session, and the KKT / reference checks every formulation gets."""
 from __future__ import annotations
 
+import atexit
 import functools
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -39,8 +41,11 @@ def solve(fun, inst: dict) -> dict[str, np.ndarray]:
 
 @functools.lru_cache(maxsize=None)
 def session_cache() -> Path:
-    """One temporary cache directory per test session (generated libraries live here)."""
-    return Path(tempfile.mkdtemp(prefix="vsloco-test-cache-"))
+    """One temporary cache directory per test session (generated libraries live here),
+    removed when the session's process exits."""
+    path = Path(tempfile.mkdtemp(prefix="vsloco-test-cache-"))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
 
 
 @functools.lru_cache(maxsize=None)
