@@ -8,6 +8,8 @@ Figures (each only if the channels it needs are in the log):
 - tau_ff.png: feedforward torques per leg (like Figure 6 E-H);
 - stiffness.png: pitch-joint stiffness gains per leg (like Figure 7 E-H);
 - tank_energy.png: tank energy per leg (like Figure 9).
+A walk log (channel `swing_leg`) also gets the walk figures (studies/walk_figures.py: Figures 6,
+10, 11 with touchdowns, feet and CoM) and walk.gif (studies/animation.py).
 Matplotlib's object API with the Agg canvas: no pyplot state, works headless.
 """
 from __future__ import annotations
@@ -143,9 +145,15 @@ FIGURES: dict[str, tuple[tuple[tuple[str, ...], ...], Callable[[dict[str, Any]],
 }
 
 
-def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100) -> list[Path]:
-    """Draw every figure whose channels the log has; return the PNG paths written.
-    A log with no rows gives no figures."""
+GIF_NAME = "walk.gif"
+
+
+def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
+                 animation: bool = True) -> list[Path]:
+    """Draw every figure whose channels the log has; return the PNG (and GIF) paths written.
+    A log with no rows gives no figures. A walk log (it has `swing_leg`) also gets the walk
+    figures of `walk_figures.make_walk_figures` and, if `animation`, the side-view GIF
+    (`animation.make_gif`, GIF_NAME)."""
     log = load_log(log_path)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -160,4 +168,10 @@ def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100) -> l
         FigureCanvasAgg(fig)  # no pyplot: the figure is freed with `fig`
         fig.savefig(path, dpi=dpi)
         written.append(path)
+    from vsloco.studies import walk_figures  # imports this module: import it late
+    if all(ch in log for ch in walk_figures.WALK_CHANNELS):
+        written += walk_figures.make_walk_figures(log, out_dir, dpi=dpi)
+        if animation and all(ch in log for ch in ("base_quat", "q")):
+            from vsloco.studies.animation import make_gif
+            written.append(make_gif(log, out_dir / GIF_NAME))
     return written

@@ -1,0 +1,113 @@
+"""Walk metrics for summary.json (issue 4, item 8): success, distance, touchdowns, impacts, tracking.
+
+numpy only. Every function reads the log through `log[name]` (an array of rows), so it takes the
+runner's in-memory `RunLog` (rows written so far) as well as a dict from `runlog.load_log`.
+
+Touchdown force (Sec. 4.2.2.1, Figure 11): the paper compares the largest vertical force "at the
+moment of contact". Here it is the ground truth: the largest of `fz_true_peak[leg]` (the peak
+over the physics steps between two control ticks, so millisecond impacts are not lost) over the
+ticks with t_td <= t <= t_td + window, for each touchdown of `leg` at t_td. Logs without
+`fz_true_peak` fall back to the sampled vertical component of `f_true`.
+"""
+from __future__ import annotations
+
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+TOUCHDOWN_WINDOW_S = 0.3
+"""s. Window after a touchdown in which its impact force is looked for (issue 4)."""
+GOAL_TOLERANCE_M = 0.05
+"""m. The base may stop this far short of the goal x and still count as arrived (issue 4)."""
+N_LEGS = 4
+_TIME_EPS = 1e-9  # ticks land on multiples of dt: keep the window's closed ends robust to rounding
+
+
+def channel(log: Any, name: str) -> np.ndarray | None:
+    """`log[name]` as an array, or None when the log has no such channel (RunLog or dict)."""
+    try:
+        return np.asarray(log[name])
+    except KeyError:
+        return None
+
+
+def vertical_peak_forces(log: Any) -> np.ndarray:
+    """N x 4 ground-truth vertical foot forces: `fz_true_peak`, else the z column of `f_true`."""
+    fz = channel(log, "fz_true_peak")
+    if fz is not None:
+        return fz
+    f_true = channel(log, "f_true")
+    if f_true is None:
+        raise KeyError("log has neither 'fz_true_peak' nor 'f_true'")
+    return f_true[:, 2::3]
+
+
+def touchdown_peaks(t: np.ndarray, fz: np.ndarray, touchdowns: Iterable[dict],
+                    window: float = TOUCHDOWN_WINDOW_S) -> list[tuple[float, float] | None]:
+    """Per touchdown: (time, force) of the largest fz[:, leg] with t_td <= t <= t_td + window,
+    or None when no logged tick falls in the window (a touchdown on the last tick of a run)."""
+    t = np.asarray(t, dtype=float)
+    out: list[tuple[float, float] | None] = []
+    for event in touchdowns:
+        t_td, leg = float(event["t"]), int(event["leg"])
+        rows = np.flatnonzero((t >= t_td - _TIME_EPS) & (t <= t_td + window + _TIME_EPS))
+        values = fz[rows, leg]
+        finite = np.isfinite(values)
+        if not finite.any():
+            out.append(None)
+            continue
+        k = rows[finite][int(np.argmax(values[finite]))]
+        out.append((float(t[k]), float(fz[k, leg])))
+    return out
+
+
+def tracking_rms(log: Any, joints: Sequence[int]) -> float | None:
+    """RMS over time and `joints` of q_des - q (rad); rows with NaN are skipped."""
+    q, q_des = channel(log, "q"), channel(log, "q_des")
+    if q is None or q_des is None or len(q) == 0:
+        return None
+    err = (q_des - q)[:, np.asarray(joints, dtype=int)]
+    err = err[np.isfinite(err).all(axis=1)]
+    return float(np.sqrt(np.mean(err ** 2))) if err.size else None
+
+
+def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool,
+                 pitch_joints: Sequence[int], window: float = TOUCHDOWN_WINDOW_S) -> dict[str, Any]:
+    """The walk's entries of summary.json (issue 4, item 8).
+
+    success: the final base x is within GOAL_TOLERANCE_M of `goal_x` (or past it) and the robot
+    did not fall. distance_m / base_height_gain_m: final minus initial base x / z.
+    peak_touchdown_force_N: max over touchdowns of the impact force (module docstring), None with
+    no touchdowns; peak_touchdown_force_per_leg_N: the same per leg (None for a leg that never
+    touched down). joint_tracking_rms_rad: `tracking_rms` over `pitch_joints`.
+    """
+    base = channel(log, "base_pos")
+    if base is None or len(base) == 0:
+        raise ValueError("walk_summary: the log has no base_pos rows")
+    t = channel(log, "t")
+    start, end = base[0], base[-1]
+    kinds = [str(e["kind"]) for e in touchdowns]
+    peaks = touchdown_peaks(t, vertical_peak_forces(log), touchdowns, window) if touchdowns else []
+    per_leg: list[float | None] | None = None
+    peak: float | None = None
+    if touchdowns:
+        per_leg = [None] * N_LEGS
+        for event, p in zip(touchdowns, peaks):
+            if p is None:
+                continue
+            leg = int(event["leg"])
+            per_leg[leg] = p[1] if per_leg[leg] is None else max(per_leg[leg], p[1])
+        found = [v for v in per_leg if v is not None]
+        peak = max(found) if found else None
+    return {
+        "success": bool(float(end[0]) >= goal_x - GOAL_TOLERANCE_M and not fell),
+        "goal_x": float(goal_x),
+        "distance_m": float(end[0] - start[0]),
+        "base_height_gain_m": float(end[2] - start[2]),
+        "touchdowns": len(touchdowns),
+        "early_touchdowns": kinds.count("early"),
+        "late_touchdowns": kinds.count("late"),
+        "peak_touchdown_force_N": peak,
+        "peak_touchdown_force_per_leg_N": per_leg,
+        "joint_tracking_rms_rad": tracking_rms(log, pitch_joints),
+    }
