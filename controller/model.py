@@ -94,6 +94,18 @@ class RobotModel:
         d = np.array([0.0, 0.0, -WHEEL_RADIUS])  # contact point relative to the wheel centre
         return J6[:3] - _skew(d) @ J6[3:]
 
+    def wheel_rotation(self, leg: int) -> np.ndarray:
+        return self.data.oMf[self.foot_frames[leg]].rotation.copy()
+
+    def wheel_angular_jacobian(self, leg: int) -> np.ndarray:
+        """3x26 map from v to the wheel's (hence the shank's) angular velocity, world frame."""
+        return pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)[3:]
+
+    def pitch_axis(self, leg: int) -> np.ndarray:
+        """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""
+        jid = self.model.getJointId(f"hip_pitch_{leg + 1}")
+        return self.data.oMi[jid].rotation[:, 2].copy()
+
     def contact_jacobian(self) -> np.ndarray:
         """Jc, 12x26: the four feet stacked LF, RF, LB, RB."""
         return np.vstack([self.foot_jacobian(i) for i in range(4)])

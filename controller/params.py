@@ -83,10 +83,26 @@ class ControllerParams:
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     control_dt: float = 0.005
     """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005."""
-    stand_height: float = 0.82
-    """m. Nominal pelvis height of the bent-knee stance (our choice, legs bent away from the
-    straight-leg singularity; the straight-leg height is 0.934 m). Default 0.82."""
+    stand_height: float = 0.80
+    """m. Nominal pelvis height of the bent-knee stance (our choice: the straight-leg height is
+    0.934 m; at 0.80 m a front foot can reach 0.3 m ahead of its hip before the knee straightens).
+    Default 0.80."""
+
+    stance_foot_x: float = 0.35
+    """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 10 cm
+    ahead of the front hips and behind the back hips. CENTAURO has no hip roll; with the feet
+    right under the hips the hip yaws cannot shift the body sideways, with them out of line
+    they can). Default 0.35."""
+    stance_foot_y: float = 0.2224
+    """m. Contact points' |y| in the nominal stance: in each leg's pitch plane at zero hip yaw
+    (reference description). Default 0.2224."""
+
+    def stance_feet_xy(self):
+        x, y = self.stance_foot_x, self.stance_foot_y
+        return ((x, y), (x, -y), (-x, y), (-x, -y))
 
     def __post_init__(self) -> None:
         _positive("controller.control_dt", self.control_dt)
+        _positive("controller.stance_foot_x", self.stance_foot_x)
+        _positive("controller.stance_foot_y", self.stance_foot_y)
         _positive("controller.stand_height", self.stand_height)

@@ -15,7 +15,11 @@ Without adaptation the planner ignores contact signals and goes from SWING to AL
 t_s, with the foothold it planned (Sec. 4.2.2.3).
 
 The planner does not know the terrain: footholds are planned at the lift-off height, as if the
-ground continued flat. The swing foot follows two quintic segments in z (lift to the apex, land),
+ground continued flat. In the horizontal plane a foothold is planned relative to the current
+centroid of the four feet, c + n_i + (5/8) L e_x with n_i the foot's offset in the initial
+stance and L the step length: in steady state every swing still moves its foot by L, and each
+foot spends its stance between 3/8 L ahead of and 3/8 L behind its nominal place, so a body that
+lags or drifts sideways pulls the next footholds with it instead of stretching a leg. The swing foot follows two quintic segments in z (lift to the apex, land),
 with a quintic in x and y over the whole swing.
 
 The CoM reference comes from the jerk MPC (Eq. 1); this module builds its inputs from the gait
@@ -32,6 +36,8 @@ SWING_ORDER = (0, 3, 1, 2)
 """LF, RB, RF, LB (Sec. 2.1) as leg indices (LF 0, RF 1, LB 2, RB 3)."""
 
 ALL_STANCE, SWING, CONTACT_SEARCH, DONE = 0, 1, 2, 3
+LEAD = 5.0 / 8.0
+"""Fraction of a step length a foot lands ahead of its nominal place (see the module doc)."""
 PHASE_NAMES = {ALL_STANCE: "all-stance", SWING: "swing", CONTACT_SEARCH: "contact search", DONE: "done"}
 
 
@@ -39,12 +45,12 @@ PHASE_NAMES = {ALL_STANCE: "all-stance", SWING: "swing", CONTACT_SEARCH: "contac
 class PlannerParams:
     """The crawl's timing and geometry. The paper gives no values; ours are documented choices."""
 
-    t_all_stance: float = 0.5
-    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.5."""
+    t_all_stance: float = 0.8
+    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.8."""
     t_swing: float = 1.0
     """s. Nominal swing duration t_s (Figure 3). Default 1.0."""
-    step_length: float = 0.20
-    """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.20."""
+    step_length: float = 0.15
+    """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.15."""
     swing_apex: float = 0.12
     """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12."""
     search_speed: float = 0.05
@@ -113,6 +119,7 @@ class CrawlPlanner:
     def __init__(self, params: PlannerParams, feet: np.ndarray, goal_x: float) -> None:
         self.p = params
         self.feet = np.array(feet, dtype=float)
+        self.offsets = self.feet[:, :2] - self.feet[:, :2].mean(axis=0)
         self.goal_x = goal_x
         self.phase = ALL_STANCE
         self.phase_t0 = 0.0
@@ -129,9 +136,13 @@ class CrawlPlanner:
     def next_leg(self) -> int:
         return SWING_ORDER[self.order_index % 4]
 
+    def foothold_xy(self, feet_xy: np.ndarray, leg: int) -> np.ndarray:
+        """Planned landing point (x, y) of `leg` given the current footholds (see module doc)."""
+        return feet_xy.mean(axis=0) + self.offsets[leg] + np.array([LEAD * self.p.step_length, 0.0])
+
     def _target(self, leg: int, p0: np.ndarray) -> np.ndarray:
         p1 = p0.copy()
-        p1[0] += self.p.step_length
+        p1[:2] = self.foothold_xy(self.feet[:, :2], leg)
         return p1
 
     def done(self) -> bool:
@@ -211,7 +222,7 @@ class CrawlPlanner:
             while True:
                 if phase == ALL_STANCE and tk - t0 >= p.t_all_stance and feet[:, 0].mean() < self.goal_x:
                     leg = SWING_ORDER[idx % 4]
-                    target = feet[leg] + np.array([p.step_length, 0.0])
+                    target = self.foothold_xy(feet, leg)
                     phase, t0 = SWING, t0 + p.t_all_stance
                 elif phase in (SWING, CONTACT_SEARCH) and tk - t0 >= p.t_swing:
                     feet[leg] = target

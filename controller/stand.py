@@ -6,7 +6,7 @@ then tau_ff = S (h - Jc^T f) (Eq. 8). Fixed joint impedance (Eq. 9) holds the po
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,6 +24,8 @@ class Command:
     kp: np.ndarray
     kd: np.ndarray
     f_des: np.ndarray
+    extra: dict = field(default_factory=dict)
+    """Diagnostics by log channel name (see the controller's LOG_CHANNELS)."""
 
 
 def pitch_gains(params: ControllerParams, mode: str) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +47,8 @@ def least_squares_forces(model: RobotModel) -> np.ndarray:
 
 
 class StandController:
+    LOG_CHANNELS: dict = {}
+    """Extra log channels: name -> (per-row shape, unit, description)."""
     def __init__(self, model: RobotModel, params: ControllerParams, q_nominal: np.ndarray,
                  mode: str = "high") -> None:
         self.model = model

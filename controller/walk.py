@@ -38,11 +38,24 @@ class WalkGains:
     com: float = 20.0
     base_orientation: float = 20.0
     feet: float = 50.0
+    shank: float = 20.0
     posture: float = 2.0
 
 
 class WalkController:
     """One crawl: `planner_tick` at 10 Hz, `tick` at 200 Hz. Solvers are callables by name."""
+
+    N_TASK1 = 22
+    """Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
+
+    LOG_CHANNELS = {
+        "feet_pos": ((12,), "m", "measured contact points, world frame, LF RF LB RB"),
+        "feet_des": ((12,), "m", "planner's foot references, world frame"),
+        "com_pos": ((3,), "m", "measured CoM, world frame"),
+        "com_des": ((3,), "m", "CoM reference (jerk MPC, Eq. 1), world frame"),
+        "phase": ((), "-", "planner phase: 0 all-stance, 1 swing, 2 contact search, 3 done"),
+        "swing_leg": ((), "-", "leg in swing (0 LF, 1 RF, 2 LB, 3 RB), -1 none"),
+    }
 
     def __init__(self, model: RobotModel, params: ControllerParams, planner_params: PlannerParams,
                  q0: np.ndarray, mode: str, solvers: dict, goal_x: float,
@@ -56,6 +69,8 @@ class WalkController:
         self.kp, self.kd = pitch_gains(params, mode if mode != "variable" else "high")
         self.gains = gains
         self.q_nom = q0[7:].copy()
+        model.update(q0, np.zeros(26))
+        self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
         self.q_ref = q0.copy()
         model.update(q0, np.zeros(26))
         feet = model.feet_positions()
@@ -63,6 +78,8 @@ class WalkController:
         self.base_height = q0[2] - feet[:, 2].mean()
         self.com_offset = model.com()[:2] - feet[:, :2].mean(axis=0)
         self.planner = CrawlPlanner(planner_params, feet, goal_x)
+        self.goal_base_x = goal_x + (q0[0] - feet[:, 0].mean())
+        """Base x at which the walk counts as arrived (the planner's goal is on the feet's mean x)."""
         self.mpc_dt, self.mpc_n, self.mpc_k = mpc_dt, mpc_horizon, mpc_halfplanes
         self.com_state = np.zeros((2, 3))   # [x, xd, xdd] per horizontal axis, reference
         self.com_state[:, 0] = model.com()[:2]
@@ -122,12 +139,15 @@ class WalkController:
             self._n_touchdowns = len(self.planner.touchdowns)
             self.q_ref = q.copy()  # re-sync the internal model with the measured configuration
             self.resyncs += 1
-        qd_cmd = self._ik(t)
+        com_measured = m.com()
+        qd_cmd, feet_ref, com_ref = self._ik(t)
         m.update(q, v)
         f = self._forces(m, t)
         tau_ff = m.nonlinear_effects()[6:] - m.contact_jacobian()[:, 6:].T @ f
+        extra = {"feet_pos": measured_feet.ravel(), "feet_des": feet_ref.ravel(), "com_pos": com_measured,
+                 "com_des": com_ref, "phase": self.planner.phase, "swing_leg": self.planner.swing_leg}
         return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
-                       kp=self.kp, kd=self.kd, f_des=f)
+                       kp=self.kp, kd=self.kd, f_des=f, extra=extra)
 
     def _ik(self, t: float) -> np.ndarray:
         m, g = self.model, self.gains
@@ -140,11 +160,18 @@ class WalkController:
         com_pos_ref = np.array([com[0, 0], com[1, 0], com_z_ref])
         com_vel_ref = np.array([com[0, 1], com[1, 1], 0.0])
         _, R = m.base_pose()
-        J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian()])
+        # Shank pitch held at the nominal: a locked wheel rolls when its shank turns, so a
+        # free shank angle would move the real contact point while the model's stays put.
+        axes = [m.pitch_axis(i) for i in range(4)]
+        J_shank = np.vstack([a @ m.wheel_angular_jacobian(i) for i, a in enumerate(axes)])
+        shank_err = np.array([a @ _rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom[i].T)
+                              for i, a in enumerate(axes)])
+        J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(), J_shank])
         xd1 = np.concatenate([
             com_vel_ref + g.com * (com_pos_ref - com_now),
             g.base_orientation * _rot_error(R),
             (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
+            g.shank * shank_err,
         ])
         J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])
         xd2 = g.posture * (self.q_nom - self.q_ref[7:])
@@ -158,7 +185,7 @@ class WalkController:
             self.solver_failures["ik_cascade"] += 1
             qd = np.zeros(26)  # hold the reference where it is
         self.q_ref = m.integrate(self.q_ref, qd, self.dt)
-        return qd
+        return qd, feet_ref, com_pos_ref
 
     def _forces(self, m: RobotModel, t: float) -> np.ndarray:
         mask = self.planner.contact_mask.astype(float)
@@ -173,6 +200,12 @@ class WalkController:
             return self.f_last
         self.f_last = out["f_contact"].ravel()
         return self.f_last
+
+    def touchdown_events(self) -> list[dict]:
+        """Touchdowns as plain data: t [s], leg (0 LF, 1 RF, 2 LB, 3 RB), kind (early, nominal,
+        late, blind) and the foothold taken (world, m)."""
+        return [{"t": e["t"], "leg": int(e["leg"]), "kind": e["kind"], "pos": np.asarray(e["pos"]).tolist()}
+                for e in self.planner.touchdowns]
 
     def finished(self, t: float, settle: float = 1.0) -> bool:
         """The planner reached its goal and the robot had `settle` seconds to come to rest."""

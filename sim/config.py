@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 
 from vsloco.controller.params import ControllerParams, _non_negative, _positive
 from vsloco.controller.planner import PlannerParams
+from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
 
-SCENARIOS = ("stand", "walk")
-MODES = ("high", "low", "variable")
+from vsloco.sim.scenarios import MODES, SCENARIOS  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,15 @@ class RunConfig:
     sim: SimParams = field(default_factory=SimParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
+    mpc: jerk_mpc.Params = field(default_factory=jerk_mpc.Params)
+    """Jerk MPC (Eq. 1). Its t_all_stance / t_swing follow `planner`, and its horizon is
+    stretched to cover one crawl cycle if needed (controller set-up)."""
+    ik: ik_cascade.Params = field(default_factory=ik_cascade.Params)
+    """IK cascade (Eq. 2). n_task1 is set by the controller's task layout."""
+    force_qp: force_qp.Params = field(default_factory=force_qp.Params)
+    """Contact-force QP (Eq. 6)."""
+    stiffness_qp: stiffness_qp.Params = field(default_factory=stiffness_qp.Params)
+    """Stiffness-and-force QP (Eq. 18), Table 2 (used by the variable mode)."""
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:

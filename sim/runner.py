@@ -33,6 +33,8 @@ from vsloco.sim.world import World, quat_to_matrix
 
 LOG_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des", "tau_ff",
                 "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact")
+PEAK_CHANNEL = {"fz_true_peak": ((4,), "N", "largest ground-truth vertical force per foot over the "
+                                 "physics steps since the previous tick (impacts last a few ms)")}
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -46,7 +48,7 @@ def _period_steps(rate_hz: float, dt: float) -> int:
 
 
 def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> np.ndarray:
-    q0 = nominal_stance(model, cfg.controller.stand_height)
+    q0 = nominal_stance(model, cfg.controller.stand_height, feet_xy=cfg.controller.stance_feet_xy())
     q0[2] += ground_z
     return q0
 
@@ -55,10 +57,16 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
     if cfg.scenario == "stand":
         return StandController(model, cfg.controller, q0, cfg.mode)
     from vsloco.controller.solvers import load_solvers
-    solvers = load_solvers({"jerk_mpc": None, "ik_cascade": None, "force_qp": None})
+    pp = cfg.planner
+    cycle = 4 * (pp.t_all_stance + pp.t_swing)
+    mpc = dataclasses.replace(cfg.mpc, t_all_stance=pp.t_all_stance, t_swing=pp.t_swing,
+                              horizon=max(cfg.mpc.horizon, int(np.ceil(cycle / cfg.mpc.dt - 1e-9))))
+    ik = dataclasses.replace(cfg.ik, n_task1=WalkController.N_TASK1)
+    solvers = load_solvers({"jerk_mpc": mpc, "ik_cascade": ik, "force_qp": cfg.force_qp})
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
     # The planner's goal is on the feet's mean x, which runs with the base's.
-    return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal)
+    return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
+                          mpc_dt=mpc.dt, mpc_horizon=mpc.horizon, mpc_halfplanes=mpc.n_halfplanes)
 
 
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
@@ -80,7 +88,11 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     rng = np.random.default_rng(cfg.seed)
     tau_max = model.tau_max
     n_steps = int(round(cfg.duration / dt))
-    log = RunLog(standard_channels(*LOG_CHANNELS), n_steps // ctrl_steps + 2,
+    extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}
+    channels = standard_channels(*LOG_CHANNELS)
+    channels.update({name: shape for name, (shape, _, _) in extra.items()})
+    log = RunLog(channels, n_steps // ctrl_steps + 2,
+                 info={name: (unit, desc) for name, (_, unit, desc) in extra.items()},
                  meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name,
                        "config": dataclasses.asdict(cfg)})
 
@@ -92,6 +104,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     f_est = np.zeros(12)
     cmd = None
     tau = np.zeros(20)
+    fz_peak = np.zeros(4)
     bar = Progress(cfg.duration, enabled=progress)
     wall0 = time.perf_counter()
     k = 0
@@ -116,7 +129,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
                 log.append(t=k * dt, base_pos=q[:3], base_quat=q[3:7], base_rpy=rpy, q=q[7:], qd=v[6:],
                            q_des=cmd.q_des, qd_des=cmd.qd_des, tau_ff=cmd.tau_ff, tau=tau, kp=cmd.kp,
                            kd=cmd.kd, f_des=cmd.f_des, f_est=f_est, f_true=world.f_true,
-                           contact=estimator.in_contact().astype(float))
+                           contact=estimator.in_contact().astype(float), fz_true_peak=fz_peak, **cmd.extra)
+                fz_peak = np.zeros(4)
                 fell, fall_reason = fall_check(q[2] - terrain.height_at(q[0], q[1]), rpy,
                                                sp.fall_height, sp.fall_tilt_deg)
                 if fell:
@@ -128,6 +142,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
             tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
             np.clip(tau, -tau_max, tau_max, out=tau)
             world.step(tau)
+            np.maximum(fz_peak, world.f_true[2::3], out=fz_peak)
     except KeyboardInterrupt:
         interrupted = True
     wall = time.perf_counter() - wall0
@@ -143,7 +158,12 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "solver_failures": controller.total_solver_failures, "interrupted": interrupted,
         "stopped_early": fell or interrupted, "seed": cfg.seed,
     }
-    log.save(out_dir / LOG_NAME, complete=not interrupted)
+    events = getattr(controller, "touchdown_events", lambda: [])()
+    if cfg.scenario == "walk":
+        from vsloco.sim.metrics import walk_summary
+        summary.update(walk_summary(log, events, goal_x=controller.goal_base_x, fell=fell,
+                                    pitch_joints=model.pitch))
+    log.save(out_dir / LOG_NAME, complete=not interrupted, touchdowns=events)
     write_summary(out_dir / SUMMARY_NAME, summary)
     if interrupted:
         raise KeyboardInterrupt

@@ -61,7 +61,7 @@ _positive_int = _number(int, 1, "an integer")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from vsloco.sim.config import MODES, SCENARIOS
+    from vsloco.sim.scenarios import MODES, SCENARIOS
 
     parser = _Parser(prog=PROG, description="Variable-stiffness quadruped locomotion "
                      "(Zhao et al. 2022) in simulation.")

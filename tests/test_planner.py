@@ -4,7 +4,7 @@ import pytest
 
 from vsloco.controller.planner import (
     ALL_STANCE, CONTACT_SEARCH, DONE, SWING, SWING_ORDER, CrawlPlanner, PlannerParams,
-    convex_halfplanes, quintic, swing_reference,
+    LEAD, convex_halfplanes, quintic, swing_reference,
 )
 
 FEET = np.array([[0.25, 0.22, 0.0], [0.25, -0.22, 0.0], [-0.25, 0.22, 0.0], [-0.25, -0.22, 0.0]])
@@ -111,7 +111,25 @@ def test_without_adaptation_contacts_are_ignored():
     td = planner.touchdowns[0]
     assert td["kind"] == "blind"
     # The planned foothold, not a measured one: lift-off height, one step length ahead.
-    assert np.allclose(td["pos"], FEET[td["leg"]] + np.array([p.step_length, 0.0, 0.0]))
+    assert np.allclose(td["pos"], FEET[td["leg"]] + np.array([LEAD * p.step_length, 0.0, 0.0]))
+
+
+def test_steady_crawl_moves_every_foot_one_step_length_per_cycle():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=10.0)
+    def contact(t):
+        c = np.ones(4, bool)
+        if planner.phase == SWING and t - planner.phase_t0 < p.t_swing:
+            c[planner.swing_leg] = False
+        return c
+    run_until(planner, 0.0, 6 * 4 * (p.t_all_stance + p.t_swing + DT), contact)
+    tds = planner.touchdowns
+    assert len(tds) >= 20
+    # From the initial stance the step lengths converge to L (the first steps are shorter).
+    for a, b in zip(tds[12:], tds[16:]):
+        assert b["leg"] == a["leg"]
+        assert abs(b["pos"][0] - a["pos"][0] - p.step_length) < 0.01 * p.step_length
+        assert abs(b["pos"][1] - a["pos"][1]) < 1e-3
 
 
 def test_bad_planner_params_name_the_key():

@@ -27,7 +27,7 @@ def test_ground_truth_forces_carry_the_weight(stand_run):
     _, log = stand_run
     from vsloco.controller.model import RobotModel
     weight = RobotModel().mass * 9.81
-    fz = log["f_true"][10:, 2::3].sum(axis=1)  # after the first ticks
+    fz = log["f_true"][100:, 2::3].sum(axis=1)  # once the start transient (0.5 s) has settled
     assert np.all(np.abs(fz - weight) < 0.01 * weight)
 
 
