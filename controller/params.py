@@ -83,16 +83,17 @@ class ControllerParams:
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     control_dt: float = 0.005
     """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005."""
-    stand_height: float = 0.80
+    stand_height: float = 0.78
     """m. Nominal pelvis height of the bent-knee stance (our choice: the straight-leg height is
-    0.934 m; at 0.80 m a front foot can reach 0.3 m ahead of its hip before the knee straightens).
-    Default 0.80."""
+    0.934 m; at 0.78 m a foot can reach 0.33 m ahead of or behind its hip pitch joint before the
+    knee straightens). Default 0.78."""
 
-    stance_foot_x: float = 0.35
-    """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 10 cm
-    ahead of the front hips and behind the back hips. CENTAURO has no hip roll; with the feet
-    right under the hips the hip yaws cannot shift the body sideways, with them out of line
-    they can). Default 0.35."""
+    stance_foot_x: float = 0.45
+    """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 20 cm
+    ahead of the front hips and behind the back hips. CENTAURO has no hip roll: the body moves
+    sideways over fixed feet only by turning the hip yaws, and a shift of d needs a yaw of about
+    atan(d / 0.2 m) here; with the feet right under the hips it cannot move sideways at all).
+    Default 0.45."""
     stance_foot_y: float = 0.2224
     """m. Contact points' |y| in the nominal stance: in each leg's pitch plane at zero hip yaw
     (reference description). Default 0.2224."""

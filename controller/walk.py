@@ -35,6 +35,13 @@ def _rot_error(R: np.ndarray) -> np.ndarray:
 class WalkGains:
     """Closed-loop gains of the IK's task references (xd = xd_ref + K (x_ref - x)), 1/s."""
 
+    knee_min_bend: float = 0.35
+    """rad. The IK keeps every knee at least this bent (on the side of its nominal bend): a
+    straight knee is a singularity where the IK's least squares turns erratic."""
+    hip_yaw_max: float = 0.8
+    """rad. |hip yaw| bound in the IK (a shift of 0.1 m sideways needs about 0.5 rad here)."""
+    ankle_yaw_max: float = 0.3
+    """rad. |ankle yaw| bound in the IK: no task needs it, its gains are soft."""
     com: float = 20.0
     base_orientation: float = 20.0
     feet: float = 50.0
@@ -71,6 +78,7 @@ class WalkController:
         self.q_nom = q0[7:].copy()
         model.update(q0, np.zeros(26))
         self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
+        self.q_min_ik, self.q_max_ik = self._ik_limits(model, q0, gains)
         self.q_ref = q0.copy()
         model.update(q0, np.zeros(26))
         feet = model.feet_positions()
@@ -90,6 +98,22 @@ class WalkController:
         self.resyncs = 0
         self._n_touchdowns = 0
         self._done_t: float | None = None
+
+    @staticmethod
+    def _ik_limits(model: RobotModel, q0: np.ndarray, g: WalkGains) -> tuple[np.ndarray, np.ndarray]:
+        """Joint ranges for the IK: the model's limits, narrowed away from singular and
+        useless configurations (knee straight, large yaws). The knee's bend side comes from the
+        nominal stance, never from a per-leg sign table."""
+        lo, hi = model.q_min.copy(), model.q_max.copy()
+        for leg in range(4):
+            hy, kn, ay = leg * 5, leg * 5 + 2, leg * 5 + 4
+            lo[hy], hi[hy] = max(lo[hy], -g.hip_yaw_max), min(hi[hy], g.hip_yaw_max)
+            lo[ay], hi[ay] = max(lo[ay], -g.ankle_yaw_max), min(hi[ay], g.ankle_yaw_max)
+            if q0[7 + kn] > 0:
+                lo[kn] = max(lo[kn], g.knee_min_bend)
+            else:
+                hi[kn] = min(hi[kn], -g.knee_min_bend)
+        return lo, hi
 
     # -- references ---------------------------------------------------------------------------
     def _com_at(self, t: float) -> np.ndarray:
@@ -175,10 +199,10 @@ class WalkController:
         ])
         J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])
         xd2 = g.posture * (self.q_nom - self.q_ref[7:])
-        # A reference past a joint limit would make the limit rows ill-posed: clamp it first.
-        self.q_ref[7:] = np.clip(self.q_ref[7:], m.q_min, m.q_max)
+        # A reference past a limit (after a re-sync) would make the limit rows ill-posed: clamp.
+        self.q_ref[7:] = np.clip(self.q_ref[7:], self.q_min_ik, self.q_max_ik)
         out = self.solvers["ik_cascade"](J1=J1, xd1=xd1, J2=J2, xd2=xd2, q_joint=self.q_ref[7:],
-                                         q_min=m.q_min, q_max=m.q_max, qd_max=m.qd_max)
+                                         q_min=self.q_min_ik, q_max=self.q_max_ik, qd_max=m.qd_max)
         if solved(out, "qd"):
             qd = out["qd"].ravel()
         else:

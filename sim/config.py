@@ -81,8 +81,9 @@ class RunConfig:
     stretched to cover one crawl cycle if needed (controller set-up)."""
     ik: ik_cascade.Params = field(default_factory=ik_cascade.Params)
     """IK cascade (Eq. 2). n_task1 is set by the controller's task layout."""
-    force_qp: force_qp.Params = field(default_factory=force_qp.Params)
-    """Contact-force QP (Eq. 6)."""
+    force_qp: force_qp.Params = field(default_factory=lambda: force_qp.Params(mu=0.5))
+    """Contact-force QP (Eq. 6). Its friction cone (mu 0.5) keeps a margin inside the ground's
+    (0.8): the feedback torques add tangential force that the plan does not see."""
     stiffness_qp: stiffness_qp.Params = field(default_factory=stiffness_qp.Params)
     """Stiffness-and-force QP (Eq. 18), Table 2 (used by the variable mode)."""
 

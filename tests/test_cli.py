@@ -273,14 +273,3 @@ def test_real_stand_run_reproduces_from_saved_config(capsys, real_runner, tmp_pa
     assert channels == set(b) - {"schema", "meta"} and "t" in channels
     for name in channels:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
-
-
-def test_real_walk_not_implemented_exits_2(capsys, real_runner, tmp_path):
-    from vsloco.sim.config import SCENARIOS
-    if "walk" not in SCENARIOS:
-        pytest.skip("no walk scenario in the config")
-    rc = cli.main(["sim", "--scenario", "walk", "--out", str(tmp_path), "--no-progress"])
-    err = capsys.readouterr().err
-    if rc == 0:
-        pytest.skip("walking is implemented now")
-    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err

@@ -1,0 +1,45 @@
+"""The blind crawl in closed loop (work in progress, issue 4): invariants of a short headless run.
+
+The full walk does not reach its goal reliably yet; this test pins what works today: the first
+swing lifts, lands (a touchdown the planner detects from the estimated force) and the robot keeps
+its balance, with every solver call succeeding or falling back.
+"""
+import numpy as np
+import pytest
+
+from vsloco.sim import runner
+from vsloco.sim.config import RunConfig
+from vsloco.sim.runlog import load_log
+
+
+@pytest.fixture(scope="module")
+def walk_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walk")
+    summary = runner.run(RunConfig(scenario="walk", terrain="flat", duration=4.0), out, progress=False)
+    return summary, load_log(out / "log.npz")
+
+
+def test_first_swing_lands_and_the_robot_stays_up(walk_run):
+    summary, log = walk_run
+    assert summary["fell"] is False
+    assert summary["touchdowns"] >= 1
+    first = log["meta"]["touchdowns"][0]
+    assert first["leg"] == 0 and first["kind"] in ("early", "nominal", "late")
+    # the swing foot really went up and came back down
+    lf_z = log["feet_pos"][:, 2]
+    assert lf_z.max() > 0.08 and abs(lf_z[-1]) < 0.01
+
+
+def test_commands_stay_finite_and_within_limits(walk_run):
+    _, log = walk_run
+    from vsloco.controller.model import RobotModel
+    tau_max = RobotModel().tau_max
+    assert np.all(np.isfinite(log["tau"])) and np.all(np.isfinite(log["q_des"]))
+    assert np.all(np.abs(log["tau"]) <= tau_max + 1e-9)
+
+
+def test_walk_summary_has_the_issue_fields(walk_run):
+    summary, _ = walk_run
+    for key in ("success", "distance_m", "base_height_gain_m", "touchdowns", "early_touchdowns",
+                "late_touchdowns", "peak_touchdown_force_N", "joint_tracking_rms_rad", "solver_failures"):
+        assert key in summary, key
