@@ -19,6 +19,16 @@ def run_until(planner, t, t_end, contact_fn, feet_fn=None):
     return t
 
 
+def nominal_contact(planner):
+    """Contact flags of a flat world: the swing foot touches exactly at the nominal end of its swing."""
+    def contact(t):
+        c = np.ones(4, bool)
+        if planner.phase == SWING and t - planner.phase_t0 < planner.p.t_swing:
+            c[planner.swing_leg] = False
+        return c
+    return contact
+
+
 def test_quintic_and_swing_curve_endpoints():
     assert quintic(0.0) == (0.0, 0.0) and quintic(1.0) == (1.0, 0.0)
     p0, p1 = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])
@@ -53,12 +63,7 @@ def test_halfplanes_contain_the_centroid_and_exclude_far_points():
 def test_nominal_crawl_follows_the_swing_order_and_reaches_the_goal():
     p = PlannerParams()
     planner = CrawlPlanner(p, FEET, goal_x=0.2)
-    # Contact comes exactly at the nominal end of each swing.
-    def contact(t):
-        c = np.ones(4, bool)
-        if planner.phase == SWING and t - planner.phase_t0 < p.t_swing:
-            c[planner.swing_leg] = False
-        return c
+    contact = nominal_contact(planner)
     run_until(planner, 0.0, 30.0, contact)
     legs = [td["leg"] for td in planner.touchdowns]
     assert legs[:4] == list(SWING_ORDER)
@@ -117,11 +122,7 @@ def test_without_adaptation_contacts_are_ignored():
 def test_steady_crawl_moves_every_foot_one_step_length_per_cycle():
     p = PlannerParams()
     planner = CrawlPlanner(p, FEET, goal_x=10.0)
-    def contact(t):
-        c = np.ones(4, bool)
-        if planner.phase == SWING and t - planner.phase_t0 < p.t_swing:
-            c[planner.swing_leg] = False
-        return c
+    contact = nominal_contact(planner)
     run_until(planner, 0.0, 6 * 4 * (p.t_all_stance + p.t_swing + DT), contact)
     tds = planner.touchdowns
     assert len(tds) >= 20
