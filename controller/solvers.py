@@ -12,16 +12,28 @@ import numpy as np
 
 
 class NamedCall:
-    """Call a casadi Function by input name; outputs as numpy arrays by name."""
+    """Call a casadi Function by input name; outputs as numpy arrays by name.
 
-    def __init__(self, fun, kind: str) -> None:
+    With `record_every` > 0 it keeps a copy of the inputs of every n-th call (at most
+    `record_max`), so offline verification can re-solve problems met in closed loop.
+    """
+
+    def __init__(self, fun, kind: str, params=None, record_every: int = 0, record_max: int = 50) -> None:
         self.fun = fun
         self.kind = kind
         self.name = fun.name()
+        self.params = params
+        self.record_every = record_every
+        self.record_max = record_max
+        self.recorded: list[dict[str, np.ndarray]] = []
+        self._calls = 0
 
     def __call__(self, **inputs) -> dict[str, np.ndarray] | None:
         """Outputs by name, or None when the solver raised (ill-posed data, solver error):
         the caller falls back and counts it; nothing from a failed call reaches the joints."""
+        if self.record_every and self._calls % self.record_every == 0 and len(self.recorded) < self.record_max:
+            self.recorded.append({k: np.array(v, dtype=float) for k, v in inputs.items()})
+        self._calls += 1
         try:
             out = self.fun.call({k: np.asarray(v, dtype=float) for k, v in inputs.items()})
         except RuntimeError:
@@ -36,19 +48,57 @@ def solved(out: dict | None, *names: str) -> bool:
     return all(np.all(np.isfinite(out[n])) for n in names)
 
 
-def load_solver(name: str, params=None, generated: bool = True) -> NamedCall:
+def load_solver(name: str, params=None, generated: bool = True, record_every: int = 0) -> NamedCall:
     module = importlib.import_module(f"vsloco.formulations.{name}")
     params = params if params is not None else module.Params()
     if generated:
-        try:
-            codegen = importlib.import_module("vsloco.formulations.codegen")
-            fun, kind = codegen.get_solver(module, params)
-            return NamedCall(fun, kind)
-        except ImportError:
-            pass
-    warnings.warn(f"{name}: using the interpreted CasADi Function (no generated library)", stacklevel=2)
-    return NamedCall(module.build(params), "interpreted")
+        from vsloco.formulations import codegen
+        fun, kind = codegen.get_solver(module, params)  # says so itself if it falls back
+        return NamedCall(fun, kind, params, record_every)
+    warnings.warn(f"{name}: using the interpreted CasADi Function (generated code not requested)", stacklevel=2)
+    return NamedCall(module.build(params), "interpreted", params, record_every)
 
 
-def load_solvers(params_by_name: dict, generated: bool = True) -> dict[str, NamedCall]:
-    return {name: load_solver(name, p, generated) for name, p in params_by_name.items()}
+def load_solvers(params_by_name: dict, generated: bool = True, record_every: dict | None = None) -> dict[str, NamedCall]:
+    """`record_every` maps a formulation to its recording period in calls (none: no recording)."""
+    every = record_every or {}
+    return {name: load_solver(name, p, generated, every.get(name, 0)) for name, p in params_by_name.items()}
+
+
+# -- recorded instances (for `vsloco verify --run DIR`) -----------------------------------------
+INSTANCES_NAME = "solver_instances.npz"
+
+
+def save_recorded(path, solvers: dict[str, NamedCall]) -> None:
+    """One npz: '<formulation>/<input>' stacked over the recorded calls, and
+    '<formulation>/params' the Params they were solved with (JSON)."""
+    import dataclasses
+    import json
+    entries = {}
+    for name, s in solvers.items():
+        if not s.recorded:
+            continue
+        for key in s.recorded[0]:
+            entries[f"{name}/{key}"] = np.stack([r[key] for r in s.recorded])
+        entries[f"{name}/params"] = np.array(json.dumps(dataclasses.asdict(s.params)))
+    if entries:
+        np.savez_compressed(path, **entries)
+
+
+def load_recorded(path) -> tuple[dict[str, list[dict]], dict]:
+    """(instances by formulation, Params by formulation) from a `save_recorded` file."""
+    import dataclasses
+    import json
+    instances: dict[str, list[dict]] = {}
+    params: dict = {}
+    with np.load(path, allow_pickle=False) as data:
+        names = sorted({k.split("/")[0] for k in data.files})
+        for name in names:
+            module = importlib.import_module(f"vsloco.formulations.{name}")
+            raw = json.loads(str(data[f"{name}/params"]))
+            kinds = {f.name: type(f.default) for f in dataclasses.fields(module.Params)}
+            params[name] = module.Params(**{k: tuple(v) if kinds.get(k) is tuple else v for k, v in raw.items()})
+            keys = [k.split("/", 1)[1] for k in data.files if k.startswith(name + "/") and not k.endswith("/params")]
+            n = len(data[f"{name}/{keys[0]}"])
+            instances[name] = [{k: data[f"{name}/{k}"][i] for k in keys} for i in range(n)]
+    return instances, params

@@ -94,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     ver = sub.add_parser("verify", help="check every formulation against cvxpy")
     ver.add_argument("--instances", type=_positive_int, default=None, metavar="N",
                      help="random instances per formulation")
+    ver.add_argument("--run", type=Path, action="append", default=None, metavar="DIR",
+                     help="also verify the solver instances recorded in a walk run's folder "
+                          "(solver_instances.npz); repeatable")
     ver.set_defaults(func=cmd_verify)
 
     bench = sub.add_parser("bench", help="time the generated solvers")
@@ -243,9 +246,18 @@ def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -
         outcome = f"no fall in {num('duration_s', '.2f')} s"
     head = (f"{summary.get('scenario', '?')} | mode {summary.get('mode', '?')} | "
             f"terrain {summary.get('terrain', '?')}: {outcome}")
-    stats = (f"max base drift {num('base_max_drift_m', '.3g')} m | "
-             f"real-time factor {num('realtime_factor', '.2f')}x | "
-             f"control tick median {num('control_tick_median_ms', '.2f')} ms")
+    speed = (f"real-time factor {num('realtime_factor', '.2f')}x | "
+             f"control tick median {num('control_tick_median_ms', '.2f')} ms | "
+             f"solver failures {summary.get('solver_failures', '?')}")
+    if "distance_m" in summary:  # a walk
+        stats = (f"success {summary.get('success')} | distance {num('distance_m', '.3f')} m | "
+                 f"height gain {num('base_height_gain_m', '.3f')} m | touchdowns "
+                 f"{summary.get('touchdowns')} ({summary.get('early_touchdowns')} early, "
+                 f"{summary.get('late_touchdowns')} late) | peak touchdown force "
+                 f"{num('peak_touchdown_force_N', '.0f')} N | pitch tracking RMS "
+                 f"{num('joint_tracking_rms_rad', '.4f')} rad\n{speed}")
+    else:
+        stats = f"max base drift {num('base_max_drift_m', '.3g')} m | {speed}"
     figs = f" ({n_figures} figures)" if n_figures else ""
     return f"{head}\n{stats}\nrun folder: {out_dir}{figs}"
 
@@ -278,7 +290,25 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    return _call("vsloco.studies.verify", "verify_all", n_instances=args.instances)
+    extra, params = None, None
+    if args.run:
+        from vsloco.controller.solvers import INSTANCES_NAME, load_recorded
+        extra, params = {}, {}
+        for run_dir in args.run:
+            path = run_dir / INSTANCES_NAME
+            if not path.is_file():
+                return _fail(f"--run {run_dir}: no {INSTANCES_NAME} (record one with a walk run)")
+            try:
+                inst, par = load_recorded(path)
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                return _fail(f"--run {run_dir}: {INSTANCES_NAME} does not load: {exc}")
+            for name, items in inst.items():
+                if name in params and params[name] != par[name]:
+                    return _fail(f"--run {run_dir}: {name} was solved with other parameters than in the other runs")
+                params[name] = par[name]
+                extra.setdefault(name, []).extend(items)
+    return _call("vsloco.studies.verify", "verify_all", n_instances=args.instances,
+                 extra_instances=extra, params=params)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -103,11 +103,11 @@ def kkt_of(outputs: dict) -> float:
 
 def verify_formulation(name: str, n_instances: int = 200, seed: int = 0, cache_dir=None,
                        ipopt_instances: int = 20, extra_instances=None, build: bool = True,
-                       log=print) -> Row:
+                       log=print, params=None) -> Row:
     from vsloco.studies import reference_models as refs
 
     module = registry.get(name)
-    params = module.Params()
+    params = module.Params() if params is None else params
     row = Row(name)
     t0 = time.perf_counter()
     fun, row.kind = codegen.get_solver(module, params, cache_dir, build=build, log=lambda *_: None)
@@ -158,18 +158,20 @@ def format_table(rows: list[Row]) -> str:
 
 def verify_all(n_instances: int = 200, seed: int = 0, cache_dir=None, formulations=None,
                ipopt_instances: int = 20, extra_instances: dict | None = None,
-               build: bool = True, log=print) -> int:
+               build: bool = True, log=print, params: dict | None = None) -> int:
     """Verify every formulation; prints the table; 0 when all pass, 1 on any mismatch.
 
     ``extra_instances`` maps formulation name -> list of recorded input dicts (for example
-    from simulation run logs) verified in addition to the random ones.
+    from simulation run logs) verified in addition to the random ones; ``params`` maps a
+    formulation name to the Params those instances were recorded with (default Params else).
     """
     if not isinstance(n_instances, (int, np.integer)) or n_instances < 1:
         raise ValueError(f"instances: must be a positive integer, got {n_instances!r}")
     rows = []
     for name in formulations or registry.names():
         rows.append(verify_formulation(name, n_instances, seed, cache_dir, ipopt_instances,
-                                       (extra_instances or {}).get(name), build, log))
+                                       (extra_instances or {}).get(name), build, log,
+                                       (params or {}).get(name)))
     log(format_table(rows))
     log(f"tolerances: solution {SOLUTION_TOL:g}, objective {OBJECTIVE_TOL:g}, KKT {KKT_TOL:g} "
         f"(rel diff = max|a-b| / max(1, max|b|) per output)")

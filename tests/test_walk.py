@@ -16,11 +16,11 @@ from vsloco.sim.runlog import load_log
 def walk_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("walk")
     summary = runner.run(RunConfig(scenario="walk", terrain="flat", duration=4.0), out, progress=False)
-    return summary, load_log(out / "log.npz")
+    return summary, load_log(out / "log.npz"), out
 
 
 def test_first_swing_lands_and_the_robot_stays_up(walk_run):
-    summary, log = walk_run
+    summary, log, _ = walk_run
     assert summary["fell"] is False
     assert summary["touchdowns"] >= 1
     first = log["meta"]["touchdowns"][0]
@@ -31,7 +31,7 @@ def test_first_swing_lands_and_the_robot_stays_up(walk_run):
 
 
 def test_commands_stay_finite_and_within_limits(walk_run):
-    _, log = walk_run
+    _, log, _ = walk_run
     from vsloco.controller.model import RobotModel
     tau_max = RobotModel().tau_max
     assert np.all(np.isfinite(log["tau"])) and np.all(np.isfinite(log["q_des"]))
@@ -39,7 +39,20 @@ def test_commands_stay_finite_and_within_limits(walk_run):
 
 
 def test_walk_summary_has_the_issue_fields(walk_run):
-    summary, _ = walk_run
+    summary, _, _ = walk_run
     for key in ("success", "distance_m", "base_height_gain_m", "touchdowns", "early_touchdowns",
                 "late_touchdowns", "peak_touchdown_force_N", "joint_tracking_rms_rad", "solver_failures"):
         assert key in summary, key
+
+
+def test_recorded_closed_loop_instances_verify_against_the_reference(walk_run):
+    """`vsloco verify --run DIR`: problems met in closed loop re-solved by the cvxpy models."""
+    from vsloco.controller.solvers import load_recorded
+    from vsloco.studies.verify import verify_all
+    instances, params = load_recorded(walk_run[2] / "solver_instances.npz")
+    assert set(instances) == {"jerk_mpc", "ik_cascade", "force_qp"}
+    assert params["ik_cascade"].n_task1 == 22  # the walk's task layout, not the default
+    lines = []
+    rc = verify_all(n_instances=1, formulations=sorted(instances), ipopt_instances=0,
+                    extra_instances=instances, params=params, log=lines.append)
+    assert rc == 0, "\n".join(lines)
