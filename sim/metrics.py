@@ -4,10 +4,17 @@ numpy only. Every function reads the log through `log[name]` (an array of rows),
 runner's in-memory `RunLog` (rows written so far) as well as a dict from `runlog.load_log`.
 
 Touchdown force (Sec. 4.2.2.1, Figure 11): the paper compares the largest vertical force "at the
-moment of contact". Here it is the ground truth: the largest of `fz_true_peak[leg]` (the peak
-over the physics steps between two control ticks, so millisecond impacts are not lost) over the
-ticks with t_td <= t <= t_td + window, for each touchdown of `leg` at t_td. Logs without
-`fz_true_peak` fall back to the sampled vertical component of `f_true`.
+moment of contact". Here it is the ground truth, the largest vertical force on the foot over
+the ticks with t_td <= t <= t_td + window after each touchdown of `leg` at t_td, in two forms:
+
+- `peak_touchdown_force_N`: from `fz_true_mean`, the force averaged over each 5 ms control
+  period (the impulse the ground gave in that period, divided by its length). DART's contacts
+  are rigid: a single physics step's impact force scales with 1 / dt (halving the step doubles
+  it), while the impulse over a fixed window does not. The paper's robot has no force sensor and
+  its Figure 11 shows the 20 Hz-filtered estimate, closer to this than to a single step.
+- `peak_touchdown_force_step_N`: from `fz_true_peak`, the largest single-physics-step force.
+
+Logs without those channels fall back to the sampled vertical component of `f_true`.
 """
 from __future__ import annotations
 
@@ -31,9 +38,9 @@ def channel(log: Any, name: str) -> np.ndarray | None:
         return None
 
 
-def vertical_peak_forces(log: Any) -> np.ndarray:
-    """N x 4 ground-truth vertical foot forces: `fz_true_peak`, else the z column of `f_true`."""
-    fz = channel(log, "fz_true_peak")
+def vertical_peak_forces(log: Any, name: str = "fz_true_peak") -> np.ndarray:
+    """N x 4 ground-truth vertical foot forces: channel `name`, else the z column of `f_true`."""
+    fz = channel(log, name)
     if fz is not None:
         return fz
     f_true = channel(log, "f_true")
@@ -71,6 +78,21 @@ def tracking_rms(log: Any, joints: Sequence[int]) -> float | None:
     return float(np.sqrt(np.mean(err ** 2))) if err.size else None
 
 
+def touchdown_force(log: Any, t: np.ndarray, touchdowns: Sequence[dict], window: float,
+                    name: str) -> tuple[float | None, list[float | None] | None]:
+    """(largest over all touchdowns, largest per leg) of channel `name` in the windows."""
+    if not touchdowns:
+        return None, None
+    per_leg: list[float | None] = [None] * N_LEGS
+    for event, p in zip(touchdowns, touchdown_peaks(t, vertical_peak_forces(log, name), touchdowns, window)):
+        if p is None:
+            continue
+        leg = int(event["leg"])
+        per_leg[leg] = p[1] if per_leg[leg] is None else max(per_leg[leg], p[1])
+    found = [v for v in per_leg if v is not None]
+    return (max(found) if found else None), per_leg
+
+
 def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool,
                  pitch_joints: Sequence[int], window: float = TOUCHDOWN_WINDOW_S) -> dict[str, Any]:
     """The walk's entries of summary.json (issue 4, item 8).
@@ -87,18 +109,8 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
     t = channel(log, "t")
     start, end = base[0], base[-1]
     kinds = [str(e["kind"]) for e in touchdowns]
-    peaks = touchdown_peaks(t, vertical_peak_forces(log), touchdowns, window) if touchdowns else []
-    per_leg: list[float | None] | None = None
-    peak: float | None = None
-    if touchdowns:
-        per_leg = [None] * N_LEGS
-        for event, p in zip(touchdowns, peaks):
-            if p is None:
-                continue
-            leg = int(event["leg"])
-            per_leg[leg] = p[1] if per_leg[leg] is None else max(per_leg[leg], p[1])
-        found = [v for v in per_leg if v is not None]
-        peak = max(found) if found else None
+    peak, per_leg = touchdown_force(log, t, touchdowns, window, "fz_true_mean")
+    step_peak, _ = touchdown_force(log, t, touchdowns, window, "fz_true_peak")
     return {
         "success": bool(float(end[0]) >= goal_x - GOAL_TOLERANCE_M and not fell),
         "goal_x": float(goal_x),
@@ -109,5 +121,6 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "late_touchdowns": kinds.count("late"),
         "peak_touchdown_force_N": peak,
         "peak_touchdown_force_per_leg_N": per_leg,
+        "peak_touchdown_force_step_N": step_peak,
         "joint_tracking_rms_rad": tracking_rms(log, pitch_joints),
     }

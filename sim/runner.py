@@ -33,8 +33,12 @@ from vsloco.sim.world import World, quat_to_matrix
 
 LOG_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des", "tau_ff",
                 "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact")
-PEAK_CHANNEL = {"fz_true_peak": ((4,), "N", "largest ground-truth vertical force per foot over the "
-                                 "physics steps since the previous tick (impacts last a few ms)")}
+PEAK_CHANNEL = {
+    "fz_true_peak": ((4,), "N", "largest ground-truth vertical force per foot over the physics "
+                     "steps since the previous tick (impacts last a few ms)"),
+    "fz_true_mean": ((4,), "N", "ground-truth vertical force per foot averaged over the physics "
+                     "steps since the previous tick (impulse / control period)"),
+}
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -106,7 +110,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     f_est = np.zeros(12)
     cmd = None
     tau = np.zeros(20)
-    fz_peak = np.zeros(4)
+    fz_peak, fz_sum, steps_in_tick = np.zeros(4), np.zeros(4), 0
     bar = Progress(cfg.duration, enabled=progress)
     wall0 = time.perf_counter()
     k = 0
@@ -131,8 +135,9 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
                 log.append(t=k * dt, base_pos=q[:3], base_quat=q[3:7], base_rpy=rpy, q=q[7:], qd=v[6:],
                            q_des=cmd.q_des, qd_des=cmd.qd_des, tau_ff=cmd.tau_ff, tau=tau, kp=cmd.kp,
                            kd=cmd.kd, f_des=cmd.f_des, f_est=f_est, f_true=world.f_true,
-                           contact=estimator.in_contact().astype(float), fz_true_peak=fz_peak, **cmd.extra)
-                fz_peak = np.zeros(4)
+                           contact=estimator.in_contact().astype(float), fz_true_peak=fz_peak,
+                           fz_true_mean=fz_sum / max(steps_in_tick, 1), **cmd.extra)
+                fz_peak, fz_sum, steps_in_tick = np.zeros(4), np.zeros(4), 0
                 fell, fall_reason = fall_check(q[2] - terrain.height_at(q[0], q[1]), rpy,
                                                sp.fall_height, sp.fall_tilt_deg)
                 if fell:
@@ -145,6 +150,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
             np.clip(tau, -tau_max, tau_max, out=tau)
             world.step(tau)
             np.maximum(fz_peak, world.f_true[2::3], out=fz_peak)
+            fz_sum += world.f_true[2::3]
+            steps_in_tick += 1
     except KeyboardInterrupt:
         interrupted = True
     wall = time.perf_counter() - wall0

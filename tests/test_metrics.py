@@ -112,3 +112,19 @@ def test_touchdown_on_last_tick_and_nan_rows():
     log.append(t=ROWS * DT, base_pos=(0.0, 0.0, 0.0))  # q, q_des NaN: skipped by the RMS
     assert _summary(log)["joint_tracking_rms_rad"] == pytest.approx(
         math.sqrt((0.02**2 + 0.04**2) / 2), rel=1e-12)
+
+
+def test_touchdown_force_is_the_control_period_mean_and_the_step_peak_is_kept():
+    # A 1-step impact of 4000 N inside a 10-step tick averages to 400 N over the tick.
+    log = RunLog({"t": (), "base_pos": (3,), "q": (20,), "q_des": (20,), "f_true": (12,),
+                  "fz_true_peak": (4,), "fz_true_mean": (4,)}, capacity=10)
+    for i in range(200):
+        t = i * DT
+        peak, mean = np.full(4, BASELINE_N), np.full(4, BASELINE_N)
+        if abs(t - 0.5) < DT / 2:
+            peak[0], mean[0] = 4000.0, 400.0
+        log.append(t=t, base_pos=(0.0, 0.0, 0.8), q=np.zeros(20), q_des=np.zeros(20),
+                   f_true=np.zeros(12), fz_true_peak=peak, fz_true_mean=mean)
+    s = walk_summary(log, TOUCHDOWNS[:1], goal_x=1.0, fell=False, pitch_joints=np.array(PITCH))
+    assert s["peak_touchdown_force_N"] == 400.0
+    assert s["peak_touchdown_force_step_N"] == 4000.0
