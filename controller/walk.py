@@ -163,11 +163,12 @@ class WalkController:
             self._n_touchdowns = len(self.planner.touchdowns)
             self.q_ref = q.copy()  # re-sync the internal model with the measured configuration
             self.resyncs += 1
+        # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
         com_measured = m.com()
+        jc_act = m.contact_jacobian()[:, 6:]
+        f = self._forces(m, t, measured_feet, com_measured, jc_act)
+        tau_ff = m.nonlinear_effects()[6:] - jc_act.T @ f
         qd_cmd, feet_ref, com_ref = self._ik(t)
-        m.update(q, v)
-        f = self._forces(m, t)
-        tau_ff = m.nonlinear_effects()[6:] - m.contact_jacobian()[:, 6:].T @ f
         extra = {"feet_pos": measured_feet.ravel(), "feet_des": feet_ref.ravel(), "com_pos": com_measured,
                  "com_des": com_ref, "phase": self.planner.phase, "swing_leg": self.planner.swing_leg}
         return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
@@ -211,14 +212,13 @@ class WalkController:
         self.q_ref = m.integrate(self.q_ref, qd, self.dt)
         return qd, feet_ref, com_pos_ref
 
-    def _forces(self, m: RobotModel, t: float) -> np.ndarray:
+    def _forces(self, m: RobotModel, t: float, feet: np.ndarray, com: np.ndarray,
+                jc_act: np.ndarray) -> np.ndarray:
         mask = self.planner.contact_mask.astype(float)
-        feet = m.feet_positions()
-        com = m.com()
         com_acc = np.zeros(3)
         com_acc[:2] = self._com_at(t)[:, 2]
         out = self.solvers["force_qp"](p_foot_com=(feet - com).ravel(), mass=m.mass, com_acc_des=com_acc,
-                                       jc_act=m.contact_jacobian()[:, 6:], contact_mask=mask)
+                                       jc_act=jc_act, contact_mask=mask)
         if not solved(out, "f_contact"):
             self.solver_failures["force_qp"] += 1
             return self.f_last
