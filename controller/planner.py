@@ -53,6 +53,9 @@ class PlannerParams:
     """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.15."""
     swing_apex: float = 0.12
     """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12."""
+    lift_first: float = 0.3
+    """-. Fraction of the swing spent lifting before the foot moves forward: by then it is 8 cm
+    up, above a 6 cm riser that a wheel (radius 7.8 cm) might otherwise hit. Default 0.3."""
     search_speed: float = 0.05
     """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05."""
     contact_window: float = 0.5
@@ -67,6 +70,8 @@ class PlannerParams:
         for name in ("t_all_stance", "t_swing", "step_length", "swing_apex", "search_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.lift_first < 0.5:
+            raise ValueError(f"planner.lift_first: must be in [0, 0.5), got {self.lift_first}")
         if not 0.0 <= self.contact_window < 1.0:
             raise ValueError(f"planner.contact_window: must be in [0, 1), got {self.contact_window}")
         if self.polygon_margin < 0:
@@ -79,11 +84,15 @@ def quintic(s: float) -> tuple[float, float]:
     return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
 
 
-def swing_reference(p0: np.ndarray, p1: np.ndarray, apex: float, t_s: float, tau: float):
-    """Foot position and velocity at time `tau` into a swing from p0 to p1 (Sec. 2.1)."""
-    b, db = quintic(tau / t_s)
+def swing_reference(p0: np.ndarray, p1: np.ndarray, apex: float, t_s: float, tau: float,
+                    lift_first: float = 0.0):
+    """Foot position and velocity at time `tau` into a swing from p0 to p1 (Sec. 2.1): z in two
+    quintic segments (lift to the apex, land); x and y in one quintic that starts after the
+    fraction `lift_first` of the swing, so the foot rises before it moves toward an unseen riser."""
+    span = t_s * (1.0 - lift_first)
+    b, db = quintic((tau - lift_first * t_s) / span)
     pos = p0 + (p1 - p0) * b
-    vel = (p1 - p0) * db / t_s
+    vel = (p1 - p0) * db / span
     half = t_s / 2
     z_top = max(p0[2], p1[2]) + apex
     if tau < half:
@@ -195,7 +204,8 @@ class CrawlPlanner:
         pos, vel = self.feet.copy(), np.zeros((4, 3))
         if self.phase == SWING:
             pos[self.swing_leg], vel[self.swing_leg] = swing_reference(
-                self.swing_p0, self.swing_p1, self.p.swing_apex, self.p.t_swing, t - self.phase_t0)
+                self.swing_p0, self.swing_p1, self.p.swing_apex, self.p.t_swing, t - self.phase_t0,
+                self.p.lift_first)
         elif self.phase == CONTACT_SEARCH:
             pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, self.p.search_speed * (t - self.phase_t0)])
             vel[self.swing_leg] = [0.0, 0.0, -self.p.search_speed]

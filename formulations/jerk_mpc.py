@@ -28,7 +28,12 @@ Weights: the paper gives no values for Eq. 1. Measured on a closed-loop crawl wi
 steps (t_a 0.5 s, t_s 1.0 s, margin 2 cm; zmp_ref jumps between support centroids):
 alpha 1e-1 / 1e-2 / 1e-3 give peak jerk 1.0 / 1.0 / 2.2 m/s^3, peak CoM acceleration
 0.13 / 0.28 / 0.40 m/s^2 and ZMP error to its reference 9 / 6 / 4 cm RMS, the ZMP touching
-the shrunk polygon on 3 / 1 / 0 % of the steps. Defaults alpha 1e-2, beta 1, gamma 0.1.
+the shrunk polygon on 3 / 1 / 0 % of the steps. Defaults alpha 1e-2, beta 1, gamma 1.
+gamma (the base-centre term, "to modulate the lower body away from leg singularities", Sec.
+2.1) was 0.1 first; in the DART crawl of CENTAURO's legs (feet 0.45 m out, 15 cm steps, 36 s)
+gamma 1 roughly halves the CoM's back-and-forth sway between support triangles, and the robot
+walked 0.59 m instead of -0.11 m, its stance feet slid 5.8 instead of 27 mm/s on average and
+the peak touchdown force fell from 1709 to 565 N.
 """
 from __future__ import annotations
 
@@ -72,9 +77,10 @@ class Params:
     gives none; see the module docstring for the measured trade-off)."""
     beta: float = 1.0
     """cost per m^2, weight on ZMP tracking (Eq. 1); default 1.0, project choice."""
-    gamma: float = 0.1
-    """cost per m^2, weight on base-centre tracking (Eq. 1); default 0.1, project choice:
-    a weak pull of the base toward the feet's centre, dominated by ZMP tracking."""
+    gamma: float = 1.0
+    """cost per m^2, weight on base-centre tracking (Eq. 1); default 1.0, project choice
+    (measured in closed loop, see the module docstring): as strong as ZMP tracking, it keeps
+    the base near the feet's centre and the legs away from their reach limits."""
     gravity: float = 9.81
     """m/s^2, gravity in the LIP ZMP relation zmp = x - z/g xdd; default 9.81."""
     kkt_tol: float = 1e-6

@@ -164,7 +164,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "base_final_xyz": q[:3], "base_max_drift_m": max_drift,
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "control_tick_median_ms": float(np.median(tick_ms)) if tick_ms else None,
-        "solver_failures": controller.total_solver_failures, "interrupted": interrupted,
+        "solver_failures": controller.total_solver_failures,
+        "solver_failures_by_name": getattr(controller, "solver_failures", {}), "interrupted": interrupted,
         "stopped_early": fell or interrupted, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()

@@ -42,12 +42,21 @@ def test_quintic_and_swing_curve_endpoints():
 
 def test_swing_velocity_is_the_derivative_of_position():
     p0, p1 = np.array([0.1, 0.2, 0.0]), np.array([0.3, 0.2, 0.05])
-    for tau in (0.1, 0.3, 0.7, 0.9):
-        h = 1e-6
-        a, _ = swing_reference(p0, p1, 0.12, 1.0, tau - h)
-        b, _ = swing_reference(p0, p1, 0.12, 1.0, tau + h)
-        _, v = swing_reference(p0, p1, 0.12, 1.0, tau)
-        assert np.allclose((b - a) / (2 * h), v, atol=1e-5)
+    for lift_first in (0.0, 0.3):
+        for tau in (0.1, 0.3, 0.7, 0.9):
+            h = 1e-6
+            a, _ = swing_reference(p0, p1, 0.12, 1.0, tau - h, lift_first)
+            b, _ = swing_reference(p0, p1, 0.12, 1.0, tau + h, lift_first)
+            _, v = swing_reference(p0, p1, 0.12, 1.0, tau, lift_first)
+            assert np.allclose((b - a) / (2 * h), v, atol=1e-5)
+
+
+def test_swing_lifts_above_a_riser_before_moving_forward():
+    p0, p1 = np.array([0.5, 0.2, 0.0]), np.array([0.65, 0.2, 0.0])
+    for tau in np.linspace(0.0, 0.5, 51):  # the lifting half
+        pos, _ = swing_reference(p0, p1, 0.12, 1.0, tau, lift_first=0.3)
+        if pos[0] > p0[0] + 1e-9:  # once it moves forward it is higher than a 6 cm riser
+            assert pos[2] > 0.06
 
 
 def test_halfplanes_contain_the_centroid_and_exclude_far_points():
