@@ -96,6 +96,7 @@ class WalkController:
         self.f_last = least_squares_forces(model)
         self.solver_failures = {"jerk_mpc": 0, "ik_cascade": 0, "force_qp": 0}
         self.resyncs = 0
+        self.mpc_retries = 0
         self._n_touchdowns = 0
         self._done_t: float | None = None
 
@@ -140,14 +141,33 @@ class WalkController:
         b = np.zeros(n * k)
         zmp_ref = np.zeros((n, 2))
         xb_ref = np.zeros((n, 2))
+        margin = self.planner.p.polygon_margin
         for i, (sup, feet, ref) in enumerate(support):
             Ai, bi = convex_halfplanes(sup, k)
+            # The margin (Eq. 1a) shrinks each polygon, but never by more than half the centroid's
+            # distance to its nearest edge: a thin triangle (feet that landed inward) would
+            # otherwise vanish and leave the MPC infeasible.
+            edges = np.any(Ai != 0.0, axis=1)
+            depth = np.min(bi[edges] - Ai[edges] @ sup.mean(axis=0))
+            bi[edges] -= min(margin, 0.5 * depth)
             A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = Ai, bi
             zmp_ref[i] = ref
             xb_ref[i] = feet.mean(axis=0)
-        out = self.solvers["jerk_mpc"](x0=x0, zmp_ref=zmp_ref, xb_ref=xb_ref, com_height=self.com_height,
-                                       com_offset=self.com_offset, polygon_a=A, polygon_b=b,
-                                       margin=self.planner.p.polygon_margin)
+        args = dict(x0=x0, zmp_ref=zmp_ref, xb_ref=xb_ref, com_height=self.com_height,
+                    com_offset=self.com_offset, polygon_a=A, polygon_b=b, margin=0.0)  # margin: above
+        out = self.solvers["jerk_mpc"](**args)
+        if not solved(out, "jerk"):
+            # The LIP is unstable (time constant sqrt(z/g) = 0.27 s): over a 7 s horizon the set of
+            # jerks that keeps every ZMP inside its polygon is so thin that DAQP and clarabel both
+            # call some feasible instances infeasible. Retry with the polygons of the later part
+            # of the horizon dropped (their cost terms stay); counted as retries, not failures.
+            for keep in (n // 2, n // 3, n // 6):
+                A2, b2 = A.copy(), b.copy()
+                A2[keep * k:], b2[keep * k:] = 0.0, 1.0
+                out = self.solvers["jerk_mpc"](**{**args, "polygon_a": A2, "polygon_b": b2})
+                self.mpc_retries += 1
+                if solved(out, "jerk"):
+                    break
         if not solved(out, "jerk"):
             self.solver_failures["jerk_mpc"] += 1
             return  # keep following the previous plan

@@ -165,7 +165,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "control_tick_median_ms": float(np.median(tick_ms)) if tick_ms else None,
         "solver_failures": controller.total_solver_failures,
-        "solver_failures_by_name": getattr(controller, "solver_failures", {}), "interrupted": interrupted,
+        "solver_failures_by_name": getattr(controller, "solver_failures", {}),
+        "mpc_retries": getattr(controller, "mpc_retries", 0), "interrupted": interrupted,
         "stopped_early": fell or interrupted, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()
