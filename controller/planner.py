@@ -49,13 +49,19 @@ class PlannerParams:
     """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.8."""
     t_swing: float = 1.0
     """s. Nominal swing duration t_s (Figure 3). Default 1.0."""
-    step_length: float = 0.15
-    """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.15."""
+    step_length: float = 0.20
+    """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.20
+    (on the steps terrain 0.15 m steps left the front wheels landing on the first riser's edge)."""
     swing_apex: float = 0.12
     """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12."""
-    lift_first: float = 0.3
-    """-. Fraction of the swing spent lifting before the foot moves forward: by then it is 8 cm
-    up, above a 6 cm riser that a wheel (radius 7.8 cm) might otherwise hit. Default 0.3."""
+    min_advance: float = 0.0
+    """-. Fraction of a step length a foot advances at least, whatever the centroid rule says
+    (a body held back by an unseen riser otherwise shortens the steps of the feet against it).
+    Default 0."""
+    lift_first: float = 0.45
+    """-. Fraction of the swing spent lifting before the foot moves forward: by then the reference
+    is 11.7 cm up and the lagging real foot still above a 6 cm riser that a wheel (radius 7.8 cm)
+    might otherwise hit. Default 0.45."""
     search_speed: float = 0.05
     """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05."""
     contact_window: float = 0.5
@@ -70,6 +76,8 @@ class PlannerParams:
         for name in ("t_all_stance", "t_swing", "step_length", "swing_apex", "search_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.min_advance <= 2.0:
+            raise ValueError(f"planner.min_advance: must be in [0, 2], got {self.min_advance}")
         if not 0.0 <= self.lift_first < 0.5:
             raise ValueError(f"planner.lift_first: must be in [0, 0.5), got {self.lift_first}")
         if not 0.0 <= self.contact_window < 1.0:
@@ -152,6 +160,7 @@ class CrawlPlanner:
     def _target(self, leg: int, p0: np.ndarray) -> np.ndarray:
         p1 = p0.copy()
         p1[:2] = self.foothold_xy(self.feet[:, :2], leg)
+        p1[0] = max(p1[0], p0[0] + self.p.min_advance * self.p.step_length)
         return p1
 
     def done(self) -> bool:

@@ -14,8 +14,10 @@ import numpy as np
 class NamedCall:
     """Call a casadi Function by input name; outputs as numpy arrays by name.
 
-    With `record_every` > 0 it keeps a copy of the inputs of every n-th call (at most
-    `record_max`), so offline verification can re-solve problems met in closed loop.
+    With `record_every` > 0 it keeps a copy of the inputs of every n-th successful call (at
+    most `record_max`), so offline verification can re-solve the problems whose solutions the
+    controller used in closed loop (a failed call's output never reaches the robot: it is
+    retried or replaced by a fallback, and counted by the caller).
     """
 
     def __init__(self, fun, kind: str, params=None, record_every: int = 0, record_max: int = 50) -> None:
@@ -31,14 +33,16 @@ class NamedCall:
     def __call__(self, **inputs) -> dict[str, np.ndarray] | None:
         """Outputs by name, or None when the solver raised (ill-posed data, solver error):
         the caller falls back and counts it; nothing from a failed call reaches the joints."""
-        if self.record_every and self._calls % self.record_every == 0 and len(self.recorded) < self.record_max:
-            self.recorded.append({k: np.array(v, dtype=float) for k, v in inputs.items()})
-        self._calls += 1
         try:
             out = self.fun.call({k: np.asarray(v, dtype=float) for k, v in inputs.items()})
         except RuntimeError:
             return None
-        return {k: np.asarray(v.full()) for k, v in out.items()}
+        out = {k: np.asarray(v.full()) for k, v in out.items()}
+        if self.record_every and solved(out):
+            if self._calls % self.record_every == 0 and len(self.recorded) < self.record_max:
+                self.recorded.append({k: np.array(v, dtype=float) for k, v in inputs.items()})
+            self._calls += 1
+        return out
 
 
 def solved(out: dict | None, *names: str) -> bool:
