@@ -58,14 +58,16 @@ class SimParams:
 class RunConfig:
     """One closed-loop run."""
 
-    scenario: str = "stand"
-    """Which scenario: 'stand' or 'walk'. Default 'stand'."""
+    scenario: str = "walk"
+    """Which scenario: 'stand' or 'walk'. Default 'walk' (the crawl; flat ground until it climbs
+    the steps, issue 4)."""
     mode: str = "high"
     """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2). Default 'high'."""
     terrain: str = "flat"
     """'flat', 'steps' or the path of a TOML file listing boxes. Default 'flat'."""
-    duration: float = 5.0
-    """s. Simulated time. Default 5."""
+    duration: float = 150.0
+    """s. Simulated time limit; a walk stops earlier, one second after its planner reaches the
+    goal. Default 150 (the 1.5 m crawl on flat ground takes about 56 s)."""
     seed: int = 0
     """Seed of every random number in the run (noise). Default 0."""
     distance: float = 1.5

@@ -69,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="run one closed-loop simulation, leave a run folder")
     sim.add_argument("--scenario", choices=SCENARIOS, default=None,
-                     help="scenario (default: the config's, 'stand')")
+                     help="scenario (default: the config's, 'walk')")
     sim.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
                      help="simulated time in seconds")
     sim.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode")

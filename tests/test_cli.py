@@ -199,7 +199,8 @@ def test_default_out_dir_and_no_figures(fake_runner, tmp_path, monkeypatch):
     assert cli.main(["sim", "--no-figures", "--no-progress"]) == 0
     runs = sorted((tmp_path / "runs").iterdir())
     assert len(runs) == 2  # same second: the second folder gets a suffix, nothing overwritten
-    assert all(r.name.startswith("stand-") for r in runs)
+    from vsloco.sim.config import RunConfig
+    assert all(r.name.startswith(RunConfig().scenario + "-") for r in runs)
     assert not list(runs[0].glob("*.png"))
 
 

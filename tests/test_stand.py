@@ -39,7 +39,7 @@ def test_estimated_forces_track_ground_truth_in_stance(stand_run):
 
 
 def test_same_config_and_seed_same_log(tmp_path):
-    cfg = RunConfig(duration=0.2, seed=3, sim=SimParams(torque_noise_std=2.0))
+    cfg = RunConfig(scenario="stand", duration=0.2, seed=3, sim=SimParams(torque_noise_std=2.0))
     runner.run(cfg, tmp_path / "a", progress=False)
     runner.run(cfg, tmp_path / "b", progress=False)
     a, b = load_log(tmp_path / "a" / "log.npz"), load_log(tmp_path / "b" / "log.npz")
@@ -48,7 +48,7 @@ def test_same_config_and_seed_same_log(tmp_path):
 
 
 def test_noisy_torque_measurements_still_stand(tmp_path):
-    cfg = RunConfig(duration=0.5, sim=SimParams(torque_noise_std=5.0))
+    cfg = RunConfig(scenario="stand", duration=0.5, sim=SimParams(torque_noise_std=5.0))
     summary = runner.run(cfg, tmp_path, progress=False)
     assert summary["fell"] is False and summary["base_max_drift_m"] < 0.01
 
@@ -65,7 +65,7 @@ def test_interrupted_run_leaves_a_readable_partial_log(tmp_path, monkeypatch):
 
     monkeypatch.setattr(world_mod.World, "step", step)
     with pytest.raises(KeyboardInterrupt):
-        runner.run(RunConfig(duration=1.0), tmp_path, progress=False)
+        runner.run(RunConfig(scenario="stand", duration=1.0), tmp_path, progress=False)
     log = load_log(tmp_path / "log.npz")
     assert log["meta"]["complete"] is False
     assert 10 <= len(log["t"]) <= 40 and np.all(np.isfinite(log["q"]))
@@ -75,7 +75,7 @@ def test_a_fall_stops_the_run_early_and_says_so(tmp_path, monkeypatch):
     # No stiffness at all: the robot collapses, and the run must stop and report it.
     from vsloco.controller.params import ControllerParams, GainParams
     limp = GainParams(kp_high=(0.0, 0.0, 0.0), kd_pitch=(0.0, 0.0, 0.0), kp_yaw=(0.0, 0.0), kd_yaw=(0.0, 0.0))
-    cfg = RunConfig(duration=5.0, controller=dataclasses.replace(ControllerParams(), gains=limp))
+    cfg = RunConfig(scenario="stand", duration=5.0, controller=dataclasses.replace(ControllerParams(), gains=limp))
 
     class Limp(runner.StandController):
         def tick(self, t, q, v, contact):
