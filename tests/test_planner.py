@@ -145,3 +145,15 @@ def test_steady_crawl_moves_every_foot_one_step_length_per_cycle():
 def test_bad_planner_params_name_the_key():
     with pytest.raises(ValueError, match="planner.t_swing"):
         PlannerParams(t_swing=0.0)
+
+
+def test_min_advance_keeps_a_stuck_foot_stepping():
+    # Feet whose centroid does not move (a body held back) still get footholds L ahead of them.
+    p = PlannerParams(min_advance=1.0)
+    planner = CrawlPlanner(p, FEET, goal_x=10.0)
+    planner.feet[0, 0] += 0.2  # the LF foot is already ahead of where the centroid rule would put it
+    target = planner._target(0, planner.feet[0])
+    assert target[0] >= planner.feet[0, 0] + p.step_length - 1e-12
+    plain = CrawlPlanner(PlannerParams(), FEET, goal_x=10.0)
+    plain.feet[0, 0] += 0.2
+    assert plain._target(0, plain.feet[0])[0] < plain.feet[0, 0] + p.step_length
