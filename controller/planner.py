@@ -144,7 +144,6 @@ class CrawlPlanner:
         self.swing_leg = -1
         self.swing_p0 = np.zeros(3)
         self.swing_p1 = np.zeros(3)
-        self.swing_foot = np.zeros(3)
         self.touchdowns: list[dict] = []
         self.contact_mask = np.ones(4, dtype=bool)
 
@@ -178,7 +177,6 @@ class CrawlPlanner:
             self.swing_leg = leg
             self.swing_p0 = self.feet[leg].copy()
             self.swing_p1 = self._target(leg, self.swing_p0)
-            self.swing_foot = self.swing_p0.copy()
             self.phase, self.phase_t0 = SWING, t
             self.contact_mask = np.ones(4, dtype=bool)
             self.contact_mask[leg] = False
@@ -190,7 +188,6 @@ class CrawlPlanner:
             elif tau >= p.t_swing:
                 if p.touchdown_adaptation:
                     self.phase, self.phase_t0 = CONTACT_SEARCH, t
-                    self.swing_foot = self.swing_p1.copy()
                 else:
                     self._touchdown(t, leg, self.swing_p1, "blind")
             return

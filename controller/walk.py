@@ -80,10 +80,9 @@ class WalkController:
         self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
         self.q_min_ik, self.q_max_ik = self._ik_limits(model, q0, gains)
         self.q_ref = q0.copy()
-        model.update(q0, np.zeros(26))
+        self.J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])  # posture task: the joints
         feet = model.feet_positions()
         self.com_height = model.com()[2] - feet[:, 2].mean()
-        self.base_height = q0[2] - feet[:, 2].mean()
         self.com_offset = model.com()[:2] - feet[:, :2].mean(axis=0)
         self.planner = CrawlPlanner(planner_params, feet, goal_x)
         self.goal_base_x = goal_x + (q0[0] - feet[:, 0].mean())
@@ -95,7 +94,6 @@ class WalkController:
         self.mpc_jerk = np.zeros((mpc_horizon, 2))
         self.f_last = least_squares_forces(model)
         self.solver_failures = {"jerk_mpc": 0, "ik_cascade": 0, "force_qp": 0}
-        self.resyncs = 0
         self.mpc_retries = 0
         self._n_touchdowns = 0
         self._done_t: float | None = None
@@ -182,7 +180,6 @@ class WalkController:
         if len(self.planner.touchdowns) != self._n_touchdowns:
             self._n_touchdowns = len(self.planner.touchdowns)
             self.q_ref = q.copy()  # re-sync the internal model with the measured configuration
-            self.resyncs += 1
         # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
         com_measured = m.com()
         jc_act = m.contact_jacobian()[:, 6:]
@@ -218,11 +215,10 @@ class WalkController:
             (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
             g.shank * shank_err,
         ])
-        J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])
         xd2 = g.posture * (self.q_nom - self.q_ref[7:])
         # A reference past a limit (after a re-sync) would make the limit rows ill-posed: clamp.
         self.q_ref[7:] = np.clip(self.q_ref[7:], self.q_min_ik, self.q_max_ik)
-        out = self.solvers["ik_cascade"](J1=J1, xd1=xd1, J2=J2, xd2=xd2, q_joint=self.q_ref[7:],
+        out = self.solvers["ik_cascade"](J1=J1, xd1=xd1, J2=self.J2, xd2=xd2, q_joint=self.q_ref[7:],
                                          q_min=self.q_min_ik, q_max=self.q_max_ik, qd_max=m.qd_max)
         if solved(out, "qd"):
             qd = out["qd"].ravel()

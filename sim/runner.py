@@ -116,15 +116,15 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     k = 0
     try:
         for k in range(n_steps):
+            if k % est_steps == 0 or k % ctrl_steps == 0:
+                q, v = world.state()  # once per step, shared by the estimator and the controller
             if k % est_steps == 0:
-                q, v = world.state()
                 tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
                                                 if sp.torque_noise_std > 0 else 0.0)
                 f_est = estimator.update(q, v, tau_meas)
             if k % plan_steps == 0:
                 controller.planner_tick(k * dt)
             if k % ctrl_steps == 0:
-                q, v = world.state()
                 t_tick = time.perf_counter()
                 cmd = controller.tick(k * dt, q, v, estimator.in_contact())
                 tick_ms.append(1e3 * (time.perf_counter() - t_tick))
