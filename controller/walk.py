@@ -8,6 +8,9 @@ feedforward at 200 Hz.
   qd_des = qd to the joint impedance. On every touchdown the internal model is re-synced with
   the measured configuration (Sec. 2.1.1).
 - Feedforward (Eq. 6-8): the contact-force QP at the measured state, tau_ff = S (h - Jc^T f_d).
+  In mode "variable" the stiffness-and-force QP (Eq. 18, `variable_stiffness`) replaces it and
+  also sets the 12 pitch stiffnesses; it runs after the IK, on the references the IK hands to the
+  impedance for the next period (the yaw joints keep their fixed gains).
 
 A failed solve never reaches the joints: the controller keeps the last good solution (IK: zero
 velocity, i.e. hold the reference; forces: the last good forces, or the least-squares split if
@@ -24,6 +27,7 @@ from vsloco.controller.params import ControllerParams
 from vsloco.controller.planner import CrawlPlanner, PlannerParams, convex_halfplanes
 from vsloco.controller.solvers import solved
 from vsloco.controller.stand import Command, least_squares_forces, pitch_gains
+from vsloco.controller import variable_stiffness
 
 
 def _rot_error(R: np.ndarray) -> np.ndarray:
@@ -63,6 +67,8 @@ class WalkController:
         "phase": ((), "-", "planner phase: 0 all-stance, 1 swing, 2 contact search, 3 done"),
         "swing_leg": ((), "-", "leg in swing (0 LF, 1 RF, 2 LB, 3 RB), -1 none"),
     }
+    VARIABLE_LOG_CHANNELS = variable_stiffness.LOG_CHANNELS
+    """Added to the instance's LOG_CHANNELS in mode "variable"."""
 
     def __init__(self, model: RobotModel, params: ControllerParams, planner_params: PlannerParams,
                  q0: np.ndarray, mode: str, solvers: dict, goal_x: float,
@@ -94,6 +100,12 @@ class WalkController:
         self.mpc_jerk = np.zeros((mpc_horizon, 2))
         self.f_last = least_squares_forces(model)
         self.solver_failures = {"jerk_mpc": 0, "ik_cascade": 0, "force_qp": 0}
+        self.stiffness = None
+        if mode == "variable":  # the solver's Params are the resolved ones (variable_stiffness.shared_params)
+            self.stiffness = variable_stiffness.VariableStiffness(solvers["stiffness_qp"].params, params,
+                                                                  solvers["stiffness_qp"])
+            self.solver_failures["stiffness_qp"] = 0
+            self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.VARIABLE_LOG_CHANNELS}
         self.mpc_retries = 0
         self._n_touchdowns = 0
         self._done_t: float | None = None
@@ -183,13 +195,30 @@ class WalkController:
         # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
         com_measured = m.com()
         jc_act = m.contact_jacobian()[:, 6:]
-        f = self._forces(m, t, measured_feet, com_measured, jc_act)
-        tau_ff = m.nonlinear_effects()[6:] - jc_act.T @ f
+        h = m.nonlinear_effects()
+        vs = self.stiffness
+        mass_matrix = m.mass_matrix() if vs is not None else None
+        f = self._forces(m, t, measured_feet, com_measured, jc_act) if vs is None else None
         qd_cmd, feet_ref, com_ref = self._ik(t)
         extra = {"feet_pos": measured_feet.ravel(), "feet_des": feet_ref.ravel(), "com_pos": com_measured,
                  "com_des": com_ref, "phase": self.planner.phase, "swing_leg": self.planner.swing_leg}
+        kp = self.kp
+        if vs is not None:  # Eq. 18 on the references held over the next period (variable_stiffness)
+            p = vs.pitch
+            step = vs.step(self._force_inputs(m, t, measured_feet, com_measured), jc_act, h[6:], mass_matrix,
+                           self.q_ref[7:][p] - q[7:][p], qd_cmd[6:][p] - v[6:][p],
+                           vs.desired_z_stiffness(self.planner.swing_leg, self.planner.swing_progress(t)))
+            if step.failed:
+                self.solver_failures["stiffness_qp"] += 1
+                f = self._forces(m, t, measured_feet, com_measured, jc_act)
+            else:
+                f = self.f_last = step.f
+            kp = self.kp.copy()
+            kp[p] = step.kp
+            extra.update(step.extra)
+        tau_ff = h[6:] - jc_act.T @ f
         return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
-                       kp=self.kp, kd=self.kd, f_des=f, extra=extra)
+                       kp=kp, kd=self.kd, f_des=f, extra=extra)
 
     def _ik(self, t: float) -> np.ndarray:
         m, g = self.model, self.gains
@@ -228,13 +257,16 @@ class WalkController:
         self.q_ref = m.integrate(self.q_ref, qd, self.dt)
         return qd, feet_ref, com_pos_ref
 
-    def _forces(self, m: RobotModel, t: float, feet: np.ndarray, com: np.ndarray,
-                jc_act: np.ndarray) -> np.ndarray:
-        mask = self.planner.contact_mask.astype(float)
+    def _force_inputs(self, m: RobotModel, t: float, feet: np.ndarray, com: np.ndarray) -> dict:
+        """Inputs of the contact-force part (Eq. 5-6), shared by Eq. 6 and Eq. 18."""
         com_acc = np.zeros(3)
         com_acc[:2] = self._com_at(t)[:, 2]
-        out = self.solvers["force_qp"](p_foot_com=(feet - com).ravel(), mass=m.mass, com_acc_des=com_acc,
-                                       jc_act=jc_act, contact_mask=mask)
+        return dict(p_foot_com=(feet - com).ravel(), mass=m.mass, com_acc_des=com_acc,
+                    contact_mask=self.planner.contact_mask.astype(float))
+
+    def _forces(self, m: RobotModel, t: float, feet: np.ndarray, com: np.ndarray,
+                jc_act: np.ndarray) -> np.ndarray:
+        out = self.solvers["force_qp"](**self._force_inputs(m, t, feet, com), jc_act=jc_act)
         if not solved(out, "f_contact"):
             self.solver_failures["force_qp"] += 1
             return self.f_last

@@ -66,9 +66,13 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
     mpc = dataclasses.replace(cfg.mpc, t_all_stance=pp.t_all_stance, t_swing=pp.t_swing,
                               horizon=max(cfg.mpc.horizon, int(np.ceil(cycle / cfg.mpc.dt - 1e-9))))
     ik = dataclasses.replace(cfg.ik, n_task1=WalkController.N_TASK1)
+    params = {"jerk_mpc": mpc, "ik_cascade": ik, "force_qp": cfg.force_qp}
+    if cfg.mode == "variable":  # Eq. 18 replaces Eq. 6 (which stays loaded as the fallback)
+        from vsloco.controller.variable_stiffness import shared_params
+        params["stiffness_qp"] = shared_params(cfg.stiffness_qp, cfg.force_qp, cfg.controller)
     # Some calls (every 2 s) are kept for offline verification: `vsloco verify --run DIR`.
-    solvers = load_solvers({"jerk_mpc": mpc, "ik_cascade": ik, "force_qp": cfg.force_qp},
-                           record_every={"jerk_mpc": 20, "ik_cascade": 400, "force_qp": 400})
+    solvers = load_solvers(params, record_every={"jerk_mpc": 20, "ik_cascade": 400, "force_qp": 400,
+                                                 "stiffness_qp": 400})
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
     # The planner's goal is on the feet's mean x, which runs with the base's.
     return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
@@ -174,6 +178,9 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         from vsloco.sim.metrics import walk_summary
         summary.update(walk_summary(log, events, goal_x=controller.goal_base_x, fell=fell,
                                     pitch_joints=model.pitch))
+    if cfg.mode == "variable" and "e_tank" in log.shapes:
+        from vsloco.sim.passivity import audit_summary
+        summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
     log.save(out_dir / LOG_NAME, complete=not interrupted, touchdowns=events)
     if hasattr(controller, "solvers"):
         from vsloco.controller.solvers import INSTANCES_NAME, save_recorded

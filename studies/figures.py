@@ -9,7 +9,8 @@ Figures (each only if the channels it needs are in the log):
 - stiffness.png: pitch-joint stiffness gains per leg (like Figure 7 E-H);
 - tank_energy.png: tank energy per leg (like Figure 9).
 A walk log (channel `swing_leg`) also gets the walk figures (studies/walk_figures.py: Figures 6,
-10, 11 with touchdowns, feet and CoM) and walk.gif (studies/animation.py).
+10, 11 with touchdowns, feet and CoM), a variable-stiffness walk Figures 7, 8, 9
+(studies/stiffness_figures.py), and walk.gif (studies/animation.py).
 Matplotlib's object API with the Agg canvas: no pyplot state, works headless.
 """
 from __future__ import annotations
@@ -171,6 +172,8 @@ def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
     from vsloco.studies import walk_figures  # imports this module: import it late
     if all(ch in log for ch in walk_figures.WALK_CHANNELS):
         written += walk_figures.make_walk_figures(log, out_dir, dpi=dpi)
+        from vsloco.studies.stiffness_figures import make_stiffness_figures
+        written += make_stiffness_figures(log, out_dir, dpi=dpi)  # a variable-stiffness walk only
         if animation and all(ch in log for ch in ("base_quat", "q")):
             from vsloco.studies.animation import make_gif
             written.append(make_gif(log, out_dir / GIF_NAME))

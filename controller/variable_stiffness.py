@@ -1,0 +1,161 @@
+"""Variable-stiffness mode (Sec. 3.2, 4.1, 4.2.1): the stiffness-and-force QP of Eq. 18 at
+200 Hz in place of the contact-force QP of Eq. 6, with one energy tank per leg (Eq. 23-24).
+
+`VariableStiffness` owns the state the QP carries from tick to tick: the 12 pitch stiffnesses
+kp_prev (starting at the high gains, `gains.kp_high` per leg) and the 4 tanks (starting full at
+E_max). Per tick, `step` builds the QP's data from the measured state, calls the solver by name
+(`stiffness_qp`), applies the tank update and returns the forces f (12) and the pitch stiffness
+kp (12) for the impedance, plus log channels.
+
+Data of the QP, and the choices behind them:
+
+* a_p (Eq. 19-20 reduced to z, Sec. 4.1): row i holds, at leg i's pitch joints, the squared
+  z-column entries of J_i^+, the pseudo-inverse of the 3x3 world-frame Jacobian of the leg's
+  contact point w.r.t. its pitch joints (K^C_zz,i = sum_j (J_i^+)_{j,z}^2 kp_j). The three pitch
+  axes are parallel, so J_i has rank 2 (the foot moves in the leg's pitch plane); the
+  pseudo-inverse uses a relative cut-off `PINV_RCOND` well above round-off.
+* kc_des (Sec. 4.2.1, Figure 7 A-D): `kz_late_swing` for the swing leg in the second half of its
+  swing (swing progress >= 0.5, which includes the contact search that prolongs a late swing:
+  the leg is still to touch down), `kz_stance` for every other leg and time.
+* q_err = q_des - q, qd_err = qd_des - qd of the pitch joints (Eq. 9's sign), with q_des and
+  qd_des the references the IK hands to the impedance at THIS tick: the impedance holds them
+  over the next control period, so they are the ones the feedback torque kp q_err + kd qd_err
+  of Eq. 18d is applied with and the ones the storage function of Eq. 14 is measured against.
+  The previous tick's command lags the held reference by one IK step (dT qd_des, a few mrad in
+  swing, the size of the tracking error itself): Eq. 18d would then bound a torque that is
+  never applied. The walk controller therefore runs the IK before this QP.
+* h_act = S h and J_c at the measured state (Eq. 8), as the contact-force QP.
+
+A failed solve (`solved` false, or the call raised) keeps kp (kp_dot = 0), still updates the tanks
+with kp_dot = 0 (damping only charges them), counts the failure and returns f = None: the caller
+then uses the contact-force QP or its last forces. NaN never reaches kp.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vsloco.controller.params import ControllerParams
+from vsloco.controller.solvers import solved
+from vsloco.formulations import force_qp, stiffness_qp
+
+PINV_RCOND = 1e-6
+"""Relative singular-value cut-off of J_i^+ (the third singular value is ~1e-14 of the first)."""
+
+SHARED_FORCE_FIELDS = ("n_feet", "n_act", "alpha1", "alpha2", "mu", "fz_min", "fz_max", "gravity", "f_reg")
+"""Fields of Eq. 18's Eq. 6 part ("exactly from the previous optimization Eq. 6", Sec. 3.2)."""
+
+LOG_CHANNELS = {
+    "kp_pitch": ((12,), "Nm/rad", "pitch-joint stiffness in use, legs LF RF LB RB x (hip, knee, ankle) (Eq. 18)"),
+    "kp_dot": ((12,), "Nm/rad/s", "pitch-joint stiffness rate applied this tick (Eq. 18; 0 after a failed solve)"),
+    "kc_z": ((4,), "N/m", "Cartesian z-stiffness per leg from the stiffness in use, a_p kp (Eq. 19-20)"),
+    "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)"),
+    "e_tank": ((4,), "J", "tank energy per leg after this tick's update (Eq. 23-24)"),
+    "tau_limit_slack": ((12,), "-", "torque-limit slack epsilon of the pitch joints, |tau| <= (1 + eps) tau_c "
+                                    "(Eq. 18d); NaN after a failed solve"),
+    "storage_v": ((4,), "J", "storage function per leg, Eq. 14, over the pitch joints: 1/2 qd_err' M_i qd_err "
+                             "+ 1/2 q_err' Kp_i q_err, M_i the leg's pitch block of the whole-body M"),
+}
+
+
+def shared_params(sqp: stiffness_qp.Params, fqp: force_qp.Params, ctrl: ControllerParams) -> stiffness_qp.Params:
+    """The stiffness QP's parameters with one source for what it shares: the Eq. 6 part from
+    `fqp`, the pitch damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1) and the servo period dt
+    from `ctrl.control_dt` (Table 2). A shared field that `sqp` sets to neither its default nor
+    the source's value is a contradiction: ValueError naming it and where to set it."""
+    default = stiffness_qp.Params()
+    sources = {name: (getattr(fqp, name), f"force_qp.{name}") for name in SHARED_FORCE_FIELDS}
+    sources["kd_leg"] = (tuple(float(k) for k in ctrl.gains.kd_pitch), "controller.gains.kd_pitch")
+    sources["dt"] = (float(ctrl.control_dt), "controller.control_dt")
+    for name, (value, where) in sources.items():
+        mine = getattr(sqp, name)
+        if mine != value and mine != getattr(default, name):
+            raise ValueError(f"stiffness_qp.{name}: {mine!r} disagrees with {where} = {value!r} (set it there)")
+    return dataclasses.replace(sqp, **{name: value for name, (value, _) in sources.items()})
+
+
+@dataclass
+class StiffnessStep:
+    """One tick's result: forces (None after a failed solve), pitch stiffness, log channels."""
+
+    f: np.ndarray | None
+    kp: np.ndarray
+    extra: dict = field(default_factory=dict)
+    failed: bool = False
+
+
+class VariableStiffness:
+    """Pitch stiffness and tanks across ticks; `step` is one 200 Hz solve of Eq. 18."""
+
+    def __init__(self, params: stiffness_qp.Params, ctrl: ControllerParams, solver) -> None:
+        self.p = params
+        self.solver = solver
+        n, npl = params.n_feet, len(params.pitch_joints)
+        if len(ctrl.gains.kp_high) != npl:
+            raise ValueError(f"gains.kp_high: needs one value per pitch joint ({npl})")
+        self.pitch = np.array(params.pitch_index)
+        """Actuated indices of the modulated joints, leg by leg."""
+        self.kp = np.tile(np.asarray(ctrl.gains.kp_high, float), n)
+        if np.any(self.kp < params.kp_min):
+            raise ValueError(f"gains.kp_high: the initial stiffness is below kp_min = {params.kp_min}")
+        self.kd = params.kd
+        self.e_tank = np.full(n, float(params.e_max))
+        self.kz_stance = ctrl.cartesian_stiffness.kz_stance
+        self.kz_late_swing = ctrl.cartesian_stiffness.kz_late_swing
+        self.failures = 0
+
+    def desired_z_stiffness(self, swing_leg: int, swing_progress: float) -> np.ndarray:
+        """kc_des per leg (Sec. 4.2.1): low in the second half of the swing leg's swing."""
+        kc = np.full(self.p.n_feet, self.kz_stance)
+        if swing_leg >= 0 and swing_progress >= 0.5:
+            kc[swing_leg] = self.kz_late_swing
+        return kc
+
+    def a_p(self, jc_act: np.ndarray) -> np.ndarray:
+        """Eq. 19-20 reduced to z: (n_feet x n_pitch), leg i's row nonzero on its pitch joints."""
+        n, npl = self.p.n_feet, len(self.p.pitch_joints)
+        blocks = np.stack([jc_act[3 * i:3 * i + 3, self.pitch[i * npl:(i + 1) * npl]] for i in range(n)])
+        z_col = np.linalg.pinv(blocks, rcond=PINV_RCOND)[:, :, 2] ** 2   # (n, npl): (J_i^+)_{j,z}^2
+        a = np.zeros((n, n * npl))
+        for i in range(n):
+            a[i, i * npl:(i + 1) * npl] = z_col[i]
+        return a
+
+    def storage(self, mass_matrix: np.ndarray, q_err: np.ndarray, qd_err: np.ndarray) -> np.ndarray:
+        """Eq. 14 per leg over the pitch joints. M_i is the leg's pitch block of the whole-body
+        mass matrix (the leg's own inertia as seen by its joints, base coupling left out: Eq. 11
+        treats a limb as a chain of its own)."""
+        n, npl = self.p.n_feet, len(self.p.pitch_joints)
+        cols = (6 + self.pitch).reshape(n, npl)  # velocity indices: 6 base dofs first
+        m_blocks = mass_matrix[cols[:, :, None], cols[:, None, :]]       # (n, npl, npl)
+        qd = qd_err.reshape(n, npl)
+        kinetic = 0.5 * np.einsum("li,lij,lj->l", qd, m_blocks, qd)
+        return kinetic + 0.5 * np.sum((self.kp * q_err ** 2).reshape(n, npl), axis=1)
+
+    def step(self, force_inputs: dict, jc_act: np.ndarray, h_act: np.ndarray, mass_matrix: np.ndarray,
+             q_err: np.ndarray, qd_err: np.ndarray, kc_des: np.ndarray) -> StiffnessStep:
+        """One solve of Eq. 18 and the tank update. `force_inputs`: the contact-force part's inputs
+        (p_foot_com, mass, com_acc_des, contact_mask); `jc_act`, `h_act` at the measured state;
+        q_err / qd_err over the pitch joints (module docstring); kc_des per leg (N/m)."""
+        p = self.p
+        a_p = self.a_p(jc_act)
+        out = self.solver(**force_inputs, jc_act=jc_act, h_act=h_act, kp_prev=self.kp, q_err=q_err,
+                          qd_err=qd_err, a_p=a_p, kc_des=kc_des, e_tank=self.e_tank)
+        ok = solved(out, "f_contact", "kp_dot", "kp_pitch", "tau_limit_slack")
+        if ok:
+            kp = np.maximum(out["kp_pitch"].ravel(), p.kp_min)  # solver tolerance below the bound
+            kp_dot = (kp - self.kp) / p.dt                      # the rate actually applied
+            f = out["f_contact"].ravel().copy()
+            slack = out["tau_limit_slack"].ravel().copy()
+        else:
+            self.failures += 1
+            kp, kp_dot, f = self.kp.copy(), np.zeros_like(self.kp), None
+            slack = np.full_like(self.kp, np.nan)
+        self.e_tank = stiffness_qp.tank_update(self.e_tank, q_err, qd_err, kp_dot, self.kd, p.dt, p.e_max)
+        self.kp = kp
+        extra = {"kp_pitch": kp, "kp_dot": kp_dot, "kc_z": a_p @ kp, "kc_z_des": kc_des,
+                 "e_tank": self.e_tank.copy(), "tau_limit_slack": slack,
+                 "storage_v": self.storage(mass_matrix, q_err, qd_err)}
+        return StiffnessStep(f=f, kp=kp.copy(), extra=extra, failed=not ok)
