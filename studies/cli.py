@@ -4,7 +4,8 @@
                [--terrain flat|steps|FILE.toml] [--distance M] [--no-touchdown-adaptation]
                [--config FILE] [--out DIR] [--seed N] [--no-progress] [--no-figures]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
-    vsloco study NAME
+    vsloco study paper [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
+                       [--no-progress] [--no-figures]
 
 Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
 Flags override the `--config` TOML file, which overrides the defaults of `RunConfig`.
@@ -106,8 +107,20 @@ def build_parser() -> argparse.ArgumentParser:
                        help="random instances per formulation")
     bench.set_defaults(func=cmd_bench)
 
-    study = sub.add_parser("study", help="run a named study (e.g. 'paper'; not implemented yet)")
-    study.add_argument("name", metavar="NAME")
+    study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the steps)")
+    study.add_argument("name", metavar="NAME", help="study name: paper")
+    study.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
+    study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
+                       help="simulated time limit of each run in seconds")
+    study.add_argument("--config", type=Path, default=None, metavar="FILE",
+                       help="TOML file overriding the default configuration of every run")
+    study.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_",
+                       help="override one configuration key (dotted, e.g. planner.t_swing=1.2; "
+                            "the value is read as TOML, else as text); repeatable")
+    study.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
+    study.add_argument("--no-progress", action="store_true", help="no progress bar")
+    study.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
     study.set_defaults(func=cmd_study)
     return parser
 
@@ -316,8 +329,56 @@ def cmd_bench(args: argparse.Namespace) -> int:
                  n_instances=args.instances)
 
 
+STUDY_NAMES = ("paper",)
+"""Known studies (`vsloco.studies.paper_study.STUDIES`, listed here so bad names fail fast)."""
+
+
+def _set_value(text: str) -> Any:
+    import tomllib
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
+    """The base `RunConfig` of a study: defaults < --config FILE < --set < --duration/--seed."""
+    from vsloco.studies.config_io import ConfigError, load_config
+
+    overrides: dict[str, Any] = {}
+    for item in args.set_ or ():
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise BadInput(f"--set {item!r}: expected KEY=VALUE")
+        if key in fixed_keys:
+            raise BadInput(f"--set {key}: the study sets it for each run")
+        overrides[key] = _set_value(value.strip())
+    overrides.update({"duration": args.duration, "seed": args.seed})
+    try:
+        return load_config(args.config, overrides)
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
+
+
 def cmd_study(args: argparse.Namespace) -> int:
-    return _fail(f"study {args.name!r}: not implemented yet")
+    if args.name not in STUDY_NAMES:
+        return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
+    from vsloco.studies import paper_study
+
+    base = study_config(args, paper_study.FIXED_KEYS)
+    out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    try:
+        paper_study.STUDIES[args.name](base, out_dir, progress=not args.no_progress,
+                                       figures=not args.no_figures, log=print)
+    except KeyboardInterrupt:
+        print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0
 
 
 if __name__ == "__main__":

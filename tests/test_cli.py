@@ -127,7 +127,8 @@ def test_terrain_file_missing(capsys, tmp_path):
     (["verify", "--instances", "0"], "--instances"),
     (["frobnicate"], "frobnicate"),
     ([], "command"),
-    (["study", "paper"], "paper"),
+    (["study", "nope"], "nope"),
+    (["study", "paper", "--set", "mode=low"], "mode"),
 ])
 def test_bad_flags(capsys, argv, name):
     _bad(capsys, argv, name)

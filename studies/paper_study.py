@@ -1,0 +1,166 @@
+"""`vsloco study paper`: the comparative tests of Sec. 4.2 on the steps terrain.
+
+Four walks, one after the other, each into its own sub-folder (log, summary, figures):
+
+    variable                  variable stiffness (Eq. 18), touchdown adaptation on (Sec. 4.2.1)
+    high                      fixed pitch stiffness [2000, 2000, 1000] Nm/rad (Sec. 4.2.2.1)
+    low                       fixed pitch stiffness [600, 600, 300] Nm/rad (Sec. 4.2.2.2)
+    variable_no_adaptation    variable stiffness, touchdown adaptation off (Sec. 4.2.2.3)
+
+then `comparison.md` and `comparison.json` with, per run, the measured success, fall, distance,
+height gain, peak touchdown force, pitch tracking RMS, minimum tank energy, maximum epsilon and
+solver failures beside what the paper reports, and the comparison figures (Figures 10 and 11 on
+common axes for variable, high and low: `walk_figures.comparison_figures`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from vsloco.sim.config import RunConfig
+
+RUNS: dict[str, dict[str, Any]] = {
+    "variable": {"mode": "variable", "touchdown_adaptation": True},
+    "high": {"mode": "high", "touchdown_adaptation": True},
+    "low": {"mode": "low", "touchdown_adaptation": True},
+    "variable_no_adaptation": {"mode": "variable", "touchdown_adaptation": False},
+}
+"""Label -> what the run changes in the base configuration (always the walk on the steps)."""
+
+PAPER = {
+    "variable": {"climbs": True, "peak_touchdown_force_N": 556.0,
+                 "text": "climbs both steps; peak touchdown force 556 N (Sec. 4.2.2.1, Fig. 11)"},
+    "high": {"climbs": True, "peak_touchdown_force_N": 711.0,
+             "text": "climbs; peak touchdown force 711 N, tracking like variable (Sec. 4.2.2.1, Figs. 10-11)"},
+    "low": {"climbs": False, "peak_touchdown_force_N": None,
+            "text": "smaller impacts, much larger tracking errors; fails to climb the step (Sec. 4.2.2.2)"},
+    "variable_no_adaptation": {"climbs": False, "peak_touchdown_force_N": None,
+                               "text": "fails the task (Sec. 4.2.2.3)"},
+}
+"""What the paper reports for each run (CENTAURO hardware, two wooden steps of 6 and 4 cm)."""
+
+COLUMNS = ("success", "fell", "distance_m", "base_height_gain_m", "peak_touchdown_force_N",
+           "joint_tracking_rms_rad", "min_tank_energy_J", "max_epsilon", "solver_failures")
+"""Measured columns of the comparison, summary.json keys."""
+
+COMPARED = ("variable", "high", "low")
+"""Runs overlaid in the comparison figures (Figures 10 and 11)."""
+
+FIXED_KEYS = ("scenario", "mode", "terrain", "planner.touchdown_adaptation")
+"""Configuration keys the study sets per run (a --set of them is refused)."""
+
+
+def study_configs(base: RunConfig) -> dict[str, RunConfig]:
+    """The four runs' configurations: `base` on the steps terrain with each run's changes."""
+    out = {}
+    for label, change in RUNS.items():
+        planner = dataclasses.replace(base.planner, touchdown_adaptation=change["touchdown_adaptation"])
+        out[label] = dataclasses.replace(base, scenario="walk", terrain="steps", mode=change["mode"],
+                                         planner=planner)
+    return out
+
+
+def comparison_rows(summaries: dict[str, dict]) -> dict[str, dict]:
+    """Per run: the measured COLUMNS (None when a summary lacks one) and the paper's values."""
+    rows = {}
+    for label, summary in summaries.items():
+        row = {key: summary.get(key) for key in COLUMNS}
+        row["paper"] = PAPER.get(label, {})
+        rows[label] = row
+    return rows
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}" if abs(value) < 1 else f"{value:.1f}"
+    return str(value)
+
+
+def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
+    heads = ["run", *COLUMNS, "paper: climbs", "paper: peak touchdown force [N]", "paper"]
+    lines = ["# Sec. 4.2 comparison on the steps terrain (vsloco study paper)", ""]
+    if note:
+        lines += [note, ""]
+    lines += ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for label, row in rows.items():
+        paper = row.get("paper", {})
+        cells = [label, *(_cell(row[key]) for key in COLUMNS), _cell(paper.get("climbs")),
+                 _cell(paper.get("peak_touchdown_force_N")), paper.get("text", "")]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Measured: the simulated crawl (ground-truth forces averaged over each 5 ms control "
+              "period, largest within 0.3 s of a touchdown; pitch tracking RMS of q_des - q). "
+              "Paper: CENTAURO on two wooden steps (6 cm and 4 cm)."]
+    return "\n".join(lines) + "\n"
+
+
+def write_comparison(rows: dict[str, dict], out_dir: Path, meta: dict | None = None) -> tuple[Path, Path]:
+    from vsloco.sim.runlog import _jsonable
+    out_dir = Path(out_dir)
+    md = out_dir / "comparison.md"
+    js = out_dir / "comparison.json"
+    note = ""
+    if meta and meta.get("duration_limit_s") is not None:
+        note = f"Time limit per run: {meta['duration_limit_s']:g} s of simulated time."
+    md.write_text(comparison_markdown(rows, note), encoding="utf-8")
+    js.write_text(json.dumps(_jsonable({"runs": rows, **(meta or {})}), indent=2) + "\n", encoding="utf-8")
+    return md, js
+
+
+def _line(label: str, s: dict, wall: float) -> str:
+    def num(key, fmt):
+        v = s.get(key)
+        return format(v, fmt) if isinstance(v, (int, float)) and not isinstance(v, bool) else "-"
+    fell = f"FELL at {num('duration_s', '.1f')} s" if s.get("fell") else f"no fall in {num('duration_s', '.1f')} s"
+    tank = f" | min tank {num('min_tank_energy_J', '.3g')} J | max eps {num('max_epsilon', '.3g')}" \
+        if "min_tank_energy_J" in s else ""
+    return (f"  {label}: success {s.get('success')} | {fell} | distance {num('distance_m', '.2f')} m | "
+            f"height gain {num('base_height_gain_m', '.3f')} m | peak touchdown "
+            f"{num('peak_touchdown_force_N', '.0f')} N | tracking RMS {num('joint_tracking_rms_rad', '.4f')} rad"
+            f"{tank} | solver failures {s.get('solver_failures')} | {wall:.0f} s wall")
+
+
+def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
+                    log: Callable[[str], None] = print) -> dict:
+    """Run the four walks into out_dir/<label>/, then the comparison files and figures.
+    Returns {"rows": ..., "files": [...]}."""
+    from vsloco.sim import runner
+    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
+    from vsloco.studies.config_io import save_config
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    configs = study_configs(base)
+    summaries: dict[str, dict] = {}
+    for k, (label, cfg) in enumerate(configs.items(), start=1):
+        run_dir = out_dir / label
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_config(cfg, run_dir / CONFIG_NAME)
+        log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}, touchdown adaptation "
+            f"{'on' if cfg.planner.touchdown_adaptation else 'off'}, steps terrain, up to {cfg.duration:g} s")
+        wall0 = time.perf_counter()
+        summaries[label] = runner.run(cfg, run_dir, progress=progress)
+        if figures and (run_dir / LOG_NAME).exists():
+            from vsloco.studies.figures import make_figures
+            make_figures(run_dir / LOG_NAME, run_dir)
+        log(_line(label, summaries[label], time.perf_counter() - wall0))
+    rows = comparison_rows(summaries)
+    for label in rows:
+        rows[label]["run_dir"] = label
+    meta = {"terrain": "steps", "duration_limit_s": base.duration, "paper": PAPER}
+    files = list(write_comparison(rows, out_dir, meta))
+    if figures:
+        from vsloco.studies.walk_figures import comparison_figures
+        files += comparison_figures({label: out_dir / label / LOG_NAME for label in COMPARED}, out_dir)
+    log(f"comparison: {out_dir / 'comparison.md'}")
+    return {"rows": rows, "files": files}
+
+
+STUDIES: dict[str, Callable[..., dict]] = {"paper": run_paper_study}
+"""Study name -> runner(base_config, out_dir, progress, figures, log)."""
