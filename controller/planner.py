@@ -9,6 +9,15 @@ for the next leg, swing order LF, RB, RF, LB. Time-driven transitions, plus cont
 - late touchdown: no contact after t_s, the foot keeps descending at constant speed
   (CONTACT_SEARCH) until contact.
 
+Step-up reflex (our addition, `step_up_reflex`): a blind round wheel aimed within a wheel
+radius behind a riser lands on the riser's edge, where it either rolls off or carries no load.
+An early touchdown more than `step_up_height` above the lift-off height says that the ground
+rises somewhere under the wheel, so the foot is placed once more: it lifts by `step_up_lift`,
+moves `step_up_advance` (at least a wheel radius) forward and lands again, with the same
+touchdown rules. On a genuine tread this only moves the foothold a few centimetres; on an edge
+it puts the wheel on the tread. The first contact is kept as a touchdown of kind "step-up" (its
+impact counts) but does not end the step.
+
 On every touchdown the planner takes the measured foot position as the new foothold (it re-syncs
 its internal model with the measured configuration) and the next MPC solve replans from there.
 Without adaptation the planner ignores contact signals and goes from SWING to ALL_STANCE after
@@ -38,6 +47,9 @@ SWING_ORDER = (0, 3, 1, 2)
 ALL_STANCE, SWING, CONTACT_SEARCH, DONE = 0, 1, 2, 3
 LEAD = 5.0 / 8.0
 """Fraction of a step length a foot lands ahead of its nominal place (see the module doc)."""
+STEP_UP_LIFT_FIRST, STEP_UP_LAND_VERTICAL = 0.35, 0.35
+"""Shape of a step-up reflex's swing: the foot moves forward only between 35% and 65% of it,
+near its apex, so it passes over the edge and comes down onto the tread."""
 PHASE_NAMES = {ALL_STANCE: "all-stance", SWING: "swing", CONTACT_SEARCH: "contact search", DONE: "done"}
 
 
@@ -69,6 +81,21 @@ class PlannerParams:
     segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5."""
     polygon_margin: float = 0.04
     """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04."""
+    step_up_reflex: bool = True
+    """Place the foot once more after an early touchdown above the lift-off height (see the
+    module doc). Default true; off, the FSM is the paper's."""
+    step_up_height: float = 0.015
+    """m. Height above the lift-off height of an early touchdown that triggers the step-up
+    reflex. Default 0.015 (touchdowns on flat ground stay within 5 mm)."""
+    step_up_lift: float = 0.08
+    """m. Apex of the reflex's swing above the contact point. Default 0.08 (a wheel on an edge
+    sits at most a wheel radius, 0.078 m, below the tread, and the foot lags its reference)."""
+    step_up_advance: float = 0.08
+    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08."""
+    step_up_max: int = 1
+    """-. Reflexes at most per step: each one extends the swing. Default 1."""
+    step_up_time: float = 0.6
+    """s. Duration of the reflex's swing. Default 0.6."""
     touchdown_adaptation: bool = True
     """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
 
@@ -82,6 +109,9 @@ class PlannerParams:
             raise ValueError(f"planner.lift_first: must be in [0, 0.5), got {self.lift_first}")
         if not 0.0 <= self.contact_window < 1.0:
             raise ValueError(f"planner.contact_window: must be in [0, 1), got {self.contact_window}")
+        for name in ("step_up_height", "step_up_lift", "step_up_advance", "step_up_time", "step_up_max"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
         if self.polygon_margin < 0:
             raise ValueError(f"planner.polygon_margin: must be non-negative, got {self.polygon_margin}")
 
@@ -93,11 +123,12 @@ def quintic(s: float) -> tuple[float, float]:
 
 
 def swing_reference(p0: np.ndarray, p1: np.ndarray, apex: float, t_s: float, tau: float,
-                    lift_first: float = 0.0):
+                    lift_first: float = 0.0, land_vertical: float = 0.0):
     """Foot position and velocity at time `tau` into a swing from p0 to p1 (Sec. 2.1): z in two
     quintic segments (lift to the apex, land); x and y in one quintic that starts after the
-    fraction `lift_first` of the swing, so the foot rises before it moves toward an unseen riser."""
-    span = t_s * (1.0 - lift_first)
+    fraction `lift_first` of the swing (the foot rises before it moves toward an unseen riser) and
+    ends the fraction `land_vertical` before the swing's end (the foot then only descends)."""
+    span = t_s * (1.0 - lift_first - land_vertical)
     b, db = quintic((tau - lift_first * t_s) / span)
     pos = p0 + (p1 - p0) * b
     vel = (p1 - p0) * db / span
@@ -146,6 +177,9 @@ class CrawlPlanner:
         self.swing_p1 = np.zeros(3)
         self.touchdowns: list[dict] = []
         self.contact_mask = np.ones(4, dtype=bool)
+        self._swing_shape = (params.swing_apex, params.t_swing, params.lift_first, 0.0)
+        """This swing's apex, duration, lift_first and land_vertical (see swing_reference)."""
+        self._replacing = 0  # step-up reflexes so far in this step
 
     # -- gait schedule ----------------------------------------------------------------------
     @property
@@ -177,15 +211,22 @@ class CrawlPlanner:
             self.swing_leg = leg
             self.swing_p0 = self.feet[leg].copy()
             self.swing_p1 = self._target(leg, self.swing_p0)
+            self._swing_shape, self._replacing = (p.swing_apex, p.t_swing, p.lift_first, 0.0), 0
             self.phase, self.phase_t0 = SWING, t
             self.contact_mask = np.ones(4, dtype=bool)
             self.contact_mask[leg] = False
             return
         if self.phase == SWING:
             leg = self.swing_leg
-            if p.touchdown_adaptation and tau >= p.contact_window * p.t_swing and contact[leg]:
-                self._touchdown(t, leg, measured_feet[leg], "early" if tau < p.t_swing else "nominal")
-            elif tau >= p.t_swing:
+            t_s = self._swing_shape[1]
+            if p.touchdown_adaptation and tau >= p.contact_window * t_s and contact[leg]:
+                foot = measured_feet[leg]
+                if (p.step_up_reflex and self._replacing < p.step_up_max and tau < t_s
+                        and foot[2] - self.swing_p0[2] > p.step_up_height):
+                    self._step_up(t, leg, foot)
+                else:
+                    self._touchdown(t, leg, foot, "early" if tau < t_s else "nominal")
+            elif tau >= t_s:
                 if p.touchdown_adaptation:
                     self.phase, self.phase_t0 = CONTACT_SEARCH, t
                 else:
@@ -195,6 +236,17 @@ class CrawlPlanner:
             leg = self.swing_leg
             if contact[leg]:
                 self._touchdown(t, leg, measured_feet[leg], "late")
+
+    def _step_up(self, t: float, leg: int, foot: np.ndarray) -> None:
+        """The step-up reflex (module doc): a short swing from the contact, forward and down."""
+        p = self.p
+        self.touchdowns.append({"t": t, "leg": leg, "kind": "step-up", "pos": np.array(foot)})
+        self.swing_p0 = np.array(foot, dtype=float)
+        self.swing_p1 = self.swing_p0 + np.array([p.step_up_advance, 0.0, 0.0])
+        # over the edge at the apex first, then straight down onto the tread
+        self._swing_shape = (p.step_up_lift, p.step_up_time, STEP_UP_LIFT_FIRST, STEP_UP_LAND_VERTICAL)
+        self._replacing += 1
+        self.phase_t0 = t
 
     def _touchdown(self, t: float, leg: int, foothold: np.ndarray, kind: str) -> None:
         self.feet[leg] = foothold
@@ -209,9 +261,9 @@ class CrawlPlanner:
         """4x3 foot positions and velocities: stance feet stationary, the swing foot on its curve."""
         pos, vel = self.feet.copy(), np.zeros((4, 3))
         if self.phase == SWING:
+            apex, t_s, lift_first, land_vertical = self._swing_shape
             pos[self.swing_leg], vel[self.swing_leg] = swing_reference(
-                self.swing_p0, self.swing_p1, self.p.swing_apex, self.p.t_swing, t - self.phase_t0,
-                self.p.lift_first)
+                self.swing_p0, self.swing_p1, apex, t_s, t - self.phase_t0, lift_first, land_vertical)
         elif self.phase == CONTACT_SEARCH:
             pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, self.p.search_speed * (t - self.phase_t0)])
             vel[self.swing_leg] = [0.0, 0.0, -self.p.search_speed]
@@ -220,7 +272,7 @@ class CrawlPlanner:
     def swing_progress(self, t: float) -> float:
         """Fraction of the nominal swing elapsed (0 outside swings; >= 1 in contact search)."""
         if self.phase == SWING:
-            return (t - self.phase_t0) / self.p.t_swing
+            return (t - self.phase_t0) / self._swing_shape[1]
         return 1.0 if self.phase == CONTACT_SEARCH else 0.0
 
     # -- MPC inputs -----------------------------------------------------------------------
@@ -231,6 +283,7 @@ class CrawlPlanner:
         feet = self.feet[:, :2].copy()
         phase, t0, idx, leg = self.phase, self.phase_t0, self.order_index, self.swing_leg
         target = self.swing_p1[:2].copy() if leg >= 0 else None
+        t_swing = self._swing_shape[1] if phase == SWING else p.t_swing  # a step-up swing is short
         out = []
         for k in range(1, n + 1):
             tk = t + k * dt
@@ -239,11 +292,11 @@ class CrawlPlanner:
                 if phase == ALL_STANCE and tk - t0 >= p.t_all_stance and feet[:, 0].mean() < self.goal_x:
                     leg = SWING_ORDER[idx % 4]
                     target = self.foothold_xy(feet, leg)
-                    phase, t0 = SWING, t0 + p.t_all_stance
-                elif phase in (SWING, CONTACT_SEARCH) and tk - t0 >= p.t_swing:
+                    phase, t0, t_swing = SWING, t0 + p.t_all_stance, p.t_swing
+                elif phase in (SWING, CONTACT_SEARCH) and tk - t0 >= t_swing:
                     feet[leg] = target
                     idx += 1
-                    phase, t0, leg = ALL_STANCE, max(t0 + p.t_swing, t), -1
+                    phase, t0, leg = ALL_STANCE, max(t0 + t_swing, t), -1
                 else:
                     break
             if phase in (SWING, CONTACT_SEARCH):

@@ -7,17 +7,46 @@ from __future__ import annotations
 
 import importlib
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
+
+from vsloco.formulations.runtime import FastCall
+
+
+class Outputs(Mapping):
+    """A solve's outputs by name, read lazily from the solver's buffers: each access returns a
+    fresh 2-D copy (as ``DM.full()`` would), so a result kept by the caller never changes when
+    the solver runs again. Reading only what is needed keeps the 200 Hz loop cheap."""
+
+    def __init__(self, fast: FastCall) -> None:
+        self._fast = fast
+        self._names = fast.output_names
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        raw = self._fast.out(name)
+        sp = self._fast._out_sp[name]
+        return np.array(raw, dtype=float).reshape(sp.size1(), sp.size2(), order="F")
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
 
 
 class NamedCall:
     """Call a casadi Function by input name; outputs as numpy arrays by name.
 
+    The call goes through preallocated buffers (`vsloco.formulations.runtime.FastCall`): about
+    45 us instead of 300 us for the stiffness-and-force QP, whose plain keyword call mostly
+    converts its twenty outputs.
+
     With `record_every` > 0 it keeps a copy of the inputs of every n-th successful call (at
     most `record_max`), so offline verification can re-solve the problems whose solutions the
     controller used in closed loop (a failed call's output never reaches the robot: it is
-    retried or replaced by a fallback, and counted by the caller).
+    retried or replaced by a fallback, and counted by the caller). The inputs of the first
+    `record_max` failed calls are kept too (`failed`), for offline study of the failures.
     """
 
     def __init__(self, fun, kind: str, params=None, record_every: int = 0, record_max: int = 50) -> None:
@@ -28,21 +57,32 @@ class NamedCall:
         self.record_every = record_every
         self.record_max = record_max
         self.recorded: list[dict[str, np.ndarray]] = []
+        self.failed: list[dict[str, np.ndarray]] = []
         self._calls = 0
+        self._fast = FastCall(fun, kind)
+        self._outputs = Outputs(self._fast)
 
-    def __call__(self, **inputs) -> dict[str, np.ndarray] | None:
-        """Outputs by name, or None when the solver raised (ill-posed data, solver error):
-        the caller falls back and counts it; nothing from a failed call reaches the joints."""
-        try:
-            out = self.fun.call({k: np.asarray(v, dtype=float) for k, v in inputs.items()})
-        except RuntimeError:
-            return None
-        out = {k: np.asarray(v.full()) for k, v in out.items()}
-        if self.record_every and solved(out):
-            if self._calls % self.record_every == 0 and len(self.recorded) < self.record_max:
-                self.recorded.append({k: np.array(v, dtype=float) for k, v in inputs.items()})
-            self._calls += 1
+    def __call__(self, **inputs) -> Outputs | None:
+        """Outputs by name (valid until the next call), or None when the evaluation reported
+        an error (ill-posed data, solver error): the caller falls back and counts it; nothing
+        from a failed call reaches the joints."""
+        fast = self._fast
+        for k, v in inputs.items():
+            fast.set(k, v)
+        ok = fast.evaluate() == 0
+        out = self._outputs if ok else None
+        if solved(out):
+            if self.record_every:
+                if self._calls % self.record_every == 0 and len(self.recorded) < self.record_max:
+                    self.recorded.append(_copy_inputs(inputs))
+                self._calls += 1
+        elif len(self.failed) < self.record_max:
+            self.failed.append(_copy_inputs(inputs))
         return out
+
+
+def _copy_inputs(inputs: dict) -> dict[str, np.ndarray]:
+    return {k: np.array(v, dtype=float) for k, v in inputs.items()}
 
 
 def solved(out: dict | None, *names: str) -> bool:
@@ -73,17 +113,22 @@ def load_solvers(params_by_name: dict, generated: bool = True, record_every: dic
 INSTANCES_NAME = "solver_instances.npz"
 
 
-def save_recorded(path, solvers: dict[str, NamedCall]) -> None:
+FAILED_NAME = "solver_failures.npz"
+
+
+def save_recorded(path, solvers: dict[str, NamedCall], which: str = "recorded") -> None:
     """One npz: '<formulation>/<input>' stacked over the recorded calls, and
-    '<formulation>/params' the Params they were solved with (JSON)."""
+    '<formulation>/params' the Params they were solved with (JSON). `which` is "recorded" (the
+    successful calls kept for verification) or "failed" (the failed calls)."""
     import dataclasses
     import json
     entries = {}
     for name, s in solvers.items():
-        if not s.recorded:
+        calls = getattr(s, which)
+        if not calls:
             continue
-        for key in s.recorded[0]:
-            entries[f"{name}/{key}"] = np.stack([r[key] for r in s.recorded])
+        for key in calls[0]:
+            entries[f"{name}/{key}"] = np.stack([r[key] for r in calls])
         entries[f"{name}/params"] = np.array(json.dumps(dataclasses.asdict(s.params)))
     if entries:
         np.savez_compressed(path, **entries)

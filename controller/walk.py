@@ -51,10 +51,20 @@ class WalkGains:
     feet: float = 50.0
     shank: float = 20.0
     posture: float = 2.0
+    terrain_pitch_tau: float = 0.5
+    """s. Time constant with which the base pitch reference follows the slope of the footholds
+    (front feet against back feet): on a step, a level base would leave the lower legs short of
+    the ground (knees straight, feet in the air). 0 keeps the base level. Default 0.5."""
 
 
 class WalkController:
     """One crawl: `planner_tick` at 10 Hz, `tick` at 200 Hz. Solvers are callables by name."""
+
+    MPC_RETRY_GROWTH = (0.02, 0.05, 0.1)
+    """m. Enlargements of every support polygon tried, in turn, when the jerk MPC is infeasible."""
+
+    IK_LIMIT_MARGIN = 1e-4
+    """rad. The IK's reference is kept this far inside its joint ranges (see `_ik`)."""
 
     N_TASK1 = 22
     """Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
@@ -66,6 +76,7 @@ class WalkController:
         "com_des": ((3,), "m", "CoM reference (jerk MPC, Eq. 1), world frame"),
         "phase": ((), "-", "planner phase: 0 all-stance, 1 swing, 2 contact search, 3 done"),
         "swing_leg": ((), "-", "leg in swing (0 LF, 1 RF, 2 LB, 3 RB), -1 none"),
+        "solver_failures": ((), "-", "failed solves so far, all solvers (each fell back safely)"),
     }
     VARIABLE_LOG_CHANNELS = variable_stiffness.LOG_CHANNELS
     """Added to the instance's LOG_CHANNELS in mode "variable"."""
@@ -86,13 +97,17 @@ class WalkController:
         self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
         self.q_min_ik, self.q_max_ik = self._ik_limits(model, q0, gains)
         self.q_ref = q0.copy()
+        self.base_pitch_ref = 0.0
+        """rad. Base pitch reference (rotation about world y; negative is nose up)."""
         self.J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])  # posture task: the joints
         feet = model.feet_positions()
         self.com_height = model.com()[2] - feet[:, 2].mean()
         self.com_offset = model.com()[:2] - feet[:, :2].mean(axis=0)
-        self.planner = CrawlPlanner(planner_params, feet, goal_x)
+        # The planner's goal is on the feet's mean x. At rest the CoM is over the feet and the base
+        # centre com_offset behind the CoM, so the feet must get that much past the base's goal.
+        self.planner = CrawlPlanner(planner_params, feet, goal_x + self.com_offset[0])
         self.goal_base_x = goal_x + (q0[0] - feet[:, 0].mean())
-        """Base x at which the walk counts as arrived (the planner's goal is on the feet's mean x)."""
+        """Base x at which the walk counts as arrived."""
         self.mpc_dt, self.mpc_n, self.mpc_k = mpc_dt, mpc_horizon, mpc_halfplanes
         self.com_state = np.zeros((2, 3))   # [x, xd, xdd] per horizontal axis, reference
         self.com_state[:, 0] = model.com()[:2]
@@ -167,10 +182,19 @@ class WalkController:
                     com_offset=self.com_offset, polygon_a=A, polygon_b=b, margin=0.0)  # margin: above
         out = self.solvers["jerk_mpc"](**args)
         if not solved(out, "jerk"):
-            # The LIP is unstable (time constant sqrt(z/g) = 0.27 s): over a 7 s horizon the set of
-            # jerks that keeps every ZMP inside its polygon is so thin that DAQP and clarabel both
-            # call some feasible instances infeasible. Retry with the polygons of the later part
-            # of the horizon dropped (their cost terms stay); counted as retries, not failures.
+            # The LIP is unstable (time constant sqrt(z/g) = 0.27 s): when the schedule changes
+            # late (a late touchdown, a step-up reflex) the reference CoM may be moving too fast
+            # to stay in its polygon, and over a 7 s horizon DAQP and clarabel also call some
+            # feasible instances infeasible. Retry with every polygon enlarged (the plan stays
+            # close to the support instead of leaving it), then with the later polygons dropped;
+            # counted as retries, not failures.
+            edges = np.any(A != 0.0, axis=1)
+            for grow in self.MPC_RETRY_GROWTH:
+                out = self.solvers["jerk_mpc"](**{**args, "polygon_b": np.where(edges, b + grow, b)})
+                self.mpc_retries += 1
+                if solved(out, "jerk"):
+                    break
+        if not solved(out, "jerk"):
             for keep in (n // 2, n // 3, n // 6):
                 A2, b2 = A.copy(), b.copy()
                 A2[keep * k:], b2[keep * k:] = 0.0, 1.0
@@ -201,7 +225,8 @@ class WalkController:
         f = self._forces(m, t, measured_feet, com_measured, jc_act) if vs is None else None
         qd_cmd, feet_ref, com_ref = self._ik(t)
         extra = {"feet_pos": measured_feet.ravel(), "feet_des": feet_ref.ravel(), "com_pos": com_measured,
-                 "com_des": com_ref, "phase": self.planner.phase, "swing_leg": self.planner.swing_leg}
+                 "com_des": com_ref, "phase": self.planner.phase, "swing_leg": self.planner.swing_leg,
+                 "solver_failures": self.total_solver_failures}
         kp = self.kp
         if vs is not None:  # Eq. 18 on the references held over the next period (variable_stiffness)
             p = vs.pitch
@@ -240,13 +265,16 @@ class WalkController:
         J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(), J_shank])
         xd1 = np.concatenate([
             com_vel_ref + g.com * (com_pos_ref - com_now),
-            g.base_orientation * _rot_error(R),
+            g.base_orientation * _rot_error(R @ self._base_rotation_ref().T),
             (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
             g.shank * shank_err,
         ])
         xd2 = g.posture * (self.q_nom - self.q_ref[7:])
-        # A reference past a limit (after a re-sync) would make the limit rows ill-posed: clamp.
-        self.q_ref[7:] = np.clip(self.q_ref[7:], self.q_min_ik, self.q_max_ik)
+        # A reference past a limit (after a re-sync) would make the limit rows ill-posed, and one
+        # exactly on it gives a zero-width velocity bound on which DAQP can fail (seen in the
+        # level-2 QP with six joints on their limits): clamp just inside.
+        self.q_ref[7:] = np.clip(self.q_ref[7:], self.q_min_ik + self.IK_LIMIT_MARGIN,
+                                 self.q_max_ik - self.IK_LIMIT_MARGIN)
         out = self.solvers["ik_cascade"](J1=J1, xd1=xd1, J2=self.J2, xd2=xd2, q_joint=self.q_ref[7:],
                                          q_min=self.q_min_ik, q_max=self.q_max_ik, qd_max=m.qd_max)
         if solved(out, "qd"):
@@ -263,6 +291,17 @@ class WalkController:
         com_acc[:2] = self._com_at(t)[:, 2]
         return dict(p_foot_com=(feet - com).ravel(), mass=m.mass, com_acc_des=com_acc,
                     contact_mask=self.planner.contact_mask.astype(float))
+
+    def _base_rotation_ref(self) -> np.ndarray:
+        """Base orientation reference: level in roll and yaw, pitched like the footholds (front
+        pair against back pair), low-pass filtered (WalkGains.terrain_pitch_tau)."""
+        tau = self.gains.terrain_pitch_tau
+        if tau > 0:
+            f = self.planner.feet
+            target = -np.arctan2(f[:2, 2].mean() - f[2:, 2].mean(), f[:2, 0].mean() - f[2:, 0].mean())
+            self.base_pitch_ref += min(self.dt / tau, 1.0) * (target - self.base_pitch_ref)
+        c, s = np.cos(self.base_pitch_ref), np.sin(self.base_pitch_ref)
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
     def _forces(self, m: RobotModel, t: float, feet: np.ndarray, com: np.ndarray,
                 jc_act: np.ndarray) -> np.ndarray:

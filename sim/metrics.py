@@ -101,7 +101,9 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
     did not fall. distance_m / base_height_gain_m: final minus initial base x / z.
     peak_touchdown_force_N: max over touchdowns of the impact force (module docstring), None with
     no touchdowns; peak_touchdown_force_per_leg_N: the same per leg (None for a leg that never
-    touched down). joint_tracking_rms_rad: `tracking_rms` over `pitch_joints`.
+    touched down). joint_tracking_rms_rad: `tracking_rms` over `pitch_joints`. touchdowns counts
+    every touchdown event, the first contacts of step-up reflexes (step_up_reflexes, see the
+    planner) included: their impacts count in the peak force too.
     """
     base = channel(log, "base_pos")
     if base is None or len(base) == 0:
@@ -119,6 +121,7 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "touchdowns": len(touchdowns),
         "early_touchdowns": kinds.count("early"),
         "late_touchdowns": kinds.count("late"),
+        "step_up_reflexes": kinds.count("step-up"),
         "peak_touchdown_force_N": peak,
         "peak_touchdown_force_per_leg_N": per_leg,
         "peak_touchdown_force_step_N": step_peak,

@@ -183,8 +183,9 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
     log.save(out_dir / LOG_NAME, complete=not interrupted, touchdowns=events)
     if hasattr(controller, "solvers"):
-        from vsloco.controller.solvers import INSTANCES_NAME, save_recorded
+        from vsloco.controller.solvers import FAILED_NAME, INSTANCES_NAME, save_recorded
         save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
+        save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
     write_summary(out_dir / SUMMARY_NAME, summary)
     if interrupted:
         raise KeyboardInterrupt

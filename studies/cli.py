@@ -266,7 +266,8 @@ def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -
         stats = (f"success {summary.get('success')} | distance {num('distance_m', '.3f')} m | "
                  f"height gain {num('base_height_gain_m', '.3f')} m | touchdowns "
                  f"{summary.get('touchdowns')} ({summary.get('early_touchdowns')} early, "
-                 f"{summary.get('late_touchdowns')} late) | peak touchdown force "
+                 f"{summary.get('late_touchdowns')} late, {summary.get('step_up_reflexes', 0)} step-up) | "
+                 f"peak touchdown force "
                  f"{num('peak_touchdown_force_N', '.0f')} N | pitch tracking RMS "
                  f"{num('joint_tracking_rms_rad', '.4f')} rad\n{speed}")
     else:

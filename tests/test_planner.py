@@ -42,12 +42,12 @@ def test_quintic_and_swing_curve_endpoints():
 
 def test_swing_velocity_is_the_derivative_of_position():
     p0, p1 = np.array([0.1, 0.2, 0.0]), np.array([0.3, 0.2, 0.05])
-    for lift_first in (0.0, 0.3):
-        for tau in (0.1, 0.3, 0.7, 0.9):
+    for lift_first, land in ((0.0, 0.0), (0.3, 0.0), (0.35, 0.35)):
+        for tau in (0.1, 0.3, 0.45, 0.7, 0.9):
             h = 1e-6
-            a, _ = swing_reference(p0, p1, 0.12, 1.0, tau - h, lift_first)
-            b, _ = swing_reference(p0, p1, 0.12, 1.0, tau + h, lift_first)
-            _, v = swing_reference(p0, p1, 0.12, 1.0, tau, lift_first)
+            a, _ = swing_reference(p0, p1, 0.12, 1.0, tau - h, lift_first, land)
+            b, _ = swing_reference(p0, p1, 0.12, 1.0, tau + h, lift_first, land)
+            _, v = swing_reference(p0, p1, 0.12, 1.0, tau, lift_first, land)
             assert np.allclose((b - a) / (2 * h), v, atol=1e-5)
 
 
@@ -81,7 +81,7 @@ def test_nominal_crawl_follows_the_swing_order_and_reaches_the_goal():
 
 
 def test_early_touchdown_truncates_the_swing_at_the_contact():
-    p = PlannerParams()
+    p = PlannerParams(step_up_reflex=False)  # the paper's rule
     planner = CrawlPlanner(p, FEET, goal_x=5.0)
     t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
     assert planner.phase == SWING and planner.swing_leg == SWING_ORDER[0]
@@ -157,3 +157,47 @@ def test_min_advance_keeps_a_stuck_foot_stepping():
     plain = CrawlPlanner(PlannerParams(), FEET, goal_x=10.0)
     plain.feet[0, 0] += 0.2
     assert plain._target(0, plain.feet[0])[0] < plain.feet[0, 0] + p.step_length
+
+
+def test_step_up_reflex_places_the_foot_once_more_over_the_edge():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    leg = planner.swing_leg
+    order = planner.order_index
+    edge_z = 0.03  # a wheel caught on a riser's edge, below the 6 cm tread
+    hits = []
+    def contact(t):
+        c = np.ones(4, bool)
+        pos = planner.feet_reference(t)[0][leg]
+        tau = t - planner.phase_t0
+        c[leg] = tau > 0.5 * planner._swing_shape[1] and pos[2] <= (edge_z if not hits else 0.06)
+        if c[leg] and planner.phase == SWING and not hits:
+            hits.append(pos.copy())
+        return c
+    t = run_until(planner, t, t + 2 * p.t_swing, contact)
+    kinds = [td["kind"] for td in planner.touchdowns]
+    assert kinds == ["step-up", "early"]           # the first contact did not end the step
+    first, second = planner.touchdowns
+    assert second["t"] - first["t"] < p.step_up_time + 1e-9
+    assert second["pos"][0] >= first["pos"][0] + p.step_up_advance - 1e-6
+    assert abs(second["pos"][2] - 0.06) < 0.01    # landed on the tread
+    assert planner.order_index == order + 1 and planner.phase == ALL_STANCE
+
+
+def test_step_up_reflex_swing_passes_over_the_edge_at_its_apex():
+    from vsloco.controller.planner import STEP_UP_LAND_VERTICAL, STEP_UP_LIFT_FIRST
+    p = PlannerParams()
+    p0 = np.array([0.5, 0.2, 0.03]); p1 = p0 + np.array([p.step_up_advance, 0.0, 0.0])
+    for tau in np.linspace(0.0, p.step_up_time, 61):
+        pos, _ = swing_reference(p0, p1, p.step_up_lift, p.step_up_time, tau,
+                                 STEP_UP_LIFT_FIRST, STEP_UP_LAND_VERTICAL)
+        if p0[0] + 1e-9 < pos[0] < p1[0] - 1e-9:   # while it moves forward it is near its apex
+            assert pos[2] > p0[2] + 0.8 * p.step_up_lift
+
+
+def test_no_step_up_reflex_on_flat_ground_or_without_adaptation():
+    for params in (PlannerParams(), PlannerParams(touchdown_adaptation=False)):
+        planner = CrawlPlanner(params, FEET, goal_x=0.2)
+        run_until(planner, 0.0, 30.0, nominal_contact(planner))
+        assert all(td["kind"] != "step-up" for td in planner.touchdowns)
