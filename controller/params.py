@@ -83,10 +83,12 @@ class ControllerParams:
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     control_dt: float = 0.005
     """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005."""
-    stand_height: float = 0.78
+    stand_height: float = 0.74
     """m. Nominal pelvis height of the bent-knee stance (our choice: the straight-leg height is
-    0.934 m; at 0.78 m a foot can reach 0.33 m ahead of or behind its hip pitch joint before the
-    knee straightens). Default 0.78."""
+    0.934 m). On the steps a back foot still on the ground, 0.6 m behind the CoM while the front
+    feet stand 10 cm higher, reached its knee limit at 0.78 m and lost the ground: the crawl
+    then climbed the steps shifted by -0.05 and 0 m but fell with shifts of -0.10, +0.05 and
+    +0.10 m (`vsloco study steps-offsets`); at 0.74 m it climbs four of the five. Default 0.74."""
 
     stance_foot_x: float = 0.45
     """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 20 cm

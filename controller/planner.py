@@ -169,6 +169,9 @@ class CrawlPlanner:
         self.feet = np.array(feet, dtype=float)
         self.offsets = self.feet[:, :2] - self.feet[:, :2].mean(axis=0)
         self.goal_x = goal_x
+        """m. The crawl stops (DONE) at the end of an all-stance phase once this x is reached: by
+        the base when `step` is given the base's x, else by the feet's mean x."""
+        self._lag = 0.0  # feet's mean x minus the base's x, when the base's x is given
         self.phase = ALL_STANCE
         self.phase_t0 = 0.0
         self.order_index = 0
@@ -199,12 +202,16 @@ class CrawlPlanner:
     def done(self) -> bool:
         return self.phase == DONE
 
-    def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray) -> None:
-        """Advance the FSM at time t with the contact flags (per foot) from the estimator."""
+    def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray,
+             base_x: float | None = None) -> None:
+        """Advance the FSM at time t with the contact flags (per foot) from the estimator and,
+        optionally, the measured base x (the goal then applies to the base)."""
         p = self.p
+        if base_x is not None:
+            self._lag = self.feet[:, 0].mean() - base_x
         tau = t - self.phase_t0
         if self.phase == ALL_STANCE and tau >= p.t_all_stance:
-            if self.feet[:, 0].mean() + 1e-9 >= self.goal_x:
+            if self.feet[:, 0].mean() - self._lag + 1e-9 >= self.goal_x:
                 self.phase = DONE
                 return
             leg = self.next_leg
@@ -289,7 +296,8 @@ class CrawlPlanner:
             tk = t + k * dt
             # Advance the nominal schedule up to tk.
             while True:
-                if phase == ALL_STANCE and tk - t0 >= p.t_all_stance and feet[:, 0].mean() < self.goal_x:
+                if (phase == ALL_STANCE and tk - t0 >= p.t_all_stance
+                        and feet[:, 0].mean() - self._lag < self.goal_x):
                     leg = SWING_ORDER[idx % 4]
                     target = self.foothold_xy(feet, leg)
                     phase, t0, t_swing = SWING, t0 + p.t_all_stance, p.t_swing

@@ -53,7 +53,9 @@ class StandController:
                  mode: str = "high") -> None:
         self.model = model
         self.q_des = q_nominal[7:].copy()
-        self.kp, self.kd = pitch_gains(params, mode)
+        # Standing has no stiffness QP: mode "variable" stands with the high gains, which is
+        # where the walk's variable stiffness starts.
+        self.kp, self.kd = pitch_gains(params, "high" if mode == "variable" else mode)
 
     total_solver_failures = 0
 

@@ -103,11 +103,9 @@ class WalkController:
         feet = model.feet_positions()
         self.com_height = model.com()[2] - feet[:, 2].mean()
         self.com_offset = model.com()[:2] - feet[:, :2].mean(axis=0)
-        # The planner's goal is on the feet's mean x. At rest the CoM is over the feet and the base
-        # centre com_offset behind the CoM, so the feet must get that much past the base's goal.
-        self.planner = CrawlPlanner(planner_params, feet, goal_x + self.com_offset[0])
-        self.goal_base_x = goal_x + (q0[0] - feet[:, 0].mean())
-        """Base x at which the walk counts as arrived."""
+        self.planner = CrawlPlanner(planner_params, feet, goal_x)
+        self.goal_base_x = goal_x
+        """Base x at which the walk counts as arrived (the planner stops there: see tick)."""
         self.mpc_dt, self.mpc_n, self.mpc_k = mpc_dt, mpc_horizon, mpc_halfplanes
         self.com_state = np.zeros((2, 3))   # [x, xd, xdd] per horizontal axis, reference
         self.com_state[:, 0] = model.com()[:2]
@@ -122,6 +120,8 @@ class WalkController:
             self.solver_failures["stiffness_qp"] = 0
             self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.VARIABLE_LOG_CHANNELS}
         self.mpc_retries = 0
+        self.mpc_reanchors = 0
+        self._com_measured = model.com()
         self._n_touchdowns = 0
         self._done_t: float | None = None
 
@@ -185,22 +185,26 @@ class WalkController:
             # The LIP is unstable (time constant sqrt(z/g) = 0.27 s): when the schedule changes
             # late (a late touchdown, a step-up reflex) the reference CoM may be moving too fast
             # to stay in its polygon, and over a 7 s horizon DAQP and clarabel also call some
-            # feasible instances infeasible. Retry with every polygon enlarged (the plan stays
-            # close to the support instead of leaving it), then with the later polygons dropped;
-            # counted as retries, not failures.
+            # feasible instances infeasible. Retries, counted as such (not as failures), in turn:
+            # every polygon enlarged (the plan stays close to the support instead of leaving it);
+            # the plan re-anchored at the measured CoM at rest (a reference that ran away from
+            # the robot is dropped; counted in mpc_reanchors too); the later polygons dropped.
             edges = np.any(A != 0.0, axis=1)
-            for grow in self.MPC_RETRY_GROWTH:
-                out = self.solvers["jerk_mpc"](**{**args, "polygon_b": np.where(edges, b + grow, b)})
-                self.mpc_retries += 1
-                if solved(out, "jerk"):
-                    break
-        if not solved(out, "jerk"):
+            at_rest = np.zeros((2, 3))
+            at_rest[:, 0] = self._com_measured[:2]
+            attempts = [(x0, np.where(edges, b + grow, b), A) for grow in self.MPC_RETRY_GROWTH]
+            attempts += [(at_rest, np.where(edges, b + grow, b), A) for grow in (0.0, *self.MPC_RETRY_GROWTH)]
             for keep in (n // 2, n // 3, n // 6):
                 A2, b2 = A.copy(), b.copy()
                 A2[keep * k:], b2[keep * k:] = 0.0, 1.0
-                out = self.solvers["jerk_mpc"](**{**args, "polygon_a": A2, "polygon_b": b2})
+                attempts.append((x0, b2, A2))
+            for x_start, b_try, a_try in attempts:
+                out = self.solvers["jerk_mpc"](**{**args, "x0": x_start, "polygon_a": a_try, "polygon_b": b_try})
                 self.mpc_retries += 1
                 if solved(out, "jerk"):
+                    if x_start is at_rest:
+                        self.mpc_reanchors += 1
+                    x0 = x_start
                     break
         if not solved(out, "jerk"):
             self.solver_failures["jerk_mpc"] += 1
@@ -212,12 +216,12 @@ class WalkController:
         m = self.model
         m.update(q, v)
         measured_feet = m.feet_positions()
-        self.planner.step(t, contact, measured_feet)
+        self.planner.step(t, contact, measured_feet, base_x=q[0])
         if len(self.planner.touchdowns) != self._n_touchdowns:
             self._n_touchdowns = len(self.planner.touchdowns)
             self.q_ref = q.copy()  # re-sync the internal model with the measured configuration
         # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
-        com_measured = m.com()
+        com_measured = self._com_measured = m.com()
         jc_act = m.contact_jacobian()[:, 6:]
         h = m.nonlinear_effects()
         vs = self.stiffness

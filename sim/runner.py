@@ -74,7 +74,7 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
     solvers = load_solvers(params, record_every={"jerk_mpc": 20, "ik_cascade": 400, "force_qp": 400,
                                                  "stiffness_qp": 400})
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
-    # The planner's goal is on the feet's mean x, which runs with the base's.
+    # The goal is on the base's x (the planner stops once the base has reached it).
     return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
                           mpc_dt=mpc.dt, mpc_horizon=mpc.horizon, mpc_halfplanes=mpc.n_halfplanes)
 
@@ -170,7 +170,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "control_tick_median_ms": float(np.median(tick_ms)) if tick_ms else None,
         "solver_failures": controller.total_solver_failures,
         "solver_failures_by_name": getattr(controller, "solver_failures", {}),
-        "mpc_retries": getattr(controller, "mpc_retries", 0), "interrupted": interrupted,
+        "mpc_retries": getattr(controller, "mpc_retries", 0),
+        "mpc_reanchors": getattr(controller, "mpc_reanchors", 0), "interrupted": interrupted,
         "stopped_early": fell or interrupted, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()

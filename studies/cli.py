@@ -4,8 +4,8 @@
                [--terrain flat|steps|FILE.toml] [--distance M] [--no-touchdown-adaptation]
                [--config FILE] [--out DIR] [--seed N] [--no-progress] [--no-figures]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
-    vsloco study paper [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
-                       [--no-progress] [--no-figures]
+    vsloco study paper|steps-offsets [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
+                                     [--no-progress] [--no-figures]
 
 Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
 Flags override the `--config` TOML file, which overrides the defaults of `RunConfig`.
@@ -107,8 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="random instances per formulation")
     bench.set_defaults(func=cmd_bench)
 
-    study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the steps)")
-    study.add_argument("name", metavar="NAME", help="study name: paper")
+    study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the "
+                           "steps) or 'steps-offsets' (success with the steps shifted along x)")
+    study.add_argument("name", metavar="NAME", help="study name: paper or steps-offsets")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -330,8 +331,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
                  n_instances=args.instances)
 
 
-STUDY_NAMES = ("paper",)
-"""Known studies (`vsloco.studies.paper_study.STUDIES`, listed here so bad names fail fast)."""
+STUDY_NAMES = ("paper", "steps-offsets")
+"""Known studies (see `_study`), listed here so bad names fail fast."""
+
+
+def _study(name: str):
+    """(runner, configuration keys the study sets itself) of a study."""
+    if name == "paper":
+        from vsloco.studies import paper_study
+        return paper_study.run_paper_study, paper_study.FIXED_KEYS
+    from vsloco.studies import robustness_study
+    return robustness_study.run_steps_offsets, robustness_study.FIXED_KEYS
 
 
 def _set_value(text: str) -> Any:
@@ -365,17 +375,15 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
 def cmd_study(args: argparse.Namespace) -> int:
     if args.name not in STUDY_NAMES:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
-    from vsloco.studies import paper_study
-
-    base = study_config(args, paper_study.FIXED_KEYS)
+    runner, fixed_keys = _study(args.name)
+    base = study_config(args, fixed_keys)
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
     try:
-        paper_study.STUDIES[args.name](base, out_dir, progress=not args.no_progress,
-                                       figures=not args.no_figures, log=print)
+        runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print)
     except KeyboardInterrupt:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED

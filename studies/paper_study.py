@@ -73,6 +73,45 @@ def comparison_rows(summaries: dict[str, dict]) -> dict[str, dict]:
     return rows
 
 
+def _ratio(a, b):
+    return a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b else None
+
+
+def paper_checks(rows: dict[str, dict]) -> list[dict]:
+    """The paper's qualitative findings as checks on the measured rows (issue 5's acceptance):
+    each {"check", "measured", "holds"}; `holds` is None when a run is missing."""
+    def get(label, key):
+        return rows.get(label, {}).get(key)
+    var_f, high_f = get("variable", "peak_touchdown_force_N"), get("high", "peak_touchdown_force_N")
+    var_e, high_e = get("variable", "joint_tracking_rms_rad"), get("high", "joint_tracking_rms_rad")
+    low_e = get("low", "joint_tracking_rms_rad")
+    force_ratio, track_ratio, low_ratio = _ratio(var_f, high_f), _ratio(var_e, high_e), _ratio(low_e, var_e)
+    tanks = [get(label, "min_tank_energy_J") for label in rows if label.startswith("variable")]
+    out = [
+        {"check": "variable succeeds", "measured": get("variable", "success"),
+         "holds": get("variable", "success")},
+        {"check": "variable peak touchdown force at least 15% below high's (paper: 556 vs 711 N, -22%)",
+         "measured": None if force_ratio is None else f"{var_f:.0f} vs {high_f:.0f} N ({100 * (force_ratio - 1):+.0f}%)",
+         "holds": None if force_ratio is None else force_ratio <= 0.85},
+        {"check": "variable tracking RMS within 1.5x high's",
+         "measured": None if track_ratio is None else f"{track_ratio:.2f}x",
+         "holds": None if track_ratio is None else track_ratio <= 1.5},
+        {"check": "low fails, or tracks at least 2x worse than variable",
+         "measured": None if low_ratio is None else
+         f"success {get('low', 'success')}, RMS {low_ratio:.2f}x variable's",
+         "holds": None if get("low", "success") is None else
+         (not get("low", "success")) or (low_ratio is not None and low_ratio >= 2.0)},
+        {"check": "variable without touchdown adaptation fails",
+         "measured": get("variable_no_adaptation", "success"),
+         "holds": None if get("variable_no_adaptation", "success") is None
+         else not get("variable_no_adaptation", "success")},
+        {"check": "minimum tank energy at least 0 J in every variable run",
+         "measured": ", ".join("-" if v is None else f"{v:.3g} J" for v in tanks) or None,
+         "holds": None if not tanks or any(v is None for v in tanks) else min(tanks) >= 0.0},
+    ]
+    return out
+
+
 def _cell(value: Any) -> str:
     if value is None:
         return "-"
@@ -94,6 +133,11 @@ def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
         cells = [label, *(_cell(row[key]) for key in COLUMNS), _cell(paper.get("climbs")),
                  _cell(paper.get("peak_touchdown_force_N")), paper.get("text", "")]
         lines.append("| " + " | ".join(cells) + " |")
+    checks = paper_checks(rows)
+    lines += ["", "## The paper's findings, checked on these runs", "",
+              "| finding | measured | holds |", "|---|---|---|"]
+    for c in checks:
+        lines.append(f"| {c['check']} | {_cell(c['measured'])} | {_cell(c['holds'])} |")
     lines += ["", "Measured: the simulated crawl (ground-truth forces averaged over each 5 ms control "
               "period, largest within 0.3 s of a touchdown; pitch tracking RMS of q_des - q). "
               "Paper: CENTAURO on two wooden steps (6 cm and 4 cm)."]
@@ -109,7 +153,8 @@ def write_comparison(rows: dict[str, dict], out_dir: Path, meta: dict | None = N
     if meta and meta.get("duration_limit_s") is not None:
         note = f"Time limit per run: {meta['duration_limit_s']:g} s of simulated time."
     md.write_text(comparison_markdown(rows, note), encoding="utf-8")
-    js.write_text(json.dumps(_jsonable({"runs": rows, **(meta or {})}), indent=2) + "\n", encoding="utf-8")
+    js.write_text(json.dumps(_jsonable({"runs": rows, "checks": paper_checks(rows), **(meta or {})}),
+                             indent=2) + "\n", encoding="utf-8")
     return md, js
 
 
@@ -160,7 +205,3 @@ def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True,
         files += comparison_figures({label: out_dir / label / LOG_NAME for label in COMPARED}, out_dir)
     log(f"comparison: {out_dir / 'comparison.md'}")
     return {"rows": rows, "files": files}
-
-
-STUDIES: dict[str, Callable[..., dict]] = {"paper": run_paper_study}
-"""Study name -> runner(base_config, out_dir, progress, figures, log)."""

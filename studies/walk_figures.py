@@ -2,7 +2,9 @@
 
 `make_walk_figures(log, out_dir)` draws, from one walk log (`vsloco.sim.runlog` schema plus the
 walk controller's channels `swing_leg`, `feet_pos`, `feet_des`, `com_pos`, `com_des` and the
-runner's `fz_true_peak`):
+runner's `fz_true_mean`, the ground-truth force averaged over each 5 ms control period, which is
+what summary.json's peak_touchdown_force_N reports; a single 0.5 ms step of DART's rigid contact
+scales with 1/dt):
 - contact_forces_fig6.png: per leg the desired, estimated and ground-truth vertical contact force
   (Figure 6 A-D) and, below, the feedforward torques of the three pitch joints (Figure 6 E-H),
   swing periods (from `swing_leg`, so contact search counts as swing) in dashed boxes;
@@ -33,7 +35,10 @@ from vsloco.studies.figures import PITCH, Z, _joint_index, _swing_intervals
 
 WALK_CHANNELS = ("swing_leg",)
 """Channels that mark a log as a walk log (figures.make_figures dispatches on them)."""
-KIND_COLOURS = {"early": "C2", "nominal": "C0", "late": "C3", "blind": "C4", "unknown": "0.4"}
+KIND_COLOURS = {"early": "C2", "nominal": "C0", "late": "C3", "blind": "C4", "step-up": "C1",
+                "unknown": "0.4"}
+FORCE_CHANNEL = "fz_true_mean"
+"""Ground-truth vertical force drawn and peaked, as in summary.json (module docstring)."""
 
 
 def as_log(log: Any) -> dict[str, Any]:
@@ -163,14 +168,14 @@ def _circle_largest(ax, peaks_leg: list[tuple[float, float]]) -> None:
 
 
 def fig11_touchdown_forces(log: Mapping[str, Any], window: float = TOUCHDOWN_WINDOW_S) -> Figure:
-    t, fz = log["t"], vertical_peak_forces(log)
+    t, fz = log["t"], vertical_peak_forces(log, FORCE_CHANNEL)
     events = log_touchdowns(log)
     peaks = touchdown_peaks(t, fz, events, window)
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     overall = max((p[1] for p in peaks if p is not None), default=None)
     for leg, ax in enumerate(axes.ravel()):
-        ax.plot(t, fz[:, leg], color="C0", lw=0.9, label="ground truth f_z (peak per tick)")
+        ax.plot(t, fz[:, leg], color="C0", lw=0.9, label="ground truth f_z (5 ms mean)")
         for event in events:
             if int(event["leg"]) == leg:
                 ax.axvspan(float(event["t"]), float(event["t"]) + window, color="C1", alpha=0.12,
@@ -219,7 +224,7 @@ WALK_FIGURES = {
 
 
 def _has_forces(log: Mapping[str, Any]) -> bool:
-    return "fz_true_peak" in log or "f_true" in log
+    return FORCE_CHANNEL in log or "fz_true_peak" in log or "f_true" in log
 
 
 def make_walk_figures(log: Any, out_dir: Path | str, dpi: int = 100) -> list[Path]:
@@ -263,14 +268,14 @@ def _compare_tracking(logs: Mapping[str, dict]) -> Figure:
 
 def _run_peaks(log: dict) -> tuple[list[dict], list]:
     events = log_touchdowns(log)
-    return events, touchdown_peaks(log["t"], vertical_peak_forces(log), events)
+    return events, touchdown_peaks(log["t"], vertical_peak_forces(log, FORCE_CHANNEL), events)
 
 
 def _compare_touchdowns(logs: Mapping[str, dict]) -> Figure:
     fig = Figure(figsize=(12, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     for k, (label, log) in enumerate(logs.items()):
-        fz = vertical_peak_forces(log)
+        fz = vertical_peak_forces(log, FORCE_CHANNEL)
         events, peaks = _run_peaks(log)
         for leg, ax in enumerate(axes.ravel()):
             leg_peaks = [p for e, p in zip(events, peaks) if int(e["leg"]) == leg and p]

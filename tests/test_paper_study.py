@@ -47,3 +47,51 @@ def test_study_writes_the_comparison(monkeypatch, tmp_path, capsys):
     md = (tmp_path / "comparison.md").read_text()
     assert "| variable_no_adaptation | no | yes |" in md and "711" in md and "556" in md
     assert all((tmp_path / label).is_dir() for label in paper_study.RUNS)
+
+
+def test_paper_checks_follow_the_measured_rows():
+    from vsloco.studies.paper_study import paper_checks
+    rows = {"variable": {"success": True, "peak_touchdown_force_N": 560.0, "joint_tracking_rms_rad": 0.006,
+                         "min_tank_energy_J": 1.2},
+            "high": {"success": True, "peak_touchdown_force_N": 710.0, "joint_tracking_rms_rad": 0.005},
+            "low": {"success": False, "peak_touchdown_force_N": 500.0, "joint_tracking_rms_rad": 0.02},
+            "variable_no_adaptation": {"success": False, "min_tank_energy_J": 0.0}}
+    assert all(c["holds"] for c in paper_checks(rows))
+    rows["variable"]["peak_touchdown_force_N"] = 650.0      # only 8% below high's
+    rows["low"]["success"] = True                            # low climbs, tracking 3.3x: still holds
+    rows["variable_no_adaptation"]["min_tank_energy_J"] = -0.1
+    held = {c["check"].split(" (")[0]: c["holds"] for c in paper_checks(rows)}
+    assert held["variable peak touchdown force at least 15% below high's"] is False
+    assert held["low fails, or tracks at least 2x worse than variable"] is True
+    assert held["minimum tank energy at least 0 J in every variable run"] is False
+    assert paper_checks({})[0]["holds"] is None             # nothing measured, nothing claimed
+
+
+def test_shifted_steps_terrain_matches_the_builtin_and_moves_with_the_offset(tmp_path):
+    from vsloco.sim.terrain import get_terrain
+    from vsloco.studies.robustness_study import shifted_steps_toml
+    builtin = get_terrain("steps")
+    for offset in (0.0, 0.07):
+        path = tmp_path / f"t{offset}.toml"
+        path.write_text(shifted_steps_toml(offset))
+        shifted = get_terrain(str(path))
+        for x in (0.3, 0.59, 0.61, 1.39, 1.41, 2.5):
+            assert abs(shifted.height_at(x + offset, 0.1) - builtin.height_at(x, 0.1)) < 1e-9
+
+
+def test_steps_offsets_study_runs_each_shift_and_counts_successes(tmp_path, monkeypatch):
+    from vsloco.sim import runner
+    from vsloco.sim.config import RunConfig
+    from vsloco.studies import robustness_study
+    seen = []
+    def fake_run(cfg, out_dir, progress=True):
+        seen.append((cfg.terrain, cfg.distance))
+        ok = cfg.distance > RunConfig().steps_goal_x
+        return {"success": ok, "fell": not ok, "duration_s": 10.0, "distance_m": 1.0}
+    monkeypatch.setattr(runner, "run", fake_run)
+    out = robustness_study.run_steps_offsets(RunConfig(), tmp_path, figures=False, log=lambda s: None,
+                                             offsets=(-0.05, 0.0, 0.05))
+    assert [round(d - RunConfig().steps_goal_x, 3) for _, d in seen] == [-0.05, 0.0, 0.05]
+    assert all((tmp_path / f"shift{o:+.2f}" / "terrain.toml").exists() for o in (-0.05, 0.0, 0.05))
+    text = (tmp_path / "robustness.md").read_text()
+    assert "Succeeded: 1 of 3." in text and len(out["rows"]) == 3

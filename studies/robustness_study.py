@@ -1,0 +1,100 @@
+"""`vsloco study steps-offsets`: how much the crawl's success on the steps depends on where its
+blind footholds happen to fall relative to the risers.
+
+The planner does not know the terrain, so a wheel (radius 7.8 cm) lands wherever the gait puts
+it: on a tread, on the ground in front of a riser, or on a riser's edge. Shifting the whole steps
+terrain along x by a few centimetres changes which of these happens at each of the eight riser
+crossings, while the steps stay the paper's (6 cm then 4 cm). One run per shift, each into its
+own folder; `robustness.md` / `robustness.json` list success, fall time, distance, height gain
+and the step-up reflexes, and the success count.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from vsloco.sim.config import RunConfig
+from vsloco.sim.terrain import STEP1_HEIGHT, STEP1_X, STEP2_HEIGHT, STEP2_X, STEPS_END_X
+
+OFFSETS_M = (-0.10, -0.05, 0.0, 0.05, 0.10)
+"""m. Shifts of the steps terrain along x (0 is the built-in `steps`)."""
+
+FIXED_KEYS = ("scenario", "terrain", "distance")
+"""Configuration keys the study sets per run."""
+
+COLUMNS = ("success", "fell", "duration_s", "distance_m", "base_height_gain_m", "step_up_reflexes",
+           "peak_touchdown_force_N", "joint_tracking_rms_rad", "solver_failures")
+
+
+def shifted_steps_toml(offset: float, width: float = 2.0) -> str:
+    """The built-in steps terrain moved by `offset` m along x, as a terrain file."""
+    r1, r2, end = STEP1_X + offset, STEP2_X + offset, STEPS_END_X + offset
+    h1, h2 = STEP1_HEIGHT, STEP2_HEIGHT
+    return (f"# the steps terrain shifted by {offset:+.3f} m along x (vsloco study steps-offsets)\n"
+            f"[[box]]\nposition = [{(r1 + end) / 2:.4f}, 0.0, {h1 / 2:.4f}]\n"
+            f"size = [{end - r1:.4f}, {width:.4f}, {h1:.4f}]\n"
+            f"[[box]]\nposition = [{(r2 + end) / 2:.4f}, 0.0, {h1 + h2 / 2:.4f}]\n"
+            f"size = [{end - r2:.4f}, {width:.4f}, {h2:.4f}]\n")
+
+
+def _label(offset: float) -> str:
+    return f"shift{offset:+.2f}"
+
+
+def robustness_markdown(rows: dict[str, dict], mode: str) -> str:
+    heads = ["shift [m]", *COLUMNS]
+    lines = [f"# Steps terrain shifted along x (vsloco study steps-offsets, mode {mode})", "",
+             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for label, row in rows.items():
+        cells = [f"{row['offset_m']:+.2f}"]
+        for key in COLUMNS:
+            v = row.get(key)
+            cells.append("-" if v is None else ("yes" if v is True else "no" if v is False else
+                                                f"{v:.4g}" if isinstance(v, float) else str(v)))
+        lines.append("| " + " | ".join(cells) + " |")
+    wins = sum(bool(r.get("success")) for r in rows.values())
+    lines += ["", f"Succeeded: {wins} of {len(rows)}.", ""]
+    return "\n".join(lines)
+
+
+def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
+                      log: Callable[[str], None] = print, offsets=OFFSETS_M) -> dict:
+    """One walk per shift of the steps terrain, each in out_dir/shift<+d.dd>/, then
+    robustness.md and robustness.json. Returns {"rows": ..., "files": [...]}."""
+    from vsloco.sim import runner
+    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable
+    from vsloco.studies.config_io import save_config
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows: dict[str, dict[str, Any]] = {}
+    for k, offset in enumerate(offsets, start=1):
+        label = _label(offset)
+        run_dir = out_dir / label
+        run_dir.mkdir(parents=True, exist_ok=True)
+        terrain_file = run_dir / "terrain.toml"
+        terrain_file.write_text(shifted_steps_toml(offset), encoding="utf-8")
+        # The goal moves with the steps: the base's goal x on the built-in terrain, shifted.
+        cfg = dataclasses.replace(base, scenario="walk", terrain=str(terrain_file),
+                                  distance=base.steps_goal_x + offset)
+        save_config(cfg, run_dir / CONFIG_NAME)
+        log(f"[{k}/{len(offsets)}] steps shifted by {offset:+.2f} m, mode {cfg.mode}, up to {cfg.duration:g} s")
+        wall0 = time.perf_counter()
+        summary = runner.run(cfg, run_dir, progress=progress)
+        if figures and (run_dir / LOG_NAME).exists():
+            from vsloco.studies.figures import make_figures
+            make_figures(run_dir / LOG_NAME, run_dir)
+        rows[label] = {"offset_m": offset, **{key: summary.get(key) for key in COLUMNS}, "run_dir": label}
+        fell = f"FELL at {summary['duration_s']:.1f} s" if summary.get("fell") else "no fall"
+        log(f"  success {summary.get('success')} | {fell} | distance {summary.get('distance_m', 0):.2f} m | "
+            f"{time.perf_counter() - wall0:.0f} s wall")
+    md, js = out_dir / "robustness.md", out_dir / "robustness.json"
+    md.write_text(robustness_markdown(rows, base.mode), encoding="utf-8")
+    wins = sum(bool(r.get("success")) for r in rows.values())
+    js.write_text(json.dumps(_jsonable({"mode": base.mode, "runs": rows, "succeeded": wins,
+                                        "of": len(rows)}), indent=2) + "\n", encoding="utf-8")
+    log(f"succeeded {wins} of {len(rows)}: {md}")
+    return {"rows": rows, "files": [md, js]}
