@@ -63,8 +63,9 @@ class WalkController:
     MPC_RETRY_GROWTH = (0.02, 0.05, 0.1)
     """m. Enlargements of every support polygon tried, in turn, when the jerk MPC is infeasible."""
 
-    IK_LIMIT_MARGIN = 1e-4
-    """rad. The IK's reference is kept this far inside its joint ranges (see `_ik`)."""
+    IK_LIMIT_MARGIN = 1e-3
+    """rad. The IK's reference is kept this far inside its joint ranges (see `_ik`): with six
+    joints 1e-4 rad from their limits DAQP still failed the level-2 QP, at 1e-3 it solves it."""
 
     N_TASK1 = 22
     """Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
@@ -285,7 +286,10 @@ class WalkController:
             qd = out["qd"].ravel()
         else:
             self.solver_failures["ik_cascade"] += 1
-            qd = np.zeros(26)  # hold the reference where it is
+            if out is not None and solved(out, "qd1") and float(out["success1"][0, 0]) > 0.5:
+                qd = out["qd1"].ravel()  # level 1 solved (tasks and limits): drop the posture only
+            else:
+                qd = np.zeros(26)  # hold the reference where it is
         self.q_ref = m.integrate(self.q_ref, qd, self.dt)
         return qd, feet_ref, com_pos_ref
 

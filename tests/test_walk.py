@@ -1,8 +1,10 @@
-"""The blind crawl in closed loop (work in progress, issue 4): invariants of a short headless run.
+"""The blind crawl in closed loop (issue 4): invariants of short headless runs.
 
-The full walk does not reach its goal reliably yet; this test pins what works today: the first
-swing lifts, lands (a touchdown the planner detects from the estimated force) and the robot keeps
-its balance, with every solver call succeeding or falling back.
+The whole walks (56 s on flat ground, 75 s up the steps) are too long for the suite: their
+figures come from `vsloco sim` and `vsloco study`. Here: the first swing lifts, lands (a
+touchdown the planner detects from the estimated force) and the robot keeps its balance, with
+every solver call succeeding or falling back; and on the steps the first front wheel, which
+meets the first riser's edge, is placed on the tread by the step-up reflex.
 """
 import numpy as np
 import pytest
@@ -56,3 +58,23 @@ def test_recorded_closed_loop_instances_verify_against_the_reference(walk_run):
     rc = verify_all(n_instances=1, formulations=sorted(instances), ipopt_instances=0,
                     extra_instances=instances, params=params, log=lines.append)
     assert rc == 0, "\n".join(lines)
+
+
+@pytest.fixture(scope="module")
+def steps_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("steps")
+    summary = runner.run(RunConfig(scenario="walk", terrain="steps", duration=3.0), out, progress=False)
+    return summary, load_log(out / "log.npz")
+
+
+def test_first_front_wheel_is_placed_on_the_first_tread(steps_run):
+    summary, log = steps_run
+    assert summary["fell"] is False and summary["solver_failures"] == 0
+    events = log["meta"]["touchdowns"]
+    lf = [e for e in events if e["leg"] == 0]
+    assert lf and lf[-1]["kind"] in ("early", "nominal", "late")
+    from vsloco.sim.terrain import STEP1_HEIGHT, STEP1_X
+    x, _, z = lf[-1]["pos"]
+    assert abs(z - STEP1_HEIGHT) < 0.01 and x > STEP1_X - 0.01   # on the tread, not the edge
+    # DART's ground truth agrees: the wheel carries load on the tread at the end
+    assert log["fz_true_mean"][-1, 0] > 100.0 and abs(log["feet_pos"][-1, 2] - STEP1_HEIGHT) < 0.01
