@@ -18,6 +18,12 @@ touchdown rules. On a genuine tread this only moves the foothold a few centimetr
 it puts the wheel on the tread. The first contact is kept as a touchdown of kind "step-up" (its
 impact counts) but does not end the step.
 
+Support guard (our addition, `support_guard`): a swing does not start while one of the three
+feet that are to hold the robot shows no contact (the all-stance phase waits, at most
+`support_wait`), and a swing in its first half is aborted when one of them loses its contact for
+`support_loss_time`: the swing foot then comes straight down at `abort_speed` until it touches
+(a touchdown of kind "abort"), so the robot stands on three feet again.
+
 On every touchdown the planner takes the measured foot position as the new foothold (it re-syncs
 its internal model with the measured configuration) and the next MPC solve replans from there.
 Without adaptation the planner ignores contact signals and goes from SWING to ALL_STANCE after
@@ -96,6 +102,14 @@ class PlannerParams:
     """-. Reflexes at most per step: each one extends the swing. Default 1."""
     step_up_time: float = 0.6
     """s. Duration of the reflex's swing. Default 0.6."""
+    support_guard: bool = True
+    """Wait for, and abort swings on, support feet without contact (module doc). Default true."""
+    support_wait: float = 1.0
+    """s. Longest extension of an all-stance phase by the support guard. Default 1.0."""
+    support_loss_time: float = 0.1
+    """s. A support foot without contact this long aborts a swing in its first half. Default 0.1."""
+    abort_speed: float = 0.15
+    """m/s. Descent speed of an aborted swing's foot. Default 0.15."""
     touchdown_adaptation: bool = True
     """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
 
@@ -109,7 +123,8 @@ class PlannerParams:
             raise ValueError(f"planner.lift_first: must be in [0, 0.5), got {self.lift_first}")
         if not 0.0 <= self.contact_window < 1.0:
             raise ValueError(f"planner.contact_window: must be in [0, 1), got {self.contact_window}")
-        for name in ("step_up_height", "step_up_lift", "step_up_advance", "step_up_time", "step_up_max"):
+        for name in ("step_up_height", "step_up_lift", "step_up_advance", "step_up_time", "step_up_max",
+                     "support_wait", "support_loss_time", "abort_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
         if self.polygon_margin < 0:
@@ -179,10 +194,15 @@ class CrawlPlanner:
         self.swing_p0 = np.zeros(3)
         self.swing_p1 = np.zeros(3)
         self.touchdowns: list[dict] = []
+        self.aborts: list[dict] = []
+        """Swings aborted by the support guard: t, leg."""
+        self._aborted = False
         self.contact_mask = np.ones(4, dtype=bool)
         self._swing_shape = (params.swing_apex, params.t_swing, params.lift_first, 0.0)
         """This swing's apex, duration, lift_first and land_vertical (see swing_reference)."""
         self._replacing = 0  # step-up reflexes so far in this step
+        self._lost_since = None  # when a support foot lost its contact in this swing
+        self._search_speed = params.search_speed
 
     # -- gait schedule ----------------------------------------------------------------------
     @property
@@ -215,6 +235,11 @@ class CrawlPlanner:
                 self.phase = DONE
                 return
             leg = self.next_leg
+            support = [i for i in range(4) if i != leg]
+            if (p.touchdown_adaptation and p.support_guard and not all(contact[support])
+                    and tau < p.t_all_stance + p.support_wait):
+                return  # wait for the support feet
+            self._lost_since, self._search_speed, self._aborted = None, p.search_speed, False
             self.swing_leg = leg
             self.swing_p0 = self.feet[leg].copy()
             self.swing_p1 = self._target(leg, self.swing_p0)
@@ -226,6 +251,14 @@ class CrawlPlanner:
         if self.phase == SWING:
             leg = self.swing_leg
             t_s = self._swing_shape[1]
+            if p.touchdown_adaptation and p.support_guard and tau < 0.5 * t_s:
+                if all(contact[i] for i in range(4) if i != leg):
+                    self._lost_since = None
+                elif self._lost_since is None:
+                    self._lost_since = t
+                elif t - self._lost_since >= p.support_loss_time - 1e-9:
+                    self._abort(t)
+                    return
             if p.touchdown_adaptation and tau >= p.contact_window * t_s and contact[leg]:
                 foot = measured_feet[leg]
                 if (p.step_up_reflex and self._replacing < p.step_up_max and tau < t_s
@@ -242,7 +275,15 @@ class CrawlPlanner:
         if self.phase == CONTACT_SEARCH:
             leg = self.swing_leg
             if contact[leg]:
-                self._touchdown(t, leg, measured_feet[leg], "late")
+                self._touchdown(t, leg, measured_feet[leg], "abort" if self._aborted else "late")
+
+    def _abort(self, t: float) -> None:
+        """Support guard (module doc): the swing foot comes straight down from where its
+        reference is, faster than a contact search."""
+        self.swing_p1 = self.feet_reference(t)[0][self.swing_leg].copy()
+        self._search_speed, self._aborted = self.p.abort_speed, True
+        self.aborts.append({"t": t, "leg": self.swing_leg})
+        self.phase, self.phase_t0 = CONTACT_SEARCH, t
 
     def _step_up(self, t: float, leg: int, foot: np.ndarray) -> None:
         """The step-up reflex (module doc): a short swing from the contact, forward and down."""
@@ -272,8 +313,8 @@ class CrawlPlanner:
             pos[self.swing_leg], vel[self.swing_leg] = swing_reference(
                 self.swing_p0, self.swing_p1, apex, t_s, t - self.phase_t0, lift_first, land_vertical)
         elif self.phase == CONTACT_SEARCH:
-            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, self.p.search_speed * (t - self.phase_t0)])
-            vel[self.swing_leg] = [0.0, 0.0, -self.p.search_speed]
+            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, self._search_speed * (t - self.phase_t0)])
+            vel[self.swing_leg] = [0.0, 0.0, -self._search_speed]
         return pos, vel
 
     def swing_progress(self, t: float) -> float:

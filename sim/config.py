@@ -59,15 +59,16 @@ class RunConfig:
     """One closed-loop run."""
 
     scenario: str = "walk"
-    """Which scenario: 'stand' or 'walk'. Default 'walk' (the crawl; flat ground until it climbs
-    the steps, issue 4)."""
-    mode: str = "high"
-    """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2). Default 'high'."""
-    terrain: str = "flat"
-    """'flat', 'steps' or the path of a TOML file listing boxes. Default 'flat'."""
+    """Which scenario: 'stand' or 'walk'. Default 'walk' (the blind crawl)."""
+    mode: str = "variable"
+    """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2). Default 'variable'
+    (standing uses the high gains in variable mode: it has no stiffness QP)."""
+    terrain: str = "steps"
+    """'flat', 'steps' or the path of a TOML file listing boxes. Default 'steps' (the paper's
+    two steps, Sec. 4.2)."""
     duration: float = 150.0
     """s. Simulated time limit; a walk stops earlier, one second after its planner reaches the
-    goal. Default 150 (the 1.5 m crawl on flat ground takes about 56 s)."""
+    goal. Default 150 (the crawl up the steps takes about 75 s)."""
     seed: int = 0
     """Seed of every random number in the run (noise). Default 0."""
     distance: float = 1.5

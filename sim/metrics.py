@@ -122,6 +122,7 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "early_touchdowns": kinds.count("early"),
         "late_touchdowns": kinds.count("late"),
         "step_up_reflexes": kinds.count("step-up"),
+        "swing_aborts": kinds.count("abort"),
         "peak_touchdown_force_N": peak,
         "peak_touchdown_force_per_leg_N": per_leg,
         "peak_touchdown_force_step_N": step_peak,

@@ -85,16 +85,24 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
     var_f, high_f = get("variable", "peak_touchdown_force_N"), get("high", "peak_touchdown_force_N")
     var_e, high_e = get("variable", "joint_tracking_rms_rad"), get("high", "joint_tracking_rms_rad")
     low_e = get("low", "joint_tracking_rms_rad")
-    force_ratio, track_ratio, low_ratio = _ratio(var_f, high_f), _ratio(var_e, high_e), _ratio(low_e, var_e)
+    # Forces and tracking errors of a run that fell include the fall: compared only when both
+    # runs succeeded.
+    both = bool(get("variable", "success")) and bool(get("high", "success"))
+    force_ratio = _ratio(var_f, high_f) if both else None
+    track_ratio = _ratio(var_e, high_e) if both else None
+    low_ratio = _ratio(low_e, var_e)
+    not_both = "not compared: " + ", ".join(
+        f"{label} did not succeed" for label in ("variable", "high") if not get(label, "success"))
     tanks = [get(label, "min_tank_energy_J") for label in rows if label.startswith("variable")]
     out = [
         {"check": "variable succeeds", "measured": get("variable", "success"),
          "holds": get("variable", "success")},
         {"check": "variable peak touchdown force at least 15% below high's (paper: 556 vs 711 N, -22%)",
-         "measured": None if force_ratio is None else f"{var_f:.0f} vs {high_f:.0f} N ({100 * (force_ratio - 1):+.0f}%)",
+         "measured": not_both if not both else None if force_ratio is None else
+         f"{var_f:.0f} vs {high_f:.0f} N ({100 * (force_ratio - 1):+.0f}%)",
          "holds": None if force_ratio is None else force_ratio <= 0.85},
         {"check": "variable tracking RMS within 1.5x high's",
-         "measured": None if track_ratio is None else f"{track_ratio:.2f}x",
+         "measured": not_both if not both else None if track_ratio is None else f"{track_ratio:.2f}x",
          "holds": None if track_ratio is None else track_ratio <= 1.5},
         {"check": "low fails, or tracks at least 2x worse than variable",
          "measured": None if low_ratio is None else
@@ -118,7 +126,7 @@ def _cell(value: Any) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return f"{value:.4g}" if abs(value) < 1 else f"{value:.1f}"
+        return f"{value:.4g}"
     return str(value)
 
 

@@ -95,3 +95,12 @@ def test_steps_offsets_study_runs_each_shift_and_counts_successes(tmp_path, monk
     assert all((tmp_path / f"shift{o:+.2f}" / "terrain.toml").exists() for o in (-0.05, 0.0, 0.05))
     text = (tmp_path / "robustness.md").read_text()
     assert "Succeeded: 1 of 3." in text and len(out["rows"]) == 3
+
+
+def test_forces_of_a_run_that_fell_are_not_compared():
+    from vsloco.studies.paper_study import paper_checks
+    rows = {"variable": {"success": True, "peak_touchdown_force_N": 500.0, "joint_tracking_rms_rad": 0.01},
+            "high": {"success": False, "peak_touchdown_force_N": 3000.0, "joint_tracking_rms_rad": 0.05}}
+    checks = {c["check"].split(" (")[0]: c for c in paper_checks(rows)}
+    force = checks["variable peak touchdown force at least 15% below high's"]
+    assert force["holds"] is None and "high did not succeed" in force["measured"]

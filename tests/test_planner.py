@@ -201,3 +201,37 @@ def test_no_step_up_reflex_on_flat_ground_or_without_adaptation():
         planner = CrawlPlanner(params, FEET, goal_x=0.2)
         run_until(planner, 0.0, 30.0, nominal_contact(planner))
         assert all(td["kind"] != "step-up" for td in planner.touchdowns)
+
+
+def test_support_guard_waits_for_the_support_feet_before_a_swing():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    leg = SWING_ORDER[0]
+    other = SWING_ORDER[1]
+    missing = lambda t: np.array([i != other for i in range(4)])   # a support foot without contact
+    t = run_until(planner, 0.0, p.t_all_stance + 0.5 * p.support_wait, missing)
+    assert planner.phase == ALL_STANCE                              # held back
+    t = run_until(planner, t, t + 2 * DT, lambda t: np.ones(4, bool))
+    assert planner.phase == SWING and planner.swing_leg == leg      # goes once contact is back
+    waited = CrawlPlanner(p, FEET, goal_x=5.0)
+    run_until(waited, 0.0, p.t_all_stance + p.support_wait + 2 * DT, missing)
+    assert waited.phase == SWING                                    # but never longer than support_wait
+
+
+def test_support_guard_aborts_a_swing_when_a_support_foot_loses_contact():
+    p = PlannerParams()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    leg = planner.swing_leg
+    lost = lambda t: np.array([i not in (leg, SWING_ORDER[1]) for i in range(4)])
+    t = run_until(planner, t, t + p.support_loss_time + 3 * DT, lost)
+    assert planner.phase == CONTACT_SEARCH and planner.aborts[0]["leg"] == leg
+    _, vel = planner.feet_reference(t)
+    assert np.isclose(vel[leg, 2], -p.abort_speed) and np.allclose(vel[leg, :2], 0.0)
+    planner.step(t, np.ones(4, bool), planner.feet_reference(t)[0])
+    assert planner.touchdowns[-1]["kind"] == "abort" and planner.phase == ALL_STANCE
+    # without the guard, the same loss does not stop the swing
+    plain = CrawlPlanner(PlannerParams(support_guard=False), FEET, goal_x=5.0)
+    t = run_until(plain, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    run_until(plain, t, t + p.support_loss_time + 3 * DT, lost)
+    assert plain.phase == SWING

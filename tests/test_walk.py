@@ -17,7 +17,8 @@ from vsloco.sim.runlog import load_log
 @pytest.fixture(scope="module")
 def walk_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("walk")
-    summary = runner.run(RunConfig(scenario="walk", terrain="flat", duration=4.0), out, progress=False)
+    summary = runner.run(RunConfig(scenario="walk", mode="high", terrain="flat", duration=4.0), out,
+                         progress=False)
     return summary, load_log(out / "log.npz"), out
 
 
