@@ -112,6 +112,8 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
     start, end = base[0], base[-1]
     kinds = [str(e["kind"]) for e in touchdowns]
     peak, per_leg = touchdown_force(log, t, touchdowns, window, "fz_true_mean")
+    landings = [e for e in touchdowns if str(e["kind"]) != "step-up"]
+    landing_peak, _ = touchdown_force(log, t, landings, window, "fz_true_mean")
     step_peak, _ = touchdown_force(log, t, touchdowns, window, "fz_true_peak")
     return {
         "success": bool(float(end[0]) >= goal_x - GOAL_TOLERANCE_M and not fell),
@@ -126,5 +128,6 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "peak_touchdown_force_N": peak,
         "peak_touchdown_force_per_leg_N": per_leg,
         "peak_touchdown_force_step_N": step_peak,
+        "peak_landing_force_N": landing_peak,
         "joint_tracking_rms_rad": tracking_rms(log, pitch_joints),
     }

@@ -43,7 +43,7 @@ PAPER = {
 """What the paper reports for each run (CENTAURO hardware, two wooden steps of 6 and 4 cm)."""
 
 COLUMNS = ("success", "fell", "distance_m", "base_height_gain_m", "peak_touchdown_force_N",
-           "joint_tracking_rms_rad", "min_tank_energy_J", "max_epsilon", "solver_failures")
+           "peak_landing_force_N", "joint_tracking_rms_rad", "min_tank_energy_J", "max_epsilon", "solver_failures")
 """Measured columns of the comparison, summary.json keys."""
 
 COMPARED = ("variable", "high", "low")

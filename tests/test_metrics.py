@@ -128,3 +128,12 @@ def test_touchdown_force_is_the_control_period_mean_and_the_step_peak_is_kept():
     s = walk_summary(log, TOUCHDOWNS[:1], goal_x=1.0, fell=False, pitch_joints=np.array(PITCH))
     assert s["peak_touchdown_force_N"] == 400.0
     assert s["peak_touchdown_force_step_N"] == 4000.0
+
+
+def test_landing_peak_leaves_out_step_up_contacts():
+    log = synthetic_log()
+    events = [dict(TOUCHDOWNS[0], kind="step-up"), *TOUCHDOWNS[1:]]   # LF's 700 N spike: an edge hit
+    s = _summary(log, touchdowns=events)
+    assert s["peak_touchdown_force_N"] == 700.0 and s["step_up_reflexes"] == 1
+    assert s["peak_landing_force_N"] == 650.0                        # RF's, the largest landing
+    assert _summary(log)["peak_landing_force_N"] == 700.0           # no step-ups: the same peak
