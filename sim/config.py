@@ -60,9 +60,11 @@ class RunConfig:
 
     scenario: str = "walk"
     """Which scenario: 'stand' or 'walk'. Default 'walk' (the blind crawl)."""
-    mode: str = "variable"
-    """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2). Default 'variable'
-    (standing uses the high gains in variable mode: it has no stiffness QP)."""
+    mode: str = "high"
+    """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2; standing uses the high
+    gains in variable mode: it has no stiffness QP). Default 'high' until the variable mode
+    meets the paper's findings (issue 5): it climbs the built-in steps, but 2 of 5 shifted
+    versions against high's 5 of 5 (`vsloco study steps-offsets`)."""
     terrain: str = "steps"
     """'flat', 'steps' or the path of a TOML file listing boxes. Default 'steps' (the paper's
     two steps, Sec. 4.2)."""
