@@ -34,8 +34,12 @@ ground continued flat. In the horizontal plane a foothold is planned relative to
 centroid of the four feet, c + n_i + (5/8) L e_x with n_i the foot's offset in the initial
 stance and L the step length: in steady state every swing still moves its foot by L, and each
 foot spends its stance between 3/8 L ahead of and 3/8 L behind its nominal place, so a body that
-lags or drifts sideways pulls the next footholds with it instead of stretching a leg. The swing foot follows two quintic segments in z (lift to the apex, land),
-with a quintic in x and y over the whole swing.
+lags or drifts sideways pulls the next footholds with it instead of stretching a leg. The swing
+foot follows two quintic segments in z (lift to the apex, land), with a quintic in x and y that
+starts once the fraction `lift_first` of the swing has passed.
+
+The crawl ends (DONE) at the end of an all-stance phase once `goal_x` is reached, by the base
+when the controller passes its x to `step` (the walk does), else by the feet's mean x.
 
 The CoM reference comes from the jerk MPC (Eq. 1); this module builds its inputs from the gait
 schedule (support polygons and references for every step of the horizon) and evaluates its
@@ -99,7 +103,8 @@ class PlannerParams:
     step_up_advance: float = 0.08
     """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08."""
     step_up_max: int = 1
-    """-. Reflexes at most per step: each one extends the swing. Default 1."""
+    """-. Reflexes at most per step: each one extends the swing (a second one would measure the
+    height from the first one's contact, not from the lift-off). Default 1."""
     step_up_time: float = 0.6
     """s. Duration of the reflex's swing. Default 0.6."""
     support_guard: bool = True
@@ -294,7 +299,7 @@ class CrawlPlanner:
         # over the edge at the apex first, then straight down onto the tread
         self._swing_shape = (p.step_up_lift, p.step_up_time, STEP_UP_LIFT_FIRST, STEP_UP_LAND_VERTICAL)
         self._replacing += 1
-        self.phase_t0 = t
+        self.phase_t0, self._lost_since = t, None  # the support guard starts over with this swing
 
     def _touchdown(self, t: float, leg: int, foothold: np.ndarray, kind: str) -> None:
         self.feet[leg] = foothold
@@ -318,15 +323,17 @@ class CrawlPlanner:
         return pos, vel
 
     def swing_progress(self, t: float) -> float:
-        """Fraction of the nominal swing elapsed (0 outside swings; >= 1 in contact search)."""
+        """Fraction of the current swing elapsed (0 outside swings; >= 1 in contact search). A
+        step-up reflex starts a new, shorter swing, so the progress starts over from 0."""
         if self.phase == SWING:
             return (t - self.phase_t0) / self._swing_shape[1]
         return 1.0 if self.phase == CONTACT_SEARCH else 0.0
 
     # -- MPC inputs -----------------------------------------------------------------------
-    def horizon_support(self, t: float, dt: float, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        """For each MPC step k = 1..n: (support feet xy (m x 2), all feet xy (4 x 2)), by rolling
-        the nominal schedule forward from the current phase (future swings land as planned)."""
+    def horizon_support(self, t: float, dt: float, n: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """For each MPC step k = 1..n: (support feet xy (m x 2), all feet xy (4 x 2), ZMP reference
+        xy), by rolling the nominal schedule forward from the current phase (the current swing
+        with its own duration, a step-up reflex's is shorter; future swings land as planned)."""
         p = self.p
         feet = self.feet[:, :2].copy()
         phase, t0, idx, leg = self.phase, self.phase_t0, self.order_index, self.swing_leg

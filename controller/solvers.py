@@ -46,7 +46,9 @@ class NamedCall:
     most `record_max`), so offline verification can re-solve the problems whose solutions the
     controller used in closed loop (a failed call's output never reaches the robot: it is
     retried or replaced by a fallback, and counted by the caller). The inputs of the first
-    `record_max` failed calls are kept too (`failed`), for offline study of the failures.
+    `record_max` unsuccessful calls are kept too (`failed`), for offline study: they include
+    calls that the caller then retried successfully (the jerk MPC's retries), which are not
+    counted as failures.
     """
 
     def __init__(self, fun, kind: str, params=None, record_every: int = 0, record_max: int = 50) -> None:
@@ -69,7 +71,10 @@ class NamedCall:
         fast = self._fast
         for k, v in inputs.items():
             fast.set(k, v)
-        ok = fast.evaluate() == 0
+        try:
+            ok = fast.evaluate() == 0
+        except RuntimeError:  # an interpreted solver with error_on_fail, ill-posed data
+            ok = False
         out = self._outputs if ok else None
         if solved(out):
             if self.record_every:

@@ -26,7 +26,7 @@ Data of the QP, and the choices behind them:
   never applied. The walk controller therefore runs the IK before this QP.
 * h_act = S h and J_c at the measured state (Eq. 8), as the contact-force QP.
 
-A failed solve (`solved` false, or the call raised) keeps kp (kp_dot = 0), still updates the tanks
+A failed solve (`solved` false, or the solver reported an error) keeps kp (kp_dot = 0), still updates the tanks
 with kp_dot = 0 (damping only charges them), counts the failure and returns f = None: the caller
 then uses the contact-force QP or its last forces. NaN never reaches kp.
 """

@@ -12,9 +12,10 @@ feedforward at 200 Hz.
   also sets the 12 pitch stiffnesses; it runs after the IK, on the references the IK hands to the
   impedance for the next period (the yaw joints keep their fixed gains).
 
-A failed solve never reaches the joints: the controller keeps the last good solution (IK: zero
-velocity, i.e. hold the reference; forces: the last good forces, or the least-squares split if
-none), counts the failure and the run reports it.
+A failed solve never reaches the joints: the controller keeps the last good solution (IK: the
+level-1 solution when only the posture level failed, else zero velocity, i.e. hold the
+reference; forces: the last good forces, or the least-squares split if none; jerk MPC: the
+previous plan, after the retries of `planner_tick`), counts the failure and the run reports it.
 """
 from __future__ import annotations
 
@@ -122,6 +123,8 @@ class WalkController:
             self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.VARIABLE_LOG_CHANNELS}
         self.mpc_retries = 0
         self.mpc_reanchors = 0
+        self.mpc_growth_max = 0.0
+        """m. Largest polygon enlargement of an accepted MPC retry (summary: mpc_polygon_growth_max_m)."""
         self._com_measured = model.com()
         self._n_touchdowns = 0
         self._done_t: float | None = None
@@ -193,18 +196,21 @@ class WalkController:
             edges = np.any(A != 0.0, axis=1)
             at_rest = np.zeros((2, 3))
             at_rest[:, 0] = self._com_measured[:2]
-            attempts = [(x0, np.where(edges, b + grow, b), A) for grow in self.MPC_RETRY_GROWTH]
-            attempts += [(at_rest, np.where(edges, b + grow, b), A) for grow in (0.0, *self.MPC_RETRY_GROWTH)]
+            attempts = [(x0, np.where(edges, b + grow, b), A, grow) for grow in self.MPC_RETRY_GROWTH]
+            attempts += [(at_rest, np.where(edges, b + grow, b), A, grow)
+                         for grow in (0.0, *self.MPC_RETRY_GROWTH)]
             for keep in (n // 2, n // 3, n // 6):
                 A2, b2 = A.copy(), b.copy()
                 A2[keep * k:], b2[keep * k:] = 0.0, 1.0
-                attempts.append((x0, b2, A2))
-            for x_start, b_try, a_try in attempts:
+                attempts.append((x0, b2, A2, 0.0))
+            for x_start, b_try, a_try, grow in attempts:
                 out = self.solvers["jerk_mpc"](**{**args, "x0": x_start, "polygon_a": a_try, "polygon_b": b_try})
                 self.mpc_retries += 1
                 if solved(out, "jerk"):
                     if x_start is at_rest:
                         self.mpc_reanchors += 1
+                    # the plan's ZMP may leave the real polygon by this much (Eq. 1a relaxed)
+                    self.mpc_growth_max = max(self.mpc_growth_max, grow)
                     x0 = x_start
                     break
         if not solved(out, "jerk"):
@@ -286,7 +292,8 @@ class WalkController:
             qd = out["qd"].ravel()
         else:
             self.solver_failures["ik_cascade"] += 1
-            if out is not None and solved(out, "qd1") and float(out["success1"][0, 0]) > 0.5:
+            if (out is not None and float(out["success1"][0, 0]) > 0.5
+                    and np.all(np.isfinite(out["qd1"]))):
                 qd = out["qd1"].ravel()  # level 1 solved (tasks and limits): drop the posture only
             else:
                 qd = np.zeros(26)  # hold the reference where it is
@@ -322,7 +329,8 @@ class WalkController:
 
     def touchdown_events(self) -> list[dict]:
         """Touchdowns as plain data: t [s], leg (0 LF, 1 RF, 2 LB, 3 RB), kind (early, nominal,
-        late, blind) and the foothold taken (world, m)."""
+        late, blind, step-up: a reflex's first contact, abort: an aborted swing's landing) and
+        the foothold taken (world, m)."""
         return [{"t": e["t"], "leg": int(e["leg"]), "kind": e["kind"], "pos": np.asarray(e["pos"]).tolist()}
                 for e in self.planner.touchdowns]
 

@@ -36,7 +36,6 @@ leg * 3 + (x, y, z), world frame):
 | contact  | (4,)    | -       | contact state per leg used by the planner, 1.0 / 0.0          |
 | phase    | ()      | -       | planner phase code (Figure 3)                                 |
 | e_tank   | (4,)    | J       | energy in each leg's tank (Eq. 15-18d)                        |
-| epsilon  | (12,)   | -       | torque-limit slack of the pitch joints (Eq. 18d)              |
 | kc_z     | (4,)    | N/m     | achieved Cartesian z-stiffness per leg (Eq. 19)               |
 | kc_z_des | (4,)    | N/m     | desired Cartesian z-stiffness per leg (Sec. 4.2.1)            |
 
@@ -82,7 +81,6 @@ STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str]] = {
     "contact": ((4,), "-", "contact state per leg used by the planner (1 contact, 0 swing)"),
     "phase": ((), "-", "planner phase code (Figure 3)"),
     "e_tank": ((4,), "J", "tank energy per leg (Eq. 15-18d)"),
-    "epsilon": ((12,), "-", "torque-limit slack of the pitch joints (Eq. 18d)"),
     "kc_z": ((4,), "N/m", "achieved Cartesian z-stiffness per leg (Eq. 19)"),
     "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)"),
 }

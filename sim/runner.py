@@ -171,7 +171,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "solver_failures": controller.total_solver_failures,
         "solver_failures_by_name": getattr(controller, "solver_failures", {}),
         "mpc_retries": getattr(controller, "mpc_retries", 0),
-        "mpc_reanchors": getattr(controller, "mpc_reanchors", 0), "interrupted": interrupted,
+        "mpc_reanchors": getattr(controller, "mpc_reanchors", 0),
+        "mpc_polygon_growth_max_m": getattr(controller, "mpc_growth_max", 0.0), "interrupted": interrupted,
         "stopped_early": fell or interrupted, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()

@@ -8,8 +8,9 @@ Four walks, one after the other, each into its own sub-folder (log, summary, fig
     variable_no_adaptation    variable stiffness, touchdown adaptation off (Sec. 4.2.2.3)
 
 then `comparison.md` and `comparison.json` with, per run, the measured success, fall, distance,
-height gain, peak touchdown force, pitch tracking RMS, minimum tank energy, maximum epsilon and
-solver failures beside what the paper reports, and the comparison figures (Figures 10 and 11 on
+height gain, peak touchdown and landing forces, pitch tracking RMS, minimum tank energy, the
+passivity audit's verdict, maximum epsilon and solver failures beside what the paper reports,
+the paper's findings checked on these runs, and the comparison figures (Figures 10 and 11 on
 common axes for variable, high and low: `walk_figures.comparison_figures`).
 """
 from __future__ import annotations
@@ -43,7 +44,8 @@ PAPER = {
 """What the paper reports for each run (CENTAURO hardware, two wooden steps of 6 and 4 cm)."""
 
 COLUMNS = ("success", "fell", "distance_m", "base_height_gain_m", "peak_touchdown_force_N",
-           "peak_landing_force_N", "joint_tracking_rms_rad", "min_tank_energy_J", "max_epsilon", "solver_failures")
+           "peak_landing_force_N", "joint_tracking_rms_rad", "min_tank_energy_J", "passivity_ok",
+           "max_epsilon", "solver_failures")
 """Measured columns of the comparison, summary.json keys."""
 
 COMPARED = ("variable", "high", "low")
@@ -93,7 +95,8 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
     low_ratio = _ratio(low_e, var_e)
     not_both = "not compared: " + ", ".join(
         f"{label} did not succeed" for label in ("variable", "high") if not get(label, "success"))
-    tanks = [get(label, "min_tank_energy_J") for label in rows if label.startswith("variable")]
+    variable_runs = [label for label in rows if label.startswith("variable")]
+    audits = [(get(label, "min_tank_energy_J"), get(label, "passivity_ok")) for label in variable_runs]
     out = [
         {"check": "variable succeeds", "measured": get("variable", "success"),
          "holds": get("variable", "success")},
@@ -106,16 +109,22 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
          "holds": None if track_ratio is None else track_ratio <= 1.5},
         {"check": "low fails, or tracks at least 2x worse than variable",
          "measured": None if low_ratio is None else
-         f"success {get('low', 'success')}, RMS {low_ratio:.2f}x variable's",
+         f"success {get('low', 'success')}, RMS {low_ratio:.2f}x variable's"
+         + ("" if get("variable", "success") else " (variable did not succeed)"),
          "holds": None if get("low", "success") is None else
-         (not get("low", "success")) or (low_ratio is not None and low_ratio >= 2.0)},
+         (not get("low", "success")) or (low_ratio is not None and low_ratio >= 2.0
+                                         and bool(get("variable", "success")))},
         {"check": "variable without touchdown adaptation fails",
          "measured": get("variable_no_adaptation", "success"),
          "holds": None if get("variable_no_adaptation", "success") is None
          else not get("variable_no_adaptation", "success")},
-        {"check": "minimum tank energy at least 0 J in every variable run",
-         "measured": ", ".join("-" if v is None else f"{v:.3g} J" for v in tanks) or None,
-         "holds": None if not tanks or any(v is None for v in tanks) else min(tanks) >= 0.0},
+        # The tank update floors E at 0, so the minimum alone cannot fail: the passivity audit
+        # (sim/passivity.py) also checks that no tick drew more than its tank held.
+        {"check": "tanks stay in [0, E_max] and the passivity audit passes in every variable run",
+         "measured": ", ".join("-" if e is None else f"min {e:.3g} J, audit {'ok' if ok else 'FAILED'}"
+                               for e, ok in audits) or None,
+         "holds": None if not audits or any(e is None or ok is None for e, ok in audits)
+         else all(e >= 0.0 and ok for e, ok in audits)},
     ]
     return out
 

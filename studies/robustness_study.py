@@ -19,14 +19,28 @@ from typing import Any, Callable
 from vsloco.sim.config import RunConfig
 from vsloco.sim.terrain import STEP1_HEIGHT, STEP1_X, STEP2_HEIGHT, STEP2_X, STEPS_END_X
 
-OFFSETS_M = (-0.10, -0.05, 0.0, 0.05, 0.10)
-"""m. Shifts of the steps terrain along x (0 is the built-in `steps`)."""
+OFFSETS_M = (-0.05, 0.0, 0.05, 0.10, 0.15)
+"""m. Shifts of the steps terrain along x (0 is the built-in `steps`): one step length (0.20 m)
+of phases between the gait and the risers. Shorter than -0.05 m the first riser would stand
+closer to the front wheels than a wheel radius plus 2 cm at the start (see `check_offset`)."""
+START_CLEARANCE_M = 0.02
+"""m. Least gap between a front wheel and the first riser at the start, beyond the wheel radius."""
 
 FIXED_KEYS = ("scenario", "terrain", "distance")
 """Configuration keys the study sets per run."""
 
 COLUMNS = ("success", "fell", "duration_s", "distance_m", "base_height_gain_m", "step_up_reflexes",
            "peak_touchdown_force_N", "joint_tracking_rms_rad", "solver_failures")
+
+
+def check_offset(offset: float, stance_foot_x: float) -> None:
+    """ValueError when the shifted first riser would start within a wheel radius plus
+    START_CLEARANCE_M of the front wheels (a wheel inside the riser at t = 0)."""
+    from vsloco.controller.robot_description import WHEEL_RADIUS
+    gap = STEP1_X + offset - stance_foot_x
+    if gap < WHEEL_RADIUS + START_CLEARANCE_M:
+        raise ValueError(f"offset {offset:+.3f} m: the first riser starts {gap:.3f} m ahead of the front "
+                         f"contact points, less than a wheel radius plus {START_CLEARANCE_M} m")
 
 
 def shifted_steps_toml(offset: float, width: float = 2.0) -> str:
@@ -68,6 +82,8 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable
     from vsloco.studies.config_io import save_config
 
+    for offset in offsets:
+        check_offset(offset, base.controller.stance_foot_x)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict[str, Any]] = {}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from test_runlog import write_synthetic_log
 from vsloco.sim.config import RunConfig
 from vsloco.studies import cli, paper_study
@@ -52,18 +54,18 @@ def test_study_writes_the_comparison(monkeypatch, tmp_path, capsys):
 def test_paper_checks_follow_the_measured_rows():
     from vsloco.studies.paper_study import paper_checks
     rows = {"variable": {"success": True, "peak_touchdown_force_N": 560.0, "joint_tracking_rms_rad": 0.006,
-                         "min_tank_energy_J": 1.2},
+                         "min_tank_energy_J": 1.2, "passivity_ok": True},
             "high": {"success": True, "peak_touchdown_force_N": 710.0, "joint_tracking_rms_rad": 0.005},
             "low": {"success": False, "peak_touchdown_force_N": 500.0, "joint_tracking_rms_rad": 0.02},
-            "variable_no_adaptation": {"success": False, "min_tank_energy_J": 0.0}}
+            "variable_no_adaptation": {"success": False, "min_tank_energy_J": 0.0, "passivity_ok": True}}
     assert all(c["holds"] for c in paper_checks(rows))
     rows["variable"]["peak_touchdown_force_N"] = 650.0      # only 8% below high's
     rows["low"]["success"] = True                            # low climbs, tracking 3.3x: still holds
-    rows["variable_no_adaptation"]["min_tank_energy_J"] = -0.1
+    rows["variable_no_adaptation"]["passivity_ok"] = False          # the audit found an overdrawn window
     held = {c["check"].split(" (")[0]: c["holds"] for c in paper_checks(rows)}
     assert held["variable peak touchdown force at least 15% below high's"] is False
     assert held["low fails, or tracks at least 2x worse than variable"] is True
-    assert held["minimum tank energy at least 0 J in every variable run"] is False
+    assert held["tanks stay in [0, E_max] and the passivity audit passes in every variable run"] is False
     assert paper_checks({})[0]["holds"] is None             # nothing measured, nothing claimed
 
 
@@ -104,3 +106,13 @@ def test_forces_of_a_run_that_fell_are_not_compared():
     checks = {c["check"].split(" (")[0]: c for c in paper_checks(rows)}
     force = checks["variable peak touchdown force at least 15% below high's"]
     assert force["holds"] is None and "high did not succeed" in force["measured"]
+
+
+def test_offsets_that_put_a_wheel_inside_the_riser_are_refused():
+    from vsloco.sim.config import RunConfig
+    from vsloco.studies.robustness_study import OFFSETS_M, check_offset, run_steps_offsets
+    for offset in OFFSETS_M:
+        check_offset(offset, RunConfig().controller.stance_foot_x)   # the default sweep is valid
+    with pytest.raises(ValueError, match="offset -0.100"):
+        run_steps_offsets(RunConfig(), "/nonexistent/never-created", figures=False, log=lambda s: None,
+                          offsets=(0.0, -0.10))

@@ -235,3 +235,17 @@ def test_support_guard_aborts_a_swing_when_a_support_foot_loses_contact():
     t = run_until(plain, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
     run_until(plain, t, t + p.support_loss_time + 3 * DT, lost)
     assert plain.phase == SWING
+
+
+def test_an_early_touchdown_near_the_lift_off_height_is_no_step_up():
+    p = PlannerParams()
+    for dz, kind in ((0.005, "early"), (p.step_up_height + 0.01, "step-up")):
+        planner = CrawlPlanner(p, FEET, goal_x=5.0)
+        t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+        leg = planner.swing_leg
+        def contact(t):
+            c = np.ones(4, bool)
+            c[leg] = planner.feet_reference(t)[0][leg][2] <= dz and t - planner.phase_t0 > 0.5 * p.t_swing
+            return c
+        run_until(planner, t, t + p.t_swing, contact)
+        assert planner.touchdowns[0]["kind"] == kind

@@ -125,6 +125,10 @@ def test_variable_walk_keeps_tanks_and_stiffness_valid(variable_walk):
     assert summary["fell"] is False and summary["touchdowns"] >= 1
     e = log["e_tank"]
     assert np.all(np.isfinite(e)) and e.min() >= 0.0 and e.max() <= QP.e_max
+    # the tank update clips at 0 and E_max, so the bounds alone cannot fail: the audit checks that
+    # no window drew more than its tank held and that no tank gained more than the damping gave
+    assert summary["passivity_ok"] is True
+    assert summary["overdrawn_window_ticks"] == 0 and summary["tank_gain_ticks"] == 0
     kp = log["kp_pitch"]
     assert np.all(np.isfinite(kp)) and kp.min() >= QP.kp_min
     pitch = [leg * 5 + j for leg in range(4) for j in (1, 2, 3)]

@@ -73,7 +73,9 @@ def test_first_front_wheel_is_placed_on_the_first_tread(steps_run):
     assert summary["fell"] is False and summary["solver_failures"] == 0
     events = log["meta"]["touchdowns"]
     lf = [e for e in events if e["leg"] == 0]
-    assert lf and lf[-1]["kind"] in ("early", "nominal", "late")
+    assert [e["kind"] for e in lf][:1] == ["step-up"]            # the first contact: the riser's edge
+    assert lf[-1]["kind"] in ("early", "nominal", "late")
+    assert lf[0]["pos"][2] < 0.06 - 0.01                           # below the tread: on the edge
     from vsloco.sim.terrain import STEP1_HEIGHT, STEP1_X
     x, _, z = lf[-1]["pos"]
     assert abs(z - STEP1_HEIGHT) < 0.01 and x > STEP1_X - 0.01   # on the tread, not the edge
