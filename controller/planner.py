@@ -201,13 +201,12 @@ class CrawlPlanner:
         self.touchdowns: list[dict] = []
         self.aborts: list[dict] = []
         """Swings aborted by the support guard: t, leg."""
-        self._aborted = False
+        self._aborted = False  # the current contact search ends an aborted swing (faster descent)
         self.contact_mask = np.ones(4, dtype=bool)
         self._swing_shape = (params.swing_apex, params.t_swing, params.lift_first, 0.0)
         """This swing's apex, duration, lift_first and land_vertical (see swing_reference)."""
         self._replacing = 0  # step-up reflexes so far in this step
         self._lost_since = None  # when a support foot lost its contact in this swing
-        self._search_speed = params.search_speed
 
     # -- gait schedule ----------------------------------------------------------------------
     @property
@@ -244,7 +243,7 @@ class CrawlPlanner:
             if (p.touchdown_adaptation and p.support_guard and not all(contact[support])
                     and tau < p.t_all_stance + p.support_wait):
                 return  # wait for the support feet
-            self._lost_since, self._search_speed, self._aborted = None, p.search_speed, False
+            self._lost_since, self._aborted = None, False
             self.swing_leg = leg
             self.swing_p0 = self.feet[leg].copy()
             self.swing_p1 = self._target(leg, self.swing_p0)
@@ -286,7 +285,7 @@ class CrawlPlanner:
         """Support guard (module doc): the swing foot comes straight down from where its
         reference is, faster than a contact search."""
         self.swing_p1 = self.feet_reference(t)[0][self.swing_leg].copy()
-        self._search_speed, self._aborted = self.p.abort_speed, True
+        self._aborted = True
         self.aborts.append({"t": t, "leg": self.swing_leg})
         self.phase, self.phase_t0 = CONTACT_SEARCH, t
 
@@ -318,8 +317,9 @@ class CrawlPlanner:
             pos[self.swing_leg], vel[self.swing_leg] = swing_reference(
                 self.swing_p0, self.swing_p1, apex, t_s, t - self.phase_t0, lift_first, land_vertical)
         elif self.phase == CONTACT_SEARCH:
-            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, self._search_speed * (t - self.phase_t0)])
-            vel[self.swing_leg] = [0.0, 0.0, -self._search_speed]
+            speed = self.p.abort_speed if self._aborted else self.p.search_speed
+            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, speed * (t - self.phase_t0)])
+            vel[self.swing_leg] = [0.0, 0.0, -speed]
         return pos, vel
 
     def swing_progress(self, t: float) -> float:

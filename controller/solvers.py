@@ -22,11 +22,11 @@ class Outputs(Mapping):
     def __init__(self, fast: FastCall) -> None:
         self._fast = fast
         self._names = fast.output_names
+        f = fast.fun
+        self._shape = {name: (f.size1_out(i), f.size2_out(i)) for i, name in enumerate(f.name_out())}
 
     def __getitem__(self, name: str) -> np.ndarray:
-        raw = self._fast.out(name)
-        sp = self._fast._out_sp[name]
-        return np.array(raw, dtype=float).reshape(sp.size1(), sp.size2(), order="F")
+        return np.array(self._fast.out(name), dtype=float).reshape(self._shape[name], order="F")
 
     def __iter__(self):
         return iter(self._names)

@@ -98,6 +98,7 @@ class WalkController:
         model.update(q0, np.zeros(26))
         self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
         self.q_min_ik, self.q_max_ik = self._ik_limits(model, q0, gains)
+        self._q_ref_range = (self.q_min_ik + self.IK_LIMIT_MARGIN, self.q_max_ik - self.IK_LIMIT_MARGIN)
         self.q_ref = q0.copy()
         self.base_pitch_ref = 0.0
         """rad. Base pitch reference (rotation about world y; negative is nose up)."""
@@ -284,8 +285,7 @@ class WalkController:
         # A reference past a limit (after a re-sync) would make the limit rows ill-posed, and one
         # exactly on it gives a zero-width velocity bound on which DAQP can fail (seen in the
         # level-2 QP with six joints on their limits): clamp just inside.
-        self.q_ref[7:] = np.clip(self.q_ref[7:], self.q_min_ik + self.IK_LIMIT_MARGIN,
-                                 self.q_max_ik - self.IK_LIMIT_MARGIN)
+        np.clip(self.q_ref[7:], *self._q_ref_range, out=self.q_ref[7:])
         out = self.solvers["ik_cascade"](J1=J1, xd1=xd1, J2=self.J2, xd2=xd2, q_joint=self.q_ref[7:],
                                          q_min=self.q_min_ik, q_max=self.q_max_ik, qd_max=m.qd_max)
         if solved(out, "qd"):
