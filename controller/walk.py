@@ -36,6 +36,20 @@ def _rot_error(R: np.ndarray) -> np.ndarray:
     return -0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
 
 
+def swing_inertia_torque(mass_matrix: np.ndarray, qd_joint: np.ndarray, qd_prev: np.ndarray, leg: int,
+                         dt: float, joints_per_leg: int = 5) -> np.ndarray:
+    """The extension `ControllerParams.swing_inertia_feedforward` (not in Eq. 8): the torque
+    M_ll qdd_des that accelerates swing leg `leg`'s own joints as its reference does, qdd_des
+    the finite difference of the IK's joint velocities over one period; zero on every other joint
+    and when no leg swings (leg < 0). mass_matrix: the whole-body M (6 base dofs first)."""
+    tau = np.zeros_like(qd_joint)
+    if leg < 0:
+        return tau
+    cols = leg * joints_per_leg + np.arange(joints_per_leg)
+    tau[cols] = mass_matrix[np.ix_(6 + cols, 6 + cols)] @ ((qd_joint[cols] - qd_prev[cols]) / dt)
+    return tau
+
+
 @dataclass(frozen=True)
 class WalkGains:
     """Closed-loop gains of the IK's task references (xd = xd_ref + K (x_ref - x)), 1/s."""
@@ -128,6 +142,7 @@ class WalkController:
         """m. Largest polygon enlargement of an accepted MPC retry (summary: mpc_polygon_growth_max_m)."""
         self._com_measured = model.com()
         self._n_touchdowns = 0
+        self._qd_prev: np.ndarray | None = None  # the IK's joint velocities of the previous tick
         self._done_t: float | None = None
 
     @staticmethod
@@ -233,7 +248,7 @@ class WalkController:
         jc_act = m.contact_jacobian()[:, 6:]
         h = m.nonlinear_effects()
         vs = self.stiffness
-        mass_matrix = m.mass_matrix() if vs is not None else None
+        mass_matrix = m.mass_matrix() if vs is not None or self.params.swing_inertia_feedforward else None
         f = self._forces(m, t, measured_feet, com_measured, jc_act) if vs is None else None
         qd_cmd, feet_ref, com_ref = self._ik(t)
         extra = {"feet_pos": measured_feet.ravel(), "feet_des": feet_ref.ravel(), "com_pos": com_measured,
@@ -254,6 +269,11 @@ class WalkController:
             kp[p] = step.kp
             extra.update(step.extra)
         tau_ff = h[6:] - jc_act.T @ f
+        qd_joint = qd_cmd[6:]
+        if self.params.swing_inertia_feedforward and self._qd_prev is not None:
+            # M at the measured state, taken before the IK moved the model to q_ref
+            tau_ff += swing_inertia_torque(mass_matrix, qd_joint, self._qd_prev, self.planner.swing_leg, self.dt)
+        self._qd_prev = qd_joint.copy()
         return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
                        kp=kp, kd=self.kd, f_des=f, extra=extra)
 

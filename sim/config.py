@@ -60,11 +60,12 @@ class RunConfig:
 
     scenario: str = "walk"
     """Which scenario: 'stand' or 'walk'. Default 'walk' (the blind crawl)."""
-    mode: str = "high"
-    """Pitch-joint stiffness mode: 'high', 'low' or 'variable' (Sec. 4.2; standing uses the high
-    gains in variable mode: it has no stiffness QP). Default 'high' until the variable mode
-    meets the paper's findings (issue 5): it climbs the built-in steps, but 2 of 5 shifted
-    versions against high's 5 of 5 (`vsloco study steps-offsets`)."""
+    mode: str = "variable"
+    """Pitch-joint stiffness mode: 'variable' (Eq. 18 with tanks), 'high' or 'low' (fixed gains,
+    Sec. 4.2.2); standing uses the high gains in variable mode: it has no stiffness QP. Default
+    'variable', the paper's pipeline (issue 5). Fixed high stiffness is the more robust crawl
+    here: it climbed 4 of 5 shifted versions of the steps, variable 2 of 5
+    (`vsloco study steps-offsets`)."""
     terrain: str = "steps"
     """'flat', 'steps' or the path of a TOML file listing boxes. Default 'steps' (the paper's
     two steps, Sec. 4.2)."""

@@ -14,6 +14,11 @@ the ticks with t_td <= t <= t_td + window after each touchdown of `leg` at t_td,
   its Figure 11 shows the 20 Hz-filtered estimate, closer to this than to a single step.
 - `peak_touchdown_force_step_N`: from `fz_true_peak`, the largest single-physics-step force.
 
+And the quantity the paper itself could measure: CENTAURO has no foot force sensors (Sec. 2.4),
+so its Figure 11 forces are the estimate of Eq. 10 through the 20 Hz filter.
+`peak_touchdown_force_est_N` is that, from the controller's own estimate (`f_est`, z rows), over
+the same windows.
+
 Logs without those channels fall back to the sampled vertical component of `f_true`.
 """
 from __future__ import annotations
@@ -115,6 +120,9 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
     landings = [e for e in touchdowns if str(e["kind"]) != "step-up"]
     landing_peak, _ = touchdown_force(log, t, landings, window, "fz_true_mean")
     step_peak, _ = touchdown_force(log, t, touchdowns, window, "fz_true_peak")
+    f_est = channel(log, "f_est")
+    est_peak = None if f_est is None else touchdown_force({"fz_est": f_est[:, 2::3]}, t, touchdowns, window,
+                                                          "fz_est")[0]
     return {
         "success": bool(float(end[0]) >= goal_x - GOAL_TOLERANCE_M and not fell),
         "goal_x": float(goal_x),
@@ -128,6 +136,7 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "peak_touchdown_force_N": peak,
         "peak_touchdown_force_per_leg_N": per_leg,
         "peak_touchdown_force_step_N": step_peak,
+        "peak_touchdown_force_est_N": est_peak,
         "peak_landing_force_N": landing_peak,
         "joint_tracking_rms_rad": tracking_rms(log, pitch_joints),
     }

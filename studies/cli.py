@@ -2,13 +2,15 @@
 
     vsloco sim [--scenario stand|walk] [--duration S] [--mode high|low|variable]
                [--terrain flat|steps|FILE.toml] [--distance M] [--no-touchdown-adaptation]
-               [--config FILE] [--out DIR] [--seed N] [--no-progress] [--no-figures]
+               [--config FILE] [--set KEY=VALUE ...] [--out DIR] [--seed N] [--no-progress]
+               [--no-figures]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
-    vsloco study paper|steps-offsets [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
+    vsloco study paper|steps-offsets|late-swing [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
                                      [--no-progress] [--no-figures]
 
 Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
-Flags override the `--config` TOML file, which overrides the defaults of `RunConfig`.
+Flags override `--set`, which overrides the `--config` TOML file, which overrides the defaults of
+`RunConfig`.
 Heavy modules (the DART runner, solvers) are imported inside the commands, so `--help` and
 input errors are fast and do not need DART.
 """
@@ -61,6 +63,10 @@ _non_negative_float = _number(float, 0.0, "a number")
 _positive_int = _number(int, 1, "an integer")
 
 
+SET_HELP = ("override one configuration key (dotted, e.g. controller.cartesian_stiffness.kz_late_swing"
+            "=30000; the value is read as TOML, else as text); repeatable")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from vsloco.sim.scenarios import MODES, SCENARIOS
 
@@ -73,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="scenario (default: the config's, 'walk')")
     sim.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
                      help="simulated time in seconds")
-    sim.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode")
+    sim.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode (default: the config's, 'variable')")
     sim.add_argument("--terrain", default=None, metavar="flat|steps|FILE.toml",
                      help="built-in terrain name or a TOML terrain file")
     sim.add_argument("--distance", type=_non_negative_float, default=None, metavar="M",
@@ -82,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ignore contact events in the planner (Sec. 4.2.2.3)")
     sim.add_argument("--config", type=Path, default=None, metavar="FILE",
                      help="TOML file overriding the default configuration")
+    sim.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_",
+                     help=SET_HELP)
     sim.add_argument("--out", type=Path, default=None, metavar="DIR",
                      help="run folder (default runs/<scenario>-<YYYYmmdd-HHMMSS>/)")
     sim.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
@@ -109,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the "
                            "steps) or 'steps-offsets' (success with the steps shifted along x)")
-    study.add_argument("name", metavar="NAME", help="study name: paper or steps-offsets")
+    study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets or late-swing")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -117,8 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--config", type=Path, default=None, metavar="FILE",
                        help="TOML file overriding the default configuration of every run")
     study.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_",
-                       help="override one configuration key (dotted, e.g. planner.t_swing=1.2; "
-                            "the value is read as TOML, else as text); repeatable")
+                       help=SET_HELP)
     study.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
@@ -145,13 +152,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def resolve_config(args: argparse.Namespace):
-    """The run's `RunConfig`: defaults < --config FILE < flags. Raises BadInput."""
+    """The run's `RunConfig`: defaults < --config FILE < --set < flags. Raises BadInput."""
     from vsloco.studies.config_io import ConfigError, find_key, load_config
 
-    overrides: dict[str, Any] = {
-        "scenario": args.scenario, "mode": args.mode, "terrain": args.terrain,
-        "duration": args.duration, "seed": args.seed,
-    }
+    overrides: dict[str, Any] = set_overrides(args.set_)
+    flags = {"scenario": args.scenario, "mode": args.mode, "terrain": args.terrain,
+             "duration": args.duration, "seed": args.seed}
+    overrides |= {key: value for key, value in flags.items() if value is not None}
     flag_keys = (("--distance", "distance", args.distance),
                  ("--no-touchdown-adaptation", "touchdown_adaptation",
                   False if args.no_touchdown_adaptation else None))
@@ -331,7 +338,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                  n_instances=args.instances)
 
 
-STUDY_NAMES = ("paper", "steps-offsets")
+STUDY_NAMES = ("paper", "steps-offsets", "late-swing")
 """Known studies (see `_study`), listed here so bad names fail fast."""
 
 
@@ -340,6 +347,9 @@ def _study(name: str):
     if name == "paper":
         from vsloco.studies import paper_study
         return paper_study.run_paper_study, paper_study.FIXED_KEYS
+    if name == "late-swing":
+        from vsloco.studies import late_swing_study
+        return late_swing_study.run_late_swing, late_swing_study.FIXED_KEYS
     from vsloco.studies import robustness_study
     return robustness_study.run_steps_offsets, robustness_study.FIXED_KEYS
 
@@ -352,12 +362,10 @@ def _set_value(text: str) -> Any:
         return text
 
 
-def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
-    """The base `RunConfig` of a study: defaults < --config FILE < --set < --duration/--seed."""
-    from vsloco.studies.config_io import ConfigError, load_config
-
+def set_overrides(items: Sequence[str] | None, fixed_keys: Sequence[str] = ()) -> dict[str, Any]:
+    """--set KEY=VALUE items as config overrides; a key in `fixed_keys` is refused (BadInput)."""
     overrides: dict[str, Any] = {}
-    for item in args.set_ or ():
+    for item in items or ():
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
@@ -365,6 +373,14 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
         if key in fixed_keys:
             raise BadInput(f"--set {key}: the study sets it for each run")
         overrides[key] = _set_value(value.strip())
+    return overrides
+
+
+def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
+    """The base `RunConfig` of a study: defaults < --config FILE < --set < --duration/--seed."""
+    from vsloco.studies.config_io import ConfigError, load_config
+
+    overrides = set_overrides(args.set_, fixed_keys)
     overrides.update({"duration": args.duration, "seed": args.seed})
     try:
         return load_config(args.config, overrides)

@@ -44,8 +44,8 @@ PAPER = {
 """What the paper reports for each run (CENTAURO hardware, two wooden steps of 6 and 4 cm)."""
 
 COLUMNS = ("success", "fell", "distance_m", "base_height_gain_m", "peak_touchdown_force_N",
-           "peak_landing_force_N", "joint_tracking_rms_rad", "min_tank_energy_J", "passivity_ok",
-           "max_epsilon", "solver_failures")
+           "peak_landing_force_N", "peak_touchdown_force_est_N", "joint_tracking_rms_rad",
+           "min_tank_energy_J", "passivity_ok", "max_epsilon", "solver_failures")
 """Measured columns of the comparison, summary.json keys."""
 
 COMPARED = ("variable", "high", "low")
@@ -85,12 +85,16 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
     def get(label, key):
         return rows.get(label, {}).get(key)
     var_f, high_f = get("variable", "peak_touchdown_force_N"), get("high", "peak_touchdown_force_N")
+    var_fe, high_fe = get("variable", "peak_touchdown_force_est_N"), get("high", "peak_touchdown_force_est_N")
     var_e, high_e = get("variable", "joint_tracking_rms_rad"), get("high", "joint_tracking_rms_rad")
     low_e = get("low", "joint_tracking_rms_rad")
     # Forces and tracking errors of a run that fell include the fall: compared only when both
     # runs succeeded.
     both = bool(get("variable", "success")) and bool(get("high", "success"))
     force_ratio = _ratio(var_f, high_f) if both else None
+    est_ratio = _ratio(var_fe, high_fe) if both else None
+    est_text = "" if est_ratio is None else \
+        f"; Eq. 10 estimate, as the paper measured: {var_fe:.0f} vs {high_fe:.0f} N ({100 * (est_ratio - 1):+.0f}%)"
     track_ratio = _ratio(var_e, high_e) if both else None
     low_ratio = _ratio(low_e, var_e)
     not_both = "not compared: " + ", ".join(
@@ -102,7 +106,7 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
          "holds": get("variable", "success")},
         {"check": "variable peak touchdown force at least 15% below high's (paper: 556 vs 711 N, -22%)",
          "measured": not_both if not both else None if force_ratio is None else
-         f"{var_f:.0f} vs {high_f:.0f} N ({100 * (force_ratio - 1):+.0f}%)",
+         f"{var_f:.0f} vs {high_f:.0f} N ({100 * (force_ratio - 1):+.0f}%){est_text}",
          "holds": None if force_ratio is None else force_ratio <= 0.85},
         {"check": "variable tracking RMS within 1.5x high's",
          "measured": not_both if not both else None if track_ratio is None else f"{track_ratio:.2f}x",
@@ -156,8 +160,9 @@ def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
     for c in checks:
         lines.append(f"| {c['check']} | {_cell(c['measured'])} | {_cell(c['holds'])} |")
     lines += ["", "Measured: the simulated crawl (ground-truth forces averaged over each 5 ms control "
-              "period, largest within 0.3 s of a touchdown; pitch tracking RMS of q_des - q). "
-              "Paper: CENTAURO on two wooden steps (6 cm and 4 cm)."]
+              "period, largest within 0.3 s of a touchdown; peak_touchdown_force_est_N: the same from "
+              "the controller's Eq. 10 estimate, the only force CENTAURO measures (Sec. 2.4); pitch "
+              "tracking RMS of q_des - q). Paper: CENTAURO on two wooden steps (6 cm and 4 cm)."]
     return "\n".join(lines) + "\n"
 
 

@@ -14,8 +14,10 @@ scales with 1/dt):
 - feet_and_com.png: foot heights, reference vs measured, and CoM x, y, reference vs measured.
 
 `comparison_figures({label: log}, out_dir)` overlays runs (e.g. high / low / variable stiffness,
-Sec. 4.2.2) for Figure 10 and Figure 11 and adds a bar chart of the two numbers the paper
-compares. A `log` is a log.npz path, a dict from `load_log`, or the runner's `RunLog`.
+Sec. 4.2.2) for Figure 10 and Figure 11, adds a bar chart of the two numbers the paper
+compares, and swing_landing_comparison.png: how the swing foot follows its vertical reference
+through a swing (`swing_profiles`) and how hard it lands against how fast it descends
+(`landing_speeds`), the mechanism behind the touchdown forces. A `log` is a log.npz path, a dict from `load_log`, or the runner's `RunLog`.
 Touchdowns come from meta["touchdowns"]; a log without them gets them from the ends of the
 `swing_leg` periods (kind "unknown").
 """
@@ -293,6 +295,95 @@ def _compare_touchdowns(logs: Mapping[str, dict]) -> Figure:
     return fig
 
 
+SWING_PROFILE_POINTS = 41
+"""Samples of swing progress in [0, 1] at which `swing_profiles` reads every swing."""
+
+
+def _leg_swings(log: Mapping[str, Any]):
+    """(leg, first row, end row) of every swing (contact search included), in time order."""
+    sl = np.nan_to_num(np.asarray(log["swing_leg"], dtype=float), nan=-1.0)
+    edges = np.flatnonzero(np.diff(sl) != 0) + 1
+    starts, ends = np.r_[0, edges], np.r_[edges, len(sl)]
+    return [(int(sl[a]), int(a), int(b)) for a, b in zip(starts, ends) if sl[a] >= 0 and b - a >= 3]
+
+
+def swing_profiles(log: Mapping[str, Any], points: int = SWING_PROFILE_POINTS):
+    """Per swing, the swing foot's vertical tracking against swing progress (0 = lift-off,
+    1 = touchdown): (progress (points,), z_err (swings, points) in m, vz_err (swings, points) in
+    m/s), errors measured minus reference (`feet_pos` - `feet_des`; positive: the foot is above
+    or rises faster than its reference). Swings cut by the log's ends are left out. `log` as in
+    `as_log`."""
+    log = as_log(log)
+    t = np.asarray(log["t"], dtype=float)
+    progress = np.linspace(0.0, 1.0, points)
+    z_err, vz_err = [], []
+    for leg, a, b in _leg_swings(log):
+        if a == 0 or b == len(t):
+            continue
+        z = np.asarray(log["feet_pos"])[a:b, 3 * leg + 2]
+        z_des = np.asarray(log["feet_des"])[a:b, 3 * leg + 2]
+        rows = np.rint(progress * (b - a - 1)).astype(int)
+        z_err.append((z - z_des)[rows])
+        vz_err.append((np.gradient(z, t[a:b]) - np.gradient(z_des, t[a:b]))[rows])
+    shape = (0, points)
+    return progress, np.reshape(z_err, shape if not z_err else (-1, points)), \
+        np.reshape(vz_err, shape if not vz_err else (-1, points))
+
+
+def landing_speeds(log: Mapping[str, Any]) -> list[dict]:
+    """Per touchdown: leg, kind, the foot's vertical velocity over the last control period before
+    the touchdown tick (m/s, negative when descending) and its peak force (as summary.json).
+    `log` as in `as_log`."""
+    log = as_log(log)
+    t = np.asarray(log["t"], dtype=float)
+    feet = np.asarray(log["feet_pos"])
+    events, peaks = _run_peaks(log)
+    out = []
+    for event, peak in zip(events, peaks):
+        k = int(np.searchsorted(t, float(event["t"]) - 1e-9))
+        if peak is None or k < 2:
+            continue
+        leg = int(event["leg"])
+        vz = (feet[k - 1, 3 * leg + 2] - feet[k - 2, 3 * leg + 2]) / (t[k - 1] - t[k - 2])
+        out.append({"leg": leg, "kind": str(event["kind"]), "vz": float(vz), "force": float(peak[1])})
+    return out
+
+
+def _compare_landings(logs: Mapping[str, dict]) -> Figure:
+    fig = Figure(figsize=(13, 4.2), layout="constrained")
+    ax_z, ax_v, ax_f = fig.subplots(1, 3)
+    for k, (label, log) in enumerate(logs.items()):
+        progress, z_err, vz_err = swing_profiles(log)
+        for ax, err, scale in ((ax_z, z_err, 1000.0), (ax_v, vz_err, 1000.0)):
+            if len(err):
+                lo, mid, hi = np.percentile(err * scale, (25, 50, 75), axis=0)
+                ax.fill_between(progress, lo, hi, color=f"C{k}", alpha=0.15, lw=0)
+                ax.plot(progress, mid, color=f"C{k}", lw=1.4, label=f"{label} ({len(err)} swings)")
+        landings = landing_speeds(log)
+        if landings:
+            vz = np.array([e["vz"] for e in landings])
+            force = np.array([e["force"] for e in landings])
+            step_up = np.array([e["kind"] == "step-up" for e in landings])
+            ax_f.scatter(-vz[~step_up], force[~step_up], s=14, color=f"C{k}",
+                         label=f"{label} (median {np.median(force[~step_up]) if (~step_up).any() else np.nan:.0f} N)")
+            ax_f.scatter(-vz[step_up], force[step_up], s=22, color=f"C{k}", marker="x")
+    ax_z.set_title("0 lift-off, 0.5 apex (stiffness target drops), 1 touchdown", fontsize="small")
+    ax_z.set_ylabel("foot z - reference [mm]")
+    ax_v.set_ylabel("foot vz - reference [mm/s]")
+    for ax in (ax_z, ax_v):
+        ax.axhline(0.0, color="0.3", lw=0.6)
+        ax.axvline(0.5, color="0.3", lw=0.6, ls=":")
+        ax.set_xlabel("swing progress (median, quartiles)")
+    ax_f.set_xlabel("descent speed before touchdown [m/s]")
+    ax_f.set_ylabel("touchdown force [N]")
+    ax_f.set_title("x: first contacts of step-up reflexes", fontsize="small")
+    for ax in (ax_z, ax_v, ax_f):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="x-small")
+    fig.suptitle("Swing foot against its vertical reference, and landing speed against touchdown force")
+    return fig
+
+
 def _compare_bars(logs: Mapping[str, dict]) -> Figure:
     labels = list(logs)
     peak, rms = [], []
@@ -317,7 +408,8 @@ def _compare_bars(logs: Mapping[str, dict]) -> Figure:
 
 def comparison_figures(logs: Mapping[str, Any], out_dir: Path | str, dpi: int = 100) -> list[Path]:
     """Overlay runs labelled by the keys of `logs`: joint_tracking_comparison_fig10.png,
-    touchdown_forces_comparison_fig11.png and comparison_bars.png; return the paths."""
+    touchdown_forces_comparison_fig11.png, comparison_bars.png and, for logs with the swing
+    channels, swing_landing_comparison.png; return the paths."""
     if not logs:
         raise ValueError("comparison_figures: no logs given")
     loaded = {str(label): as_log(log) for label, log in logs.items()}
@@ -328,6 +420,26 @@ def comparison_figures(logs: Mapping[str, Any], out_dir: Path | str, dpi: int = 
                              f"{', '.join(missing) or 'fz_true_peak / f_true'}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return [_save(_compare_tracking(loaded), out_dir / "joint_tracking_comparison_fig10.png", dpi),
-            _save(_compare_touchdowns(loaded), out_dir / "touchdown_forces_comparison_fig11.png", dpi),
-            _save(_compare_bars(loaded), out_dir / "comparison_bars.png", dpi)]
+    paths = [_save(_compare_tracking(loaded), out_dir / "joint_tracking_comparison_fig10.png", dpi),
+             _save(_compare_touchdowns(loaded), out_dir / "touchdown_forces_comparison_fig11.png", dpi),
+             _save(_compare_bars(loaded), out_dir / "comparison_bars.png", dpi)]
+    if all(all(ch in log for ch in LANDING_CHANNELS) for log in loaded.values()):
+        paths.append(landing_comparison_figure(loaded, out_dir, dpi))
+    return paths
+
+
+LANDING_CHANNELS = ("swing_leg", "feet_pos", "feet_des")
+"""Channels `swing_profiles` and `landing_speeds` read (with the forces and touchdowns)."""
+
+
+def landing_comparison_figure(logs: Mapping[str, Any], out_dir: Path | str, dpi: int = 100) -> Path:
+    """swing_landing_comparison.png for the runs labelled by the keys of `logs`: each swing foot
+    against its vertical reference through the swing, and touchdown force against descent speed."""
+    loaded = {str(label): as_log(log) for label, log in logs.items()}
+    for label, log in loaded.items():
+        missing = [ch for ch in ("t", *LANDING_CHANNELS) if ch not in log]
+        if missing:
+            raise ValueError(f"landing_comparison_figure: log {label!r} lacks {', '.join(missing)}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return _save(_compare_landings(loaded), out_dir / "swing_landing_comparison.png", dpi)

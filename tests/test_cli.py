@@ -129,6 +129,9 @@ def test_terrain_file_missing(capsys, tmp_path):
     ([], "command"),
     (["study", "nope"], "nope"),
     (["study", "paper", "--set", "mode=low"], "mode"),
+    (["sim", "--set", "controller.cartesian_stiffness.kz_stance"], "KEY=VALUE"),
+    (["sim", "--set", "controller.cartesian_stiffnes.kz_stance=1"], "cartesian_stiffnes"),
+    (["sim", "--set", "controller.cartesian_stiffness.kz_stance=-1"], "kz_stance"),
 ])
 def test_bad_flags(capsys, argv, name):
     _bad(capsys, argv, name)
@@ -191,6 +194,19 @@ def test_sim_leaves_run_folder(capsys, fake_runner, tmp_path):
     assert load_config(out / CONFIG_NAME, {}) == cfg
     stdout = capsys.readouterr().out
     assert str(out) in stdout and "no fall" in stdout and "3.00x" in stdout
+
+
+def test_sim_set_overrides_the_file_and_flags_override_set(fake_runner, tmp_path):
+    runner = fake_runner()
+    config = tmp_path / "in.toml"
+    config.write_text('mode = "low"\n[controller.cartesian_stiffness]\nkz_stance = 40000.0\n')
+    argv = ["sim", "--config", str(config), "--set", "controller.cartesian_stiffness.kz_late_swing=30000",
+            "--set", "mode=high", "--set", "seed=3", "--seed", "5", "--no-figures", "--no-progress"]
+    assert cli.main(argv + ["--out", str(tmp_path / "a")]) == 0
+    cfg = runner.calls[-1][0]
+    stiffness = cfg.controller.cartesian_stiffness
+    assert (stiffness.kz_stance, stiffness.kz_late_swing) == (40000.0, 30000.0)  # file, then --set
+    assert (cfg.mode, cfg.seed) == ("high", 5)                                      # --set beats file, flag beats --set
 
 
 def test_default_out_dir_and_no_figures(fake_runner, tmp_path, monkeypatch):

@@ -137,3 +137,22 @@ def test_landing_peak_leaves_out_step_up_contacts():
     assert s["peak_touchdown_force_N"] == 700.0 and s["step_up_reflexes"] == 1
     assert s["peak_landing_force_N"] == 650.0                        # RF's, the largest landing
     assert _summary(log)["peak_landing_force_N"] == 700.0           # no step-ups: the same peak
+
+
+def test_estimated_touchdown_force_reads_the_z_rows_of_f_est():
+    # The paper's forces are Eq. 10's estimate (no foot sensors, Sec. 2.4): same windows, f_est z.
+    log = RunLog({"t": (), "base_pos": (3,), "q": (20,), "q_des": (20,), "fz_true_mean": (4,),
+                  "fz_true_peak": (4,), "f_est": (12,)}, capacity=10)
+    for i in range(200):
+        t = i * DT
+        f_est = np.zeros(12)
+        f_est[2::3] = BASELINE_N
+        f_est[0] = 900.0                     # a large x force on LF is not the vertical force
+        if abs(t - 0.6) < DT / 2:
+            f_est[2] = 520.0                 # LF's estimated impact, inside its window
+        log.append(t=t, base_pos=(0.0, 0.0, 0.8), q=np.zeros(20), q_des=np.zeros(20),
+                   fz_true_mean=np.full(4, BASELINE_N), fz_true_peak=np.full(4, BASELINE_N), f_est=f_est)
+    s = walk_summary(log, TOUCHDOWNS[:1], goal_x=1.0, fell=False, pitch_joints=np.array(PITCH))
+    assert s["peak_touchdown_force_est_N"] == 520.0
+    assert s["peak_touchdown_force_N"] == BASELINE_N
+    assert _summary(synthetic_log())["peak_touchdown_force_est_N"] is None   # no f_est channel

@@ -67,6 +67,10 @@ def test_paper_checks_follow_the_measured_rows():
     assert held["low fails, or tracks at least 2x worse than variable"] is True
     assert held["tanks stay in [0, E_max] and the passivity audit passes in every variable run"] is False
     assert paper_checks({})[0]["holds"] is None             # nothing measured, nothing claimed
+    # the Eq. 10 estimate (what the paper measured) is reported beside the checked ground truth
+    rows["variable"]["peak_touchdown_force_est_N"], rows["high"]["peak_touchdown_force_est_N"] = 450.0, 600.0
+    force = paper_checks(rows)[1]
+    assert "450 vs 600 N (-25%)" in force["measured"] and force["holds"] is False
 
 
 def test_shifted_steps_terrain_matches_the_builtin_and_moves_with_the_offset(tmp_path):

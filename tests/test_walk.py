@@ -81,3 +81,16 @@ def test_first_front_wheel_is_placed_on_the_first_tread(steps_run):
     assert abs(z - STEP1_HEIGHT) < 0.01 and x > STEP1_X - 0.01   # on the tread, not the edge
     # DART's ground truth agrees: the wheel carries load on the tread at the end
     assert log["fz_true_mean"][-1, 0] > 100.0 and abs(log["feet_pos"][-1, 2] - STEP1_HEIGHT) < 0.01
+
+
+def test_swing_inertia_torque_accelerates_only_the_swing_leg():
+    from vsloco.controller.walk import swing_inertia_torque
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(26, 26))
+    mass = a @ a.T + 26 * np.eye(26)
+    qd_prev, qd = rng.normal(size=20), rng.normal(size=20)
+    tau = swing_inertia_torque(mass, qd, qd_prev, leg=2, dt=0.005)
+    rows = slice(10, 15)   # leg 2 (LB): actuated joints 10-14, velocity indices 16-20
+    np.testing.assert_allclose(tau[rows], mass[16:21, 16:21] @ (qd[rows] - qd_prev[rows]) / 0.005)
+    assert not np.any(np.delete(tau, np.arange(10, 15)))
+    assert not np.any(swing_inertia_torque(mass, qd, qd_prev, leg=-1, dt=0.005))   # all stance

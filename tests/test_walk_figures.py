@@ -91,7 +91,7 @@ def test_comparison_figures(tmp_path, stance):
     paths = comparison_figures({**logs, **saved}, tmp_path / "cmp")
     assert [p.name for p in paths] == ["joint_tracking_comparison_fig10.png",
                                        "touchdown_forces_comparison_fig11.png",
-                                       "comparison_bars.png"]
+                                       "comparison_bars.png", "swing_landing_comparison.png"]
     for path in paths:
         _check_png(path)
     with pytest.raises(ValueError, match="lacks"):
@@ -127,3 +127,31 @@ def test_make_figures_dispatches_walk_logs(tmp_path, stance):
     assert {f"{n}.png" for n in WALK_FIGS} <= set(names)
     assert "base.png" in names and "contact_forces.png" in names  # the run figures stay
     assert len(load_log(log_path)["meta"]["touchdowns"]) == 2
+
+
+def test_swing_profiles_and_landing_speeds_measure_the_swing_foot(stance):
+    from vsloco.studies.walk_figures import landing_speeds, swing_profiles
+    # the synthetic crawl's feet stay on the ground while their references rise 8 cm and return
+    progress, z_err, vz_err = swing_profiles(as_dict(walk_log(stance)))
+    assert z_err.shape == vz_err.shape == (3, len(progress))   # the 4th swing is cut by the log's end
+    mid = int(np.argmin(np.abs(progress - 0.5)))
+    assert np.allclose(z_err[:, mid], -0.08, atol=1e-3) and np.allclose(z_err[:, [0, -1]], 0.0, atol=4e-3)
+    assert np.all(vz_err[:, 5] < 0) and np.all(vz_err[:, -5] > 0)  # the reference rises, then descends
+    # one swing of LF that descends at 0.2 m/s onto the ground and lands with 700 N
+    n, td = 80, 50
+    t = np.arange(n) * DT
+    z = np.where(np.arange(n) < td, 0.2 * DT * (td - np.arange(n)), 0.0)
+    feet = np.zeros((n, 12))
+    feet[:, 2] = z
+    fz = np.full((n, 4), 280.0)
+    fz[td, 0] = 700.0
+    log = {"t": t, "swing_leg": np.where((np.arange(n) >= 10) & (np.arange(n) < td), 0.0, -1.0),
+           "feet_pos": feet, "feet_des": feet, "fz_true_mean": fz,
+           "meta": {"touchdowns": [{"t": float(t[td]), "leg": 0, "kind": "early"}]}}
+    (landing,) = landing_speeds(log)
+    assert landing == {"leg": 0, "kind": "early", "vz": pytest.approx(-0.2), "force": 700.0}
+    assert swing_profiles(log)[1].shape == (1, len(progress))
+
+
+def as_dict(log: RunLog) -> dict:
+    return {**{name: log[name] for name in log.shapes}, "meta": dict(log.meta)}

@@ -1,0 +1,126 @@
+"""`vsloco study late-swing`: does lowering the stiffness for the second half of a swing soften
+the touchdowns here (Sec. 4.2.1's design), and what does it cost in tracking?
+
+The paper lowers the desired Cartesian z-stiffness of the swing leg from 3e4 to 1e4 N/m for the
+second half of each swing "to touch down compliantly". In this simulation the contacts are rigid
+and the feedforward of Eq. 8 has no inertia term, so what the stiffness can change before the
+contact is how fast the foot arrives: a softer foot lags its descending reference and then
+catches up. The study runs the variable mode with `kz_late_swing` at each of KZ_LATE_SWING
+(the paper's 1e4, half-way, and 3e4: no softening) and the fixed high stiffness for reference,
+on the configured terrain (default the steps; `--set terrain=flat` for flat ground), each into
+its own folder, then `late_swing.md` / `late_swing.json` with, per run, success, the peak
+touchdown forces (ground truth and Eq. 10 estimate), the median force and median descent speed
+of the landings (touchdowns that are not step-up first contacts), tracking RMS and the lowest
+tank, and `swing_landing_comparison.png` (the swing foot against its reference through the
+swing, and touchdown force against descent speed, for every run).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from vsloco.sim.config import RunConfig
+
+KZ_LATE_SWING = (1.0e4, 2.0e4, 3.0e4)
+"""N/m. Desired z-stiffness of the second half of a swing: the paper's 1e4 (Sec. 4.2.1), half-way
+to the stance value, and the stance value 3e4 itself (no softening)."""
+
+FIXED_KEYS = ("scenario", "mode", "controller.cartesian_stiffness.kz_late_swing")
+"""Configuration keys the study sets per run."""
+
+COLUMNS = ("success", "fell", "peak_touchdown_force_N", "peak_touchdown_force_est_N",
+           "median_landing_force_N", "median_landing_descent_m_s", "joint_tracking_rms_rad",
+           "min_tank_energy_J", "solver_failures")
+"""Columns of late_swing.md: summary.json keys and the two landing medians (`landing_medians`)."""
+
+
+def study_configs(base: RunConfig) -> dict[str, RunConfig]:
+    """Label -> configuration: the variable mode at each KZ_LATE_SWING, then fixed high."""
+    out = {}
+    for kz in KZ_LATE_SWING:
+        stiffness = dataclasses.replace(base.controller.cartesian_stiffness, kz_late_swing=kz)
+        controller = dataclasses.replace(base.controller, cartesian_stiffness=stiffness)
+        out[f"variable_kz{kz:.0e}".replace("+0", "")] = dataclasses.replace(
+            base, scenario="walk", mode="variable", controller=controller)
+    out["high"] = dataclasses.replace(base, scenario="walk", mode="high")
+    return out
+
+
+def landing_medians(log) -> dict[str, float | None]:
+    """Median touchdown force (N) and median descent speed before touchdown (m/s, positive
+    down) over the landings of a walk log: touchdowns except the first contacts of step-up
+    reflexes (`walk_figures.landing_speeds`)."""
+    from vsloco.studies.walk_figures import landing_speeds
+    landings = [e for e in landing_speeds(log) if e["kind"] != "step-up"]
+    if not landings:
+        return {"median_landing_force_N": None, "median_landing_descent_m_s": None}
+    return {"median_landing_force_N": float(np.median([e["force"] for e in landings])),
+            "median_landing_descent_m_s": float(np.median([-e["vz"] for e in landings]))}
+
+
+def late_swing_markdown(rows: dict[str, dict], terrain: str) -> str:
+    heads = ["run", "kz_late_swing [N/m]", *COLUMNS]
+    lines = [f"# Late-swing stiffness (vsloco study late-swing, terrain {terrain})", "",
+             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for label, row in rows.items():
+        cells = [label, "-" if row["kz_late_swing"] is None else f"{row['kz_late_swing']:.0f}"]
+        for key in COLUMNS:
+            v = row.get(key)
+            cells.append("-" if v is None else ("yes" if v is True else "no" if v is False else
+                                                f"{v:.4g}" if isinstance(v, float) else str(v)))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Landings: touchdowns except the first contacts of step-up reflexes. Descent speed: "
+              "the foot's downward speed over the control period before the touchdown tick. Forces: "
+              "ground truth averaged over each 5 ms control period, largest within 0.3 s of a "
+              "touchdown (a window in which the leg also takes its share of the weight: about 280 N "
+              "of 1115 N on four legs, 370 N on three); est: the controller's Eq. 10 estimate.", ""]
+    return "\n".join(lines)
+
+
+def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
+                   log: Callable[[str], None] = print) -> dict:
+    """The runs of `study_configs`, each in out_dir/<label>/, then late_swing.md / .json and
+    swing_landing_comparison.png. Returns {"rows": ..., "files": [...]}."""
+    from vsloco.sim import runner
+    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable, load_log
+    from vsloco.studies.config_io import save_config
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    configs = study_configs(base)
+    rows: dict[str, dict[str, Any]] = {}
+    for k, (label, cfg) in enumerate(configs.items(), start=1):
+        run_dir = out_dir / label
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_config(cfg, run_dir / CONFIG_NAME)
+        kz = cfg.controller.cartesian_stiffness.kz_late_swing if cfg.mode == "variable" else None
+        log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}"
+            + ("" if kz is None else f", kz_late_swing {kz:.0f} N/m") + f", terrain {cfg.terrain}")
+        wall0 = time.perf_counter()
+        summary = runner.run(cfg, run_dir, progress=progress)
+        if figures and (run_dir / LOG_NAME).exists():
+            from vsloco.studies.figures import make_figures
+            make_figures(run_dir / LOG_NAME, run_dir)
+        medians = landing_medians(load_log(run_dir / LOG_NAME)) if (run_dir / LOG_NAME).exists() else {}
+        rows[label] = {"kz_late_swing": kz, **{key: summary.get(key) for key in COLUMNS}, **medians,
+                       "run_dir": label}
+        force, speed = rows[label].get("median_landing_force_N"), rows[label].get("median_landing_descent_m_s")
+        log(f"  success {summary.get('success')} | peak {summary.get('peak_touchdown_force_N') or 0:.0f} N | "
+            f"median landing {force or 0:.0f} N at {speed or 0:.3f} m/s | tracking RMS "
+            f"{summary.get('joint_tracking_rms_rad') or 0:.4f} rad | {time.perf_counter() - wall0:.0f} s wall")
+    md, js = out_dir / "late_swing.md", out_dir / "late_swing.json"
+    md.write_text(late_swing_markdown(rows, base.terrain), encoding="utf-8")
+    js.write_text(json.dumps(_jsonable({"terrain": base.terrain, "runs": rows}), indent=2) + "\n",
+                  encoding="utf-8")
+    files = [md, js]
+    logs = {label: out_dir / label / LOG_NAME for label in rows if (out_dir / label / LOG_NAME).exists()}
+    if figures and logs:
+        from vsloco.studies.walk_figures import landing_comparison_figure
+        files.append(landing_comparison_figure(logs, out_dir))
+    log(f"late-swing comparison: {md}")
+    return {"rows": rows, "files": files}
