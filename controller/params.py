@@ -100,13 +100,6 @@ class ControllerParams:
     """m. Contact points' |y| in the nominal stance: in each leg's pitch plane at zero hip yaw
     (reference description). Default 0.2224."""
 
-    swing_inertia_feedforward: bool = False
-    """Add the swing leg's own inertia to the feedforward: tau_ff += M_ll qdd_des over the swing
-    leg's joints, qdd_des the finite difference of the IK's joint velocities (not in the paper:
-    Eq. 8 is tau_ff = S (h - J_c' f), and Sec. 3.1 takes qdd_des = 0). Without it a soft swing
-    leg lags its descending reference and lands faster (`vsloco study late-swing`). The torque
-    rows of Eq. 18d do not see the added term. Default False (the paper's Eq. 8)."""
-
     def stance_feet_xy(self):
         x, y = self.stance_foot_x, self.stance_foot_y
         return ((x, y), (x, -y), (-x, y), (-x, -y))

@@ -60,6 +60,21 @@ LOG_CHANNELS = {
 }
 
 
+def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
+    """A_p of Eq. 19-20 reduced to z (module docstring): (n_feet x n_pitch), row i nonzero on
+    leg i's pitch joints (`pitch_index`, actuated indices leg by leg), so that A_p kp is each
+    leg's Cartesian z-stiffness K^C_zz for pitch stiffness kp. `jc_act`: the contact Jacobian's
+    actuated columns (3 n_feet rows)."""
+    pitch = np.asarray(pitch_index)
+    npl = len(pitch) // n_feet
+    blocks = np.stack([jc_act[3 * i:3 * i + 3, pitch[i * npl:(i + 1) * npl]] for i in range(n_feet)])
+    z_col = np.linalg.pinv(blocks, rcond=PINV_RCOND)[:, :, 2] ** 2   # (n, npl): (J_i^+)_{j,z}^2
+    a = np.zeros((n_feet, n_feet * npl))
+    for i in range(n_feet):
+        a[i, i * npl:(i + 1) * npl] = z_col[i]
+    return a
+
+
 def shared_params(sqp: stiffness_qp.Params, fqp: force_qp.Params, ctrl: ControllerParams) -> stiffness_qp.Params:
     """The stiffness QP's parameters with one source for what it shares: the Eq. 6 part from
     `fqp`, the pitch damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1) and the servo period dt
@@ -115,13 +130,7 @@ class VariableStiffness:
 
     def a_p(self, jc_act: np.ndarray) -> np.ndarray:
         """Eq. 19-20 reduced to z: (n_feet x n_pitch), leg i's row nonzero on its pitch joints."""
-        n, npl = self.p.n_feet, len(self.p.pitch_joints)
-        blocks = np.stack([jc_act[3 * i:3 * i + 3, self.pitch[i * npl:(i + 1) * npl]] for i in range(n)])
-        z_col = np.linalg.pinv(blocks, rcond=PINV_RCOND)[:, :, 2] ** 2   # (n, npl): (J_i^+)_{j,z}^2
-        a = np.zeros((n, n * npl))
-        for i in range(n):
-            a[i, i * npl:(i + 1) * npl] = z_col[i]
-        return a
+        return z_stiffness_map(jc_act, self.pitch, self.p.n_feet)
 
     def storage(self, mass_matrix: np.ndarray, q_err: np.ndarray, qd_err: np.ndarray) -> np.ndarray:
         """Eq. 14 per leg over the pitch joints. M_i is the leg's pitch block of the whole-body

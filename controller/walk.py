@@ -29,25 +29,12 @@ from vsloco.controller.planner import CrawlPlanner, PlannerParams, convex_halfpl
 from vsloco.controller.solvers import solved
 from vsloco.controller.stand import Command, least_squares_forces, pitch_gains
 from vsloco.controller import variable_stiffness
+from vsloco.formulations import stiffness_qp
 
 
 def _rot_error(R: np.ndarray) -> np.ndarray:
     """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2."""
     return -0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-
-
-def swing_inertia_torque(mass_matrix: np.ndarray, qd_joint: np.ndarray, qd_prev: np.ndarray, leg: int,
-                         dt: float, joints_per_leg: int = 5) -> np.ndarray:
-    """The extension `ControllerParams.swing_inertia_feedforward` (not in Eq. 8): the torque
-    M_ll qdd_des that accelerates swing leg `leg`'s own joints as its reference does, qdd_des
-    the finite difference of the IK's joint velocities over one period; zero on every other joint
-    and when no leg swings (leg < 0). mass_matrix: the whole-body M (6 base dofs first)."""
-    tau = np.zeros_like(qd_joint)
-    if leg < 0:
-        return tau
-    cols = leg * joints_per_leg + np.arange(joints_per_leg)
-    tau[cols] = mass_matrix[np.ix_(6 + cols, 6 + cols)] @ ((qd_joint[cols] - qd_prev[cols]) / dt)
-    return tau
 
 
 @dataclass(frozen=True)
@@ -96,6 +83,9 @@ class WalkController:
     }
     VARIABLE_LOG_CHANNELS = variable_stiffness.LOG_CHANNELS
     """Added to the instance's LOG_CHANNELS in mode "variable"."""
+    FIXED_LOG_CHANNELS = {"kc_z": variable_stiffness.LOG_CHANNELS["kc_z"]}
+    """Added in the fixed modes: the Cartesian z-stiffness their gains give (Eq. 19-20), the
+    quantity the variable mode tracks, so the modes compare on it."""
 
     def __init__(self, model: RobotModel, params: ControllerParams, planner_params: PlannerParams,
                  q0: np.ndarray, mode: str, solvers: dict, goal_x: float,
@@ -136,13 +126,15 @@ class WalkController:
                                                                   solvers["stiffness_qp"])
             self.solver_failures["stiffness_qp"] = 0
             self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.VARIABLE_LOG_CHANNELS}
+        else:
+            self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.FIXED_LOG_CHANNELS}
+        self._pitch_index = stiffness_qp.Params().pitch_index  # actuated indices of the 12 pitch joints
         self.mpc_retries = 0
         self.mpc_reanchors = 0
         self.mpc_growth_max = 0.0
         """m. Largest polygon enlargement of an accepted MPC retry (summary: mpc_polygon_growth_max_m)."""
         self._com_measured = model.com()
         self._n_touchdowns = 0
-        self._qd_prev: np.ndarray | None = None  # the IK's joint velocities of the previous tick
         self._done_t: float | None = None
 
     @staticmethod
@@ -248,7 +240,7 @@ class WalkController:
         jc_act = m.contact_jacobian()[:, 6:]
         h = m.nonlinear_effects()
         vs = self.stiffness
-        mass_matrix = m.mass_matrix() if vs is not None or self.params.swing_inertia_feedforward else None
+        mass_matrix = m.mass_matrix() if vs is not None else None
         f = self._forces(m, t, measured_feet, com_measured, jc_act) if vs is None else None
         qd_cmd, feet_ref, com_ref = self._ik(t)
         extra = {"feet_pos": measured_feet.ravel(), "feet_des": feet_ref.ravel(), "com_pos": com_measured,
@@ -268,12 +260,10 @@ class WalkController:
             kp = self.kp.copy()
             kp[p] = step.kp
             extra.update(step.extra)
+        else:
+            pitch = self._pitch_index
+            extra["kc_z"] = variable_stiffness.z_stiffness_map(jc_act, pitch, 4) @ kp[pitch]
         tau_ff = h[6:] - jc_act.T @ f
-        qd_joint = qd_cmd[6:]
-        if self.params.swing_inertia_feedforward and self._qd_prev is not None:
-            # M at the measured state, taken before the IK moved the model to q_ref
-            tau_ff += swing_inertia_torque(mass_matrix, qd_joint, self._qd_prev, self.planner.swing_leg, self.dt)
-        self._qd_prev = qd_joint.copy()
         return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
                        kp=kp, kd=self.kd, f_des=f, extra=extra)
 

@@ -10,14 +10,16 @@ the ticks with t_td <= t <= t_td + window after each touchdown of `leg` at t_td,
 - `peak_touchdown_force_N`: from `fz_true_mean`, the force averaged over each 5 ms control
   period (the impulse the ground gave in that period, divided by its length). DART's contacts
   are rigid: a single physics step's impact force scales with 1 / dt (halving the step doubles
-  it), while the impulse over a fixed window does not. The paper's robot has no force sensor and
-  its Figure 11 shows the 20 Hz-filtered estimate, closer to this than to a single step.
+  it), while the impulse over a fixed window does not.
 - `peak_touchdown_force_step_N`: from `fz_true_peak`, the largest single-physics-step force.
 
-And the quantity the paper itself could measure: CENTAURO has no foot force sensors (Sec. 2.4),
-so its Figure 11 forces are the estimate of Eq. 10 through the 20 Hz filter.
-`peak_touchdown_force_est_N` is that, from the controller's own estimate (`f_est`, z rows), over
-the same windows.
+And from the contact-force signal the paper's robot has: CENTAURO has no foot force sensors
+(Sec. 2.4), so its Figure 11 forces are presumably the Eq. 10 estimate through the 20 Hz filter
+(the paper does not say). `peak_touchdown_force_est_N` is that peak, from the controller's own
+estimate (`f_est`, z rows), over the same windows.
+
+`stance_kc_z_median_N_m`: the median Cartesian z-stiffness (`kc_z`, Eq. 19-20) of the legs not
+in swing, in every mode (the variable mode's target is 3e4 N/m, Sec. 4.2.1).
 
 Logs without those channels fall back to the sampled vertical component of `f_true`.
 """
@@ -98,6 +100,17 @@ def touchdown_force(log: Any, t: np.ndarray, touchdowns: Sequence[dict], window:
     return (max(found) if found else None), per_leg
 
 
+def stance_z_stiffness(log: Any) -> float | None:
+    """Median over ticks and stance legs (legs not in `swing_leg`) of the Cartesian z-stiffness
+    channel `kc_z` (N/m, Eq. 19-20), None without that channel."""
+    kc, swing = channel(log, "kc_z"), channel(log, "swing_leg")
+    if kc is None or swing is None or len(kc) == 0:
+        return None
+    stance = np.arange(kc.shape[1])[None, :] != np.nan_to_num(swing, nan=-1.0)[:, None]
+    values = kc[stance & np.isfinite(kc)]
+    return float(np.median(values)) if values.size else None
+
+
 def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool,
                  pitch_joints: Sequence[int], window: float = TOUCHDOWN_WINDOW_S) -> dict[str, Any]:
     """The walk's entries of summary.json (issue 4, item 8).
@@ -139,4 +152,5 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "peak_touchdown_force_est_N": est_peak,
         "peak_landing_force_N": landing_peak,
         "joint_tracking_rms_rad": tracking_rms(log, pitch_joints),
+        "stance_kc_z_median_N_m": stance_z_stiffness(log),
     }

@@ -79,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="scenario (default: the config's, 'walk')")
     sim.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
                      help="simulated time in seconds")
-    sim.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode (default: the config's, 'variable')")
+    sim.add_argument("--mode", choices=MODES, default=None,
+                     help="pitch-joint stiffness mode (default: the config's, 'variable')")
     sim.add_argument("--terrain", default=None, metavar="flat|steps|FILE.toml",
                      help="built-in terrain name or a TOML terrain file")
     sim.add_argument("--distance", type=_non_negative_float, default=None, metavar="M",

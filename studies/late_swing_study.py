@@ -2,17 +2,16 @@
 the touchdowns here (Sec. 4.2.1's design), and what does it cost in tracking?
 
 The paper lowers the desired Cartesian z-stiffness of the swing leg from 3e4 to 1e4 N/m for the
-second half of each swing "to touch down compliantly". In this simulation the contacts are rigid
-and the feedforward of Eq. 8 has no inertia term, so what the stiffness can change before the
-contact is how fast the foot arrives: a softer foot lags its descending reference and then
-catches up. The study runs the variable mode with `kz_late_swing` at each of KZ_LATE_SWING
-(the paper's 1e4, half-way, and 3e4: no softening) and the fixed high stiffness for reference,
-on the configured terrain (default the steps; `--set terrain=flat` for flat ground), each into
-its own folder, then `late_swing.md` / `late_swing.json` with, per run, success, the peak
-touchdown forces (ground truth and Eq. 10 estimate), the median force and median descent speed
-of the landings (touchdowns that are not step-up first contacts), tracking RMS and the lowest
-tank, and `swing_landing_comparison.png` (the swing foot against its reference through the
-swing, and touchdown force against descent speed, for every run).
+second half of each swing "to touch down compliantly". In this simulation (rigid contacts, and
+the feedforward of Eq. 8 has no inertia term) a softer swing foot follows its descending
+reference less closely and arrives faster. The study runs the variable mode with `kz_late_swing`
+at each of KZ_LATE_SWING (the paper's 1e4, half-way, and 3e4: no softening) and the fixed high
+stiffness for reference, on the configured terrain (default the steps; `--set terrain=flat` for
+flat ground), each into its own folder, then `late_swing.md` / `late_swing.json` with, per run,
+success, the peak touchdown forces (ground truth and Eq. 10 estimate), the median force and
+median descent speed of the landings (touchdowns that are not step-up first contacts), tracking
+RMS and the lowest tank, and `swing_landing_comparison.png` (the swing foot against its
+reference through the swing, and touchdown force against descent speed, for every run).
 """
 from __future__ import annotations
 
@@ -35,7 +34,7 @@ FIXED_KEYS = ("scenario", "mode", "controller.cartesian_stiffness.kz_late_swing"
 
 COLUMNS = ("success", "fell", "peak_touchdown_force_N", "peak_touchdown_force_est_N",
            "median_landing_force_N", "median_landing_descent_m_s", "joint_tracking_rms_rad",
-           "min_tank_energy_J", "solver_failures")
+           "stance_kc_z_median_N_m", "min_tank_energy_J", "solver_failures")
 """Columns of late_swing.md: summary.json keys and the two landing medians (`landing_medians`)."""
 
 
@@ -109,9 +108,10 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
         medians = landing_medians(load_log(run_dir / LOG_NAME)) if (run_dir / LOG_NAME).exists() else {}
         rows[label] = {"kz_late_swing": kz, **{key: summary.get(key) for key in COLUMNS}, **medians,
                        "run_dir": label}
-        force, speed = rows[label].get("median_landing_force_N"), rows[label].get("median_landing_descent_m_s")
+        force = rows[label].get("median_landing_force_N") or 0.0
+        speed = rows[label].get("median_landing_descent_m_s") or 0.0
         log(f"  success {summary.get('success')} | peak {summary.get('peak_touchdown_force_N') or 0:.0f} N | "
-            f"median landing {force or 0:.0f} N at {speed or 0:.3f} m/s | tracking RMS "
+            f"median landing {force:.0f} N at {speed:.3f} m/s | tracking RMS "
             f"{summary.get('joint_tracking_rms_rad') or 0:.4f} rad | {time.perf_counter() - wall0:.0f} s wall")
     md, js = out_dir / "late_swing.md", out_dir / "late_swing.json"
     md.write_text(late_swing_markdown(rows, base.terrain), encoding="utf-8")

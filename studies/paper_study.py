@@ -11,7 +11,9 @@ then `comparison.md` and `comparison.json` with, per run, the measured success, 
 height gain, peak touchdown and landing forces, pitch tracking RMS, minimum tank energy, the
 passivity audit's verdict, maximum epsilon and solver failures beside what the paper reports,
 the paper's findings checked on these runs, and the comparison figures (Figures 10 and 11 on
-common axes for variable, high and low: `walk_figures.comparison_figures`).
+common axes for variable, high and low, and the swing-landing figure:
+`walk_figures.comparison_figures`). stance_kc_z_median_N_m is the median Cartesian z-stiffness
+of the stance legs (Eq. 19-20): what the variable mode's 3e4 N/m target is compared with.
 """
 from __future__ import annotations
 
@@ -45,7 +47,7 @@ PAPER = {
 
 COLUMNS = ("success", "fell", "distance_m", "base_height_gain_m", "peak_touchdown_force_N",
            "peak_landing_force_N", "peak_touchdown_force_est_N", "joint_tracking_rms_rad",
-           "min_tank_energy_J", "passivity_ok", "max_epsilon", "solver_failures")
+           "stance_kc_z_median_N_m", "min_tank_energy_J", "passivity_ok", "max_epsilon", "solver_failures")
 """Measured columns of the comparison, summary.json keys."""
 
 COMPARED = ("variable", "high", "low")
@@ -93,8 +95,9 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
     both = bool(get("variable", "success")) and bool(get("high", "success"))
     force_ratio = _ratio(var_f, high_f) if both else None
     est_ratio = _ratio(var_fe, high_fe) if both else None
-    est_text = "" if est_ratio is None else \
-        f"; Eq. 10 estimate, as the paper measured: {var_fe:.0f} vs {high_fe:.0f} N ({100 * (est_ratio - 1):+.0f}%)"
+    est_text = "" if est_ratio is None else (
+        f"; Eq. 10 estimate (no foot sensors on CENTAURO): {var_fe:.0f} vs {high_fe:.0f} N "
+        f"({100 * (est_ratio - 1):+.0f}%)")
     track_ratio = _ratio(var_e, high_e) if both else None
     low_ratio = _ratio(low_e, var_e)
     not_both = "not compared: " + ", ".join(
@@ -161,8 +164,10 @@ def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
         lines.append(f"| {c['check']} | {_cell(c['measured'])} | {_cell(c['holds'])} |")
     lines += ["", "Measured: the simulated crawl (ground-truth forces averaged over each 5 ms control "
               "period, largest within 0.3 s of a touchdown; peak_touchdown_force_est_N: the same from "
-              "the controller's Eq. 10 estimate, the only force CENTAURO measures (Sec. 2.4); pitch "
-              "tracking RMS of q_des - q). Paper: CENTAURO on two wooden steps (6 cm and 4 cm)."]
+              "the controller's Eq. 10 estimate, presumably what the paper plots: CENTAURO has no foot "
+              "force sensors, Sec. 2.4; pitch tracking RMS of q_des - q; stance_kc_z_median_N_m: "
+              "median Cartesian z-stiffness of the stance legs, Eq. 19-20). Paper: CENTAURO on two "
+              "wooden steps (6 cm and 4 cm)."]
     return "\n".join(lines) + "\n"
 
 

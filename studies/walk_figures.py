@@ -17,7 +17,7 @@ scales with 1/dt):
 Sec. 4.2.2) for Figure 10 and Figure 11, adds a bar chart of the two numbers the paper
 compares, and swing_landing_comparison.png: how the swing foot follows its vertical reference
 through a swing (`swing_profiles`) and how hard it lands against how fast it descends
-(`landing_speeds`), the mechanism behind the touchdown forces. A `log` is a log.npz path, a dict from `load_log`, or the runner's `RunLog`.
+(`landing_speeds`). A `log` is a log.npz path, a dict from `load_log`, or the runner's `RunLog`.
 Touchdowns come from meta["touchdowns"]; a log without them gets them from the ends of the
 `swing_leg` periods (kind "unknown").
 """
@@ -295,8 +295,8 @@ def _compare_touchdowns(logs: Mapping[str, dict]) -> Figure:
     return fig
 
 
-SWING_PROFILE_POINTS = 41
-"""Samples of swing progress in [0, 1] at which `swing_profiles` reads every swing."""
+SWING_PROFILE_STEP_S = 0.025
+"""s. Spacing of the times since lift-off at which `swing_profiles` reads every swing."""
 
 
 def _leg_swings(log: Mapping[str, Any]):
@@ -307,31 +307,34 @@ def _leg_swings(log: Mapping[str, Any]):
     return [(int(sl[a]), int(a), int(b)) for a, b in zip(starts, ends) if sl[a] >= 0 and b - a >= 3]
 
 
-def swing_profiles(log: Mapping[str, Any], points: int = SWING_PROFILE_POINTS):
-    """Per swing, the swing foot's vertical tracking against swing progress (0 = lift-off,
-    1 = touchdown): (progress (points,), z_err (swings, points) in m, vz_err (swings, points) in
-    m/s), errors measured minus reference (`feet_pos` - `feet_des`; positive: the foot is above
-    or rises faster than its reference). Swings cut by the log's ends are left out. `log` as in
-    `as_log`."""
+def swing_profiles(log: Mapping[str, Any], step: float = SWING_PROFILE_STEP_S):
+    """Per swing, the swing foot's vertical tracking against the time since lift-off:
+    (time (n,) in s, z_err (swings, n) in m, vz_err (swings, n) in m/s), errors measured minus
+    reference (`feet_pos` - `feet_des`; positive: the foot is above or rises faster than its
+    reference), NaN after the swing's end. A swing runs while `swing_leg` names the leg: contact
+    search and a step-up reflex's second placement included. Swings cut by the log's ends are
+    left out. `log` as in `as_log`."""
     log = as_log(log)
     t = np.asarray(log["t"], dtype=float)
-    progress = np.linspace(0.0, 1.0, points)
-    z_err, vz_err = [], []
-    for leg, a, b in _leg_swings(log):
-        if a == 0 or b == len(t):
-            continue
+    swings = [(leg, a, b) for leg, a, b in _leg_swings(log) if a > 0 and b < len(t)]
+    if not swings:
+        return np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0))
+    dt = float(np.median(np.diff(t)))
+    times = np.arange(0.0, max(t[b - 1] - t[a] for _, a, b in swings) + dt / 2, step)
+    z_err = np.full((len(swings), len(times)), np.nan)
+    vz_err = np.full_like(z_err, np.nan)
+    for k, (leg, a, b) in enumerate(swings):
         z = np.asarray(log["feet_pos"])[a:b, 3 * leg + 2]
         z_des = np.asarray(log["feet_des"])[a:b, 3 * leg + 2]
-        rows = np.rint(progress * (b - a - 1)).astype(int)
-        z_err.append((z - z_des)[rows])
-        vz_err.append((np.gradient(z, t[a:b]) - np.gradient(z_des, t[a:b]))[rows])
-    shape = (0, points)
-    return progress, np.reshape(z_err, shape if not z_err else (-1, points)), \
-        np.reshape(vz_err, shape if not vz_err else (-1, points))
+        rows = np.rint(times / dt).astype(int)
+        inside = rows < b - a
+        z_err[k, inside] = (z - z_des)[rows[inside]]
+        vz_err[k, inside] = (np.gradient(z, t[a:b]) - np.gradient(z_des, t[a:b]))[rows[inside]]
+    return times, z_err, vz_err
 
 
 def landing_speeds(log: Mapping[str, Any]) -> list[dict]:
-    """Per touchdown: leg, kind, the foot's vertical velocity over the last control period before
+    """Per touchdown: leg, kind, the foot's vertical velocity between the two logged ticks before
     the touchdown tick (m/s, negative when descending) and its peak force (as summary.json).
     `log` as in `as_log`."""
     log = as_log(log)
@@ -352,28 +355,38 @@ def landing_speeds(log: Mapping[str, Any]) -> list[dict]:
 def _compare_landings(logs: Mapping[str, dict]) -> Figure:
     fig = Figure(figsize=(13, 4.2), layout="constrained")
     ax_z, ax_v, ax_f = fig.subplots(1, 3)
+    t_swing = None
     for k, (label, log) in enumerate(logs.items()):
-        progress, z_err, vz_err = swing_profiles(log)
-        for ax, err, scale in ((ax_z, z_err, 1000.0), (ax_v, vz_err, 1000.0)):
-            if len(err):
-                lo, mid, hi = np.percentile(err * scale, (25, 50, 75), axis=0)
-                ax.fill_between(progress, lo, hi, color=f"C{k}", alpha=0.15, lw=0)
-                ax.plot(progress, mid, color=f"C{k}", lw=1.4, label=f"{label} ({len(err)} swings)")
+        times, z_err, vz_err = swing_profiles(log)
+        t_swing = t_swing or ((log.get("meta") or {}).get("config") or {}).get("planner", {}).get("t_swing")
+        for ax, err in ((ax_z, z_err), (ax_v, vz_err)):
+            enough = np.sum(np.isfinite(err), axis=0) >= min(5, len(err))  # quartiles of a few swings
+            if len(err) and enough.any():
+                lo, mid, hi = np.nanpercentile(1000.0 * err[:, enough], (25, 50, 75), axis=0)
+                ax.fill_between(times[enough], lo, hi, color=f"C{k}", alpha=0.15, lw=0)
+                ax.plot(times[enough], mid, color=f"C{k}", lw=1.4, label=f"{label} ({len(err)} swings)")
         landings = landing_speeds(log)
         if landings:
             vz = np.array([e["vz"] for e in landings])
             force = np.array([e["force"] for e in landings])
             step_up = np.array([e["kind"] == "step-up" for e in landings])
+            median = np.median(force[~step_up]) if (~step_up).any() else np.nan
             ax_f.scatter(-vz[~step_up], force[~step_up], s=14, color=f"C{k}",
-                         label=f"{label} (median {np.median(force[~step_up]) if (~step_up).any() else np.nan:.0f} N)")
+                         label=f"{label} (median {median:.0f} N)")
             ax_f.scatter(-vz[step_up], force[step_up], s=22, color=f"C{k}", marker="x")
-    ax_z.set_title("0 lift-off, 0.5 apex (stiffness target drops), 1 touchdown", fontsize="small")
     ax_z.set_ylabel("foot z - reference [mm]")
     ax_v.set_ylabel("foot vz - reference [mm/s]")
     for ax in (ax_z, ax_v):
         ax.axhline(0.0, color="0.3", lw=0.6)
-        ax.axvline(0.5, color="0.3", lw=0.6, ls=":")
-        ax.set_xlabel("swing progress (median, quartiles)")
+        if t_swing:
+            ax.axvline(0.5 * t_swing, color="0.3", lw=0.6, ls=":")
+            ax.axvline(t_swing, color="0.3", lw=0.6, ls="--")
+        ax.set_xlabel("time since lift-off [s] (median, quartiles)")
+    if t_swing:
+        ax_z.set_title(f"dotted: t_s/2, the late-swing stiffness starts; dashed: t_s = {t_swing:g} s",
+                       fontsize="small")
+        for ax in (ax_z, ax_v):  # later only contact searches and step-up placements: few swings
+            ax.set_xlim(0.0, 1.15 * t_swing)
     ax_f.set_xlabel("descent speed before touchdown [m/s]")
     ax_f.set_ylabel("touchdown force [N]")
     ax_f.set_title("x: first contacts of step-up reflexes", fontsize="small")

@@ -156,3 +156,16 @@ def test_estimated_touchdown_force_reads_the_z_rows_of_f_est():
     assert s["peak_touchdown_force_est_N"] == 520.0
     assert s["peak_touchdown_force_N"] == BASELINE_N
     assert _summary(synthetic_log())["peak_touchdown_force_est_N"] is None   # no f_est channel
+
+
+def test_stance_z_stiffness_is_the_median_over_stance_legs_only():
+    from vsloco.sim.metrics import stance_z_stiffness
+    kc = np.full((6, 4), 5e4)
+    kc[:, 1] = 6e4
+    swing = np.array([-1, 1, 1, 1, -1, np.nan])
+    kc[1:4, 1] = 1e4          # RF softened while it swings: not a stance value
+    log = {"kc_z": kc, "swing_leg": swing}
+    assert stance_z_stiffness(log) == 5e4                       # 18 of 21 stance values are 5e4
+    kc[:, [0, 2, 3]] = 2e4
+    assert stance_z_stiffness(log) == 2e4
+    assert stance_z_stiffness({"swing_leg": swing}) is None     # no kc_z channel (a stand log)

@@ -64,7 +64,7 @@ def test_recorded_closed_loop_instances_verify_against_the_reference(walk_run):
 @pytest.fixture(scope="module")
 def steps_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("steps")
-    summary = runner.run(RunConfig(scenario="walk", terrain="steps", duration=3.0), out, progress=False)
+    summary = runner.run(RunConfig(scenario="walk", mode="high", terrain="steps", duration=3.0), out, progress=False)
     return summary, load_log(out / "log.npz")
 
 
@@ -83,14 +83,17 @@ def test_first_front_wheel_is_placed_on_the_first_tread(steps_run):
     assert log["fz_true_mean"][-1, 0] > 100.0 and abs(log["feet_pos"][-1, 2] - STEP1_HEIGHT) < 0.01
 
 
-def test_swing_inertia_torque_accelerates_only_the_swing_leg():
-    from vsloco.controller.walk import swing_inertia_torque
-    rng = np.random.default_rng(0)
-    a = rng.normal(size=(26, 26))
-    mass = a @ a.T + 26 * np.eye(26)
-    qd_prev, qd = rng.normal(size=20), rng.normal(size=20)
-    tau = swing_inertia_torque(mass, qd, qd_prev, leg=2, dt=0.005)
-    rows = slice(10, 15)   # leg 2 (LB): actuated joints 10-14, velocity indices 16-20
-    np.testing.assert_allclose(tau[rows], mass[16:21, 16:21] @ (qd[rows] - qd_prev[rows]) / 0.005)
-    assert not np.any(np.delete(tau, np.arange(10, 15)))
-    assert not np.any(swing_inertia_torque(mass, qd, qd_prev, leg=-1, dt=0.005))   # all stance
+
+def test_fixed_modes_log_the_cartesian_z_stiffness_of_their_gains(walk_run):
+    """kc_z (Eq. 19-20) in a fixed mode: A_p at the measured state times the fixed pitch gains."""
+    from vsloco.controller.model import RobotModel
+    from vsloco.controller.variable_stiffness import z_stiffness_map
+    from vsloco.formulations.stiffness_qp import Params
+    summary, log, _ = walk_run
+    model, pitch = RobotModel(), Params().pitch_index
+    kp_pitch = np.tile(RunConfig().controller.gains.kp_high, 4)
+    for k in (10, 200, 500):
+        model.update(np.concatenate([log["base_pos"][k], log["base_quat"][k], log["q"][k]]), np.zeros(26))
+        kc = z_stiffness_map(model.contact_jacobian()[:, 6:], pitch, 4) @ kp_pitch
+        np.testing.assert_allclose(log["kc_z"][k], kc, rtol=1e-6)
+    assert summary["stance_kc_z_median_N_m"] > 0.0

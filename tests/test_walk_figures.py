@@ -130,14 +130,15 @@ def test_make_figures_dispatches_walk_logs(tmp_path, stance):
 
 
 def test_swing_profiles_and_landing_speeds_measure_the_swing_foot(stance):
-    from vsloco.studies.walk_figures import landing_speeds, swing_profiles
-    # the synthetic crawl's feet stay on the ground while their references rise 8 cm and return
-    progress, z_err, vz_err = swing_profiles(as_dict(walk_log(stance)))
-    assert z_err.shape == vz_err.shape == (3, len(progress))   # the 4th swing is cut by the log's end
-    mid = int(np.argmin(np.abs(progress - 0.5)))
-    assert np.allclose(z_err[:, mid], -0.08, atol=1e-3) and np.allclose(z_err[:, [0, -1]], 0.0, atol=4e-3)
-    assert np.all(vz_err[:, 5] < 0) and np.all(vz_err[:, -5] > 0)  # the reference rises, then descends
-    # one swing of LF that descends at 0.2 m/s onto the ground and lands with 700 N
+    from vsloco.studies.walk_figures import as_log, landing_speeds, swing_profiles
+    # the synthetic crawl's feet stay on the ground while their references rise 8 cm in 0.4 s
+    times, z_err, vz_err = swing_profiles(as_log(walk_log(stance)))
+    assert z_err.shape == vz_err.shape == (3, len(times))    # the 4th swing is cut by the log's end
+    assert times[-1] == pytest.approx(0.375) and np.isfinite(z_err).all()   # 80 rows: 0 .. 0.395 s
+    mid = int(np.argmin(np.abs(times - 0.2)))
+    assert np.allclose(z_err[:, mid], -0.08, atol=1e-3) and np.allclose(z_err[:, 0], 0.0, atol=4e-3)
+    assert np.all(vz_err[:, 2] < 0) and np.all(vz_err[:, -2] > 0)  # the reference rises, then descends
+    # one swing of LF (0.2 s) that descends at 0.2 m/s onto the ground and lands with 700 N
     n, td = 80, 50
     t = np.arange(n) * DT
     z = np.where(np.arange(n) < td, 0.2 * DT * (td - np.arange(n)), 0.0)
@@ -150,8 +151,5 @@ def test_swing_profiles_and_landing_speeds_measure_the_swing_foot(stance):
            "meta": {"touchdowns": [{"t": float(t[td]), "leg": 0, "kind": "early"}]}}
     (landing,) = landing_speeds(log)
     assert landing == {"leg": 0, "kind": "early", "vz": pytest.approx(-0.2), "force": 700.0}
-    assert swing_profiles(log)[1].shape == (1, len(progress))
-
-
-def as_dict(log: RunLog) -> dict:
-    return {**{name: log[name] for name in log.shapes}, "meta": dict(log.meta)}
+    times, z_err, _ = swing_profiles(log)
+    assert z_err.shape == (1, len(times)) and np.all(z_err[np.isfinite(z_err)] == 0.0)
