@@ -29,7 +29,6 @@ from vsloco.controller.planner import CrawlPlanner, PlannerParams, convex_halfpl
 from vsloco.controller.solvers import solved
 from vsloco.controller.stand import Command, least_squares_forces, pitch_gains
 from vsloco.controller import variable_stiffness
-from vsloco.formulations import stiffness_qp
 
 
 def _rot_error(R: np.ndarray) -> np.ndarray:
@@ -128,7 +127,7 @@ class WalkController:
             self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.VARIABLE_LOG_CHANNELS}
         else:
             self.LOG_CHANNELS = {**self.LOG_CHANNELS, **self.FIXED_LOG_CHANNELS}
-        self._pitch_index = stiffness_qp.Params().pitch_index  # actuated indices of the 12 pitch joints
+        self._kp_pitch = self.kp[model.pitch]  # a fixed mode's pitch gains, for its kc_z channel
         self.mpc_retries = 0
         self.mpc_reanchors = 0
         self.mpc_growth_max = 0.0
@@ -261,8 +260,7 @@ class WalkController:
             kp[p] = step.kp
             extra.update(step.extra)
         else:
-            pitch = self._pitch_index
-            extra["kc_z"] = variable_stiffness.z_stiffness_map(jc_act, pitch, 4) @ kp[pitch]
+            extra["kc_z"] = variable_stiffness.z_stiffness_map(jc_act, m.pitch, 4) @ self._kp_pitch
         tau_ff = h[6:] - jc_act.T @ f
         return Command(tau_ff=tau_ff, q_des=self.q_ref[7:].copy(), qd_des=qd_cmd[6:].copy(),
                        kp=kp, kd=self.kd, f_des=f, extra=extra)

@@ -85,13 +85,14 @@ def tracking_rms(log: Any, joints: Sequence[int]) -> float | None:
     return float(np.sqrt(np.mean(err ** 2))) if err.size else None
 
 
-def touchdown_force(log: Any, t: np.ndarray, touchdowns: Sequence[dict], window: float,
-                    name: str) -> tuple[float | None, list[float | None] | None]:
-    """(largest over all touchdowns, largest per leg) of channel `name` in the windows."""
+def touchdown_force(t: np.ndarray, fz: np.ndarray, touchdowns: Sequence[dict],
+                    window: float) -> tuple[float | None, list[float | None] | None]:
+    """(largest over all touchdowns, largest per leg) of the N x 4 vertical forces `fz` in the
+    touchdowns' windows."""
     if not touchdowns:
         return None, None
     per_leg: list[float | None] = [None] * N_LEGS
-    for event, p in zip(touchdowns, touchdown_peaks(t, vertical_peak_forces(log, name), touchdowns, window)):
+    for event, p in zip(touchdowns, touchdown_peaks(t, fz, touchdowns, window)):
         if p is None:
             continue
         leg = int(event["leg"])
@@ -129,13 +130,14 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
     t = channel(log, "t")
     start, end = base[0], base[-1]
     kinds = [str(e["kind"]) for e in touchdowns]
-    peak, per_leg = touchdown_force(log, t, touchdowns, window, "fz_true_mean")
-    landings = [e for e in touchdowns if str(e["kind"]) != "step-up"]
-    landing_peak, _ = touchdown_force(log, t, landings, window, "fz_true_mean")
-    step_peak, _ = touchdown_force(log, t, touchdowns, window, "fz_true_peak")
+    fz_mean = vertical_peak_forces(log, "fz_true_mean") if touchdowns else None
+    fz_step = vertical_peak_forces(log, "fz_true_peak") if touchdowns else None
     f_est = channel(log, "f_est")
-    est_peak = None if f_est is None else touchdown_force({"fz_est": f_est[:, 2::3]}, t, touchdowns, window,
-                                                          "fz_est")[0]
+    peak, per_leg = touchdown_force(t, fz_mean, touchdowns, window)
+    landings = [e for e in touchdowns if str(e["kind"]) != "step-up"]
+    landing_peak, _ = touchdown_force(t, fz_mean, landings, window)
+    step_peak, _ = touchdown_force(t, fz_step, touchdowns, window)
+    est_peak = None if f_est is None else touchdown_force(t, f_est[:, 2::3], touchdowns, window)[0]
     return {
         "success": bool(float(end[0]) >= goal_x - GOAL_TOLERANCE_M and not fell),
         "goal_x": float(goal_x),

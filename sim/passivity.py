@@ -42,7 +42,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-PITCH = tuple(leg * 5 + j for leg in range(4) for j in (1, 2, 3))
+from vsloco.controller.robot_description import pitch_joint_indices
+
+PITCH = tuple(pitch_joint_indices())
 """Actuated indices of the 12 pitch joints, leg by leg (log schema: leg * 5 + joint)."""
 TOL_J = 1e-6
 """J. Tolerance of the audit's inequalities (the QP's tank rows hold to the solver's tolerance)."""

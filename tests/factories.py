@@ -84,3 +84,14 @@ def kkt_from_data(name: str, inst: dict, out: dict) -> tuple[float, float, float
 def _parts(name: str) -> tuple[str, ...]:
     return {"force_qp": ("f_contact",),
             "stiffness_qp": ("f_contact", "kp_dot", "tau_limit_slack")}[name]
+
+
+def short_walk(tmp_path_factory, name: str, **config):
+    """A short headless closed-loop walk (`RunConfig(scenario="walk", **config)`) into a fresh
+    folder: (summary, loaded log, folder). DART and the solvers are imported here, not above."""
+    from vsloco.sim import runner
+    from vsloco.sim.config import RunConfig
+    from vsloco.sim.runlog import load_log
+    out = tmp_path_factory.mktemp(name)
+    summary = runner.run(RunConfig(scenario="walk", **config), out, progress=False)
+    return summary, load_log(out / "log.npz"), out

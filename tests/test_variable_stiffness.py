@@ -111,13 +111,8 @@ def test_successful_solve_applies_the_rate_and_bills_the_tank():
 @pytest.fixture(scope="module")
 def variable_walk(tmp_path_factory):
     pytest.importorskip("dartpy")
-    from vsloco.sim import runner
-    from vsloco.sim.config import RunConfig
-    from vsloco.sim.runlog import load_log
-    out = tmp_path_factory.mktemp("variable_walk")
-    summary = runner.run(RunConfig(scenario="walk", terrain="flat", mode="variable", duration=4.0), out,
-                         progress=False)
-    return summary, load_log(out / "log.npz"), out
+    from factories import short_walk
+    return short_walk(tmp_path_factory, "variable_walk", terrain="flat", mode="variable", duration=4.0)
 
 
 def test_variable_walk_keeps_tanks_and_stiffness_valid(variable_walk):

@@ -9,17 +9,13 @@ meets the first riser's edge, is placed on the tread by the step-up reflex.
 import numpy as np
 import pytest
 
-from vsloco.sim import runner
+from factories import short_walk
 from vsloco.sim.config import RunConfig
-from vsloco.sim.runlog import load_log
 
 
 @pytest.fixture(scope="module")
 def walk_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("walk")
-    summary = runner.run(RunConfig(scenario="walk", mode="high", terrain="flat", duration=4.0), out,
-                         progress=False)
-    return summary, load_log(out / "log.npz"), out
+    return short_walk(tmp_path_factory, "walk", mode="high", terrain="flat", duration=4.0)
 
 
 def test_first_swing_lands_and_the_robot_stays_up(walk_run):
@@ -63,9 +59,7 @@ def test_recorded_closed_loop_instances_verify_against_the_reference(walk_run):
 
 @pytest.fixture(scope="module")
 def steps_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("steps")
-    summary = runner.run(RunConfig(scenario="walk", mode="high", terrain="steps", duration=3.0), out, progress=False)
-    return summary, load_log(out / "log.npz")
+    return short_walk(tmp_path_factory, "steps", mode="high", terrain="steps", duration=3.0)[:2]
 
 
 def test_first_front_wheel_is_placed_on_the_first_tread(steps_run):
