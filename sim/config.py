@@ -12,7 +12,12 @@ from vsloco.controller.params import ControllerParams, _non_negative, _positive
 from vsloco.controller.planner import PlannerParams
 from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
 
+from vsloco.sim.contact import ContactParams
 from vsloco.sim.scenarios import MODES, SCENARIOS  # noqa: F401  (re-exported)
+
+DESIGN_LOAD_N = 1115.0
+"""N. The largest normal load one wheel is checked for in the contact's stability bound: the
+robot's whole weight (113.66 kg x 9.81 m/s^2)."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +42,8 @@ class SimParams:
     """m. A pelvis lower than this above the ground under it is a fall. Default 0.55."""
     fall_tilt_deg: float = 30.0
     """deg. A base tilt larger than this is a fall (issue 2). Default 30."""
+    contact: ContactParams = field(default_factory=ContactParams)
+    """Wheel-ground contact model (`vsloco.sim.contact`)."""
 
     def __post_init__(self) -> None:
         _positive("sim.physics_dt", self.physics_dt)
@@ -52,6 +59,9 @@ class SimParams:
             steps = 1.0 / (rate * self.physics_dt)
             if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
                 raise ValueError(f"sim.{name}: period must be a whole number of physics steps")
+        violation = self.contact.stability_violation(self.physics_dt, DESIGN_LOAD_N)
+        if violation:
+            raise ValueError(violation)
 
 
 @dataclass(frozen=True)
