@@ -60,9 +60,10 @@ class ContactParams:
     carrying a quarter of the weight at the Coulomb limit (mu 0.8) deflects 2.2 mm, and the
     bristle's natural period with the lightest contact effective mass (1.5 kg) is 24 ms, 48
     physics steps."""
-    tangential_damping: float = 500.0
-    """Ns/m. Damping c_t of the bristle. Default 500: damping ratio 0.65 with the 1.5 kg
-    effective mass, 0.3 with the vertical 6.6 kg one."""
+    tangential_damping: float = 1000.0
+    """Ns/m. Damping c_t of the bristle. Default 1000: damping ratio 0.6 with the vertical
+    6.6 kg effective mass (an underdamped bristle overshoots a sudden load and slips below the
+    Coulomb limit), 1.3 with the lightest, 1.5 kg (h c_t / m = 0.33, well inside the bound)."""
     effective_mass: float = 1.5
     """kg. The smallest effective mass a wheel contact presents (smallest eigenvalue of the
     contact point's operational inertia in the nominal stance, reference contact.md; 6.6 kg
@@ -106,3 +107,140 @@ class ContactParams:
                 return (f"{keys}: unstable at sim.physics_dt={h:g} s: {label} damping h c / m = "
                         f"{h * c / m:.3g} must stay below 2 (c = {c:.4g} Ns/m, m_eff {m:g} kg)")
         return None
+
+
+class CompliantContact:
+    """The contact forces between spheres (the wheels) and a terrain's axis-aligned boxes.
+
+    `forces` is called once per physics step with the spheres' state at the start of the step
+    and returns the force on each sphere, and the individual contacts (sphere, force, point) to
+    apply. It keeps the bristles (one per sphere and box) between calls, so one instance serves
+    one world.
+
+    Boxes farther than the sphere radius plus `BROAD_MARGIN` from a sphere are not examined;
+    the candidate list of a sphere is rebuilt when it has moved more than the margin since the
+    list was made, so a terrain of thousands of boxes costs what its few nearby boxes cost.
+    """
+
+    BROAD_MARGIN = 0.05
+    """m. Extra reach of the candidate boxes of a sphere (broad phase)."""
+
+    def __init__(self, params: ContactParams, boxes, radius: float, n_spheres: int, dt: float,
+                 friction: float) -> None:
+        self.params = params
+        self.radius = float(radius)
+        self.dt = float(dt)
+        self.mu = float(friction)
+        centres = np.array([b.position for b in boxes], dtype=float).reshape(-1, 3)
+        half = np.array([b.size for b in boxes], dtype=float).reshape(-1, 3) / 2
+        self.lo, self.hi = centres - half, centres + half
+        self.n_spheres = n_spheres
+        self.bristle = np.zeros((n_spheres, len(self.lo), 3))
+        self._anchor = np.full((n_spheres, 3), np.inf)
+        self._candidates: list[np.ndarray] = [np.zeros(0, dtype=int)] * n_spheres
+        self._pairs_s = np.zeros(0, dtype=int)
+        self._pairs_b = np.zeros(0, dtype=int)
+        self._lo_p = self._hi_p = _EMPTY
+        self._touching: np.ndarray | None = None
+        self._arange = np.arange(n_spheres)
+
+    # -- broad phase ------------------------------------------------------------------------
+    def _refresh(self, centres: np.ndarray) -> None:
+        step = centres - self._anchor
+        moved = (step * step).sum(axis=1) > self.BROAD_MARGIN ** 2
+        if not moved.any():
+            return
+        reach = self.radius + 2 * self.BROAD_MARGIN
+        for i in np.flatnonzero(moved):
+            c = centres[i]
+            gap = np.maximum(self.lo - c, 0.0) + np.maximum(c - self.hi, 0.0)
+            near = np.flatnonzero((gap * gap).sum(axis=1) <= reach * reach)
+            dropped = np.setdiff1d(self._candidates[i], near)
+            self.bristle[i, dropped] = 0.0
+            self._candidates[i] = near
+            self._anchor[i] = c
+        self._pairs_s = np.concatenate([np.full(len(c), i) for i, c in enumerate(self._candidates)]).astype(int)
+        self._pairs_b = np.concatenate(self._candidates).astype(int)
+        self._lo_p, self._hi_p = self.lo[self._pairs_b], self.hi[self._pairs_b]
+        self._touching = None
+
+    # -- narrow phase -------------------------------------------------------------------------
+    def geometry(self, centres: np.ndarray, s: np.ndarray, b: np.ndarray):
+        """Penetration x, unit normal n (out of the box, towards the sphere centre) and contact
+        point (on the box surface) of sphere `s[k]` against box `b[k]`; x <= 0 is no contact."""
+        return self._geometry(centres[s], self.lo[b], self.hi[b])
+
+    def _geometry(self, c: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        p = np.minimum(np.maximum(c, lo), hi)
+        d = c - p
+        dist = np.sqrt((d * d).sum(axis=1))
+        x = self.radius - dist
+        outside = dist > 1e-12
+        if outside.all():
+            return x, d / dist[:, None], p
+        n = np.zeros_like(c)
+        n[outside] = d[outside] / dist[outside, None]
+        inside = ~outside  # centre inside a box: out through the nearest face
+        depth = np.concatenate([c[inside] - lo[inside], hi[inside] - c[inside]], axis=1)
+        face = np.argmin(depth, axis=1)
+        rows = np.flatnonzero(inside)
+        axis, upper = face % 3, face >= 3
+        n[rows, axis] = np.where(upper, 1.0, -1.0)
+        x[rows] = self.radius + depth[np.arange(len(rows)), face]
+        p[rows, axis] = np.where(upper, hi[rows, axis], lo[rows, axis])
+        return x, n, p
+
+    def forces(self, centres: np.ndarray, v_lin: np.ndarray, omega: np.ndarray):
+        """(total force per sphere (n, 3), sphere index (m,), force (m, 3), point (m, 3)) of the
+        m active contacts, from the spheres' centres, centre velocities and angular velocities
+        (world frame), all at the start of the step."""
+        self._refresh(centres)
+        total = np.zeros((self.n_spheres, 3))
+        s = self._pairs_s
+        if len(s) == 0:
+            return total, s, _EMPTY, _EMPTY
+        c = centres[s]
+        x, n, p = self._geometry(c, self._lo_p, self._hi_p)
+        touching = x > 0
+        b = self._pairs_b
+        if not touching.all():
+            lost = ~touching if self._touching is None else self._touching & ~touching
+            if lost.any():  # a contact that ends forgets its bristle
+                self.bristle[s[lost], b[lost]] = 0.0
+            self._touching = touching
+            if not touching.any():
+                return total, s[:0], _EMPTY, _EMPTY
+            s, b, x, n, p, c = s[touching], b[touching], x[touching], n[touching], p[touching], c[touching]
+        else:
+            self._touching = touching
+        prm = self.params
+        r = p - c
+        w = omega[s]
+        v = v_lin[s] + np.column_stack((w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1],
+                                        w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2],
+                                        w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]))
+        vn = (v * n).sum(axis=1)
+        fn = prm.stiffness * x * (1.0 - prm.dissipation * vn)  # penetration rate is -vn
+        np.maximum(fn, 0.0, out=fn)
+        v_t = v - vn[:, None] * n
+        bristle = self.bristle[s, b]
+        bristle -= (bristle * n).sum(axis=1)[:, None] * n  # stays in the tangent plane
+        bristle += v_t * self.dt
+        f_t = -prm.tangential_stiffness * bristle - prm.tangential_damping * v_t
+        f_t_sq = (f_t * f_t).sum(axis=1)
+        limit = self.mu * fn
+        slip = f_t_sq > limit * limit
+        if slip.any():
+            scale = limit[slip] / np.sqrt(f_t_sq[slip])
+            f_t[slip] *= scale[:, None]
+            bristle[slip] = f_t[slip] / -prm.tangential_stiffness
+        self.bristle[s, b] = bristle
+        f = fn[:, None] * n + f_t
+        if len(s) == self.n_spheres and (s == self._arange).all():
+            total = f
+        else:
+            np.add.at(total, s, f)
+        return total, s, f, p
+
+
+_EMPTY = np.zeros((0, 3))

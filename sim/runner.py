@@ -88,7 +88,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     model = RobotModel()
     ground_z = terrain.height_at(0.0, 0.0)
     q0 = build_initial_state(model, cfg, ground_z)
-    world = World(terrain, physics_dt=dt, friction=sp.friction)
+    world = World(terrain, physics_dt=dt, friction=sp.friction, contact=sp.contact)
     world.set_state(q0, np.zeros(26))
     controller = make_controller(cfg, model, q0, terrain)
     est_steps = _period_steps(sp.estimator_rate_hz, dt)

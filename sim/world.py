@@ -12,8 +12,12 @@ controller's convention (`vsloco.controller.model`) explicitly:
 With R the base rotation, v_dart = T v_pin where T maps v_lin -> R v_lin and omega -> R omega,
 and generalized forces map as tau_pin = T^T tau_dart.
 
-Ground-truth contact forces (evaluation only) are recovered every physics step from DART's
-generalized constraint forces: Jc_dart^T f = tau_constraint, solved for the 12 foot forces.
+Wheel contacts are either compliant (default, `vsloco.sim.contact`: the wheels' rigid collisions
+are off and the project's Hunt-Crossley and bristle-friction forces are applied every physics step
+as external forces at the contact points, so the ground-truth contact forces are those forces) or
+DART's rigid contacts, whose ground-truth forces (evaluation only) are recovered every physics
+step from DART's generalized constraint forces: Jc_dart^T f = tau_constraint, solved for the 12
+foot forces.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ import numpy as np
 from vsloco.controller.robot_description import (
     WHEEL_RADIUS, RobotParams, joint_names, urdf_for, wheel_link_names,
 )
+from vsloco.sim.contact import CompliantContact, ContactParams
 from vsloco.sim.terrain import Terrain
 
 
@@ -91,7 +96,7 @@ class World:
     """DART world: the robot on a terrain, stepped with joint torques."""
 
     def __init__(self, terrain: Terrain, *, physics_dt: float = 0.0005, friction: float = 0.8,
-                 robot: RobotParams | None = None) -> None:
+                 robot: RobotParams | None = None, contact: ContactParams | None = None) -> None:
         self.terrain = terrain
         self.dt = physics_dt
         mu = terrain.friction if terrain.friction is not None else friction
@@ -120,6 +125,16 @@ class World:
                 if sn.hasDynamicsAspect():
                     sn.getDynamicsAspect().setFrictionCoeff(mu)
         self._add_terrain(terrain, mu)
+        self.contact_params = contact if contact is not None else ContactParams()
+        self.contact: CompliantContact | None = None
+        if self.contact_params.model == "compliant":
+            for wheel in self.wheels:
+                wheel.setCollidable(False)
+            self.contact = CompliantContact(self.contact_params, terrain.boxes, WHEEL_RADIUS,
+                                            len(self.wheels), physics_dt, mu)
+        self._wheel_pos = np.zeros((len(self.wheels), 3))
+        self._wheel_vel = np.zeros((len(self.wheels), 3))
+        self._wheel_omega = np.zeros((len(self.wheels), 3))
         self.mass = self.skel.getMass()
         self.tau_applied = np.zeros(20)
         self.f_true = np.zeros(12)
@@ -191,12 +206,27 @@ class World:
         """One physics step with joint torques `tau` (20, project order), exactly as applied."""
         self._forces[self.joint_dofs] = tau
         self.skel.setForces(self._forces)
+        if self.contact is not None:
+            self._step_compliant(tau)
+            return
         Jc = self._contact_jacobian_dart()  # constraint impulses act at the pre-step state
         self.world.step()
         self.tau_applied = np.array(tau, dtype=float)
         gen = self.skel.getConstraintForces()
         f, *_ = np.linalg.lstsq(Jc.T, gen, rcond=None)
         self.f_true = f
+
+    def _step_compliant(self, tau: np.ndarray) -> None:
+        for i, wheel in enumerate(self.wheels):
+            self._wheel_pos[i] = wheel.getWorldTransform().translation()
+            self._wheel_vel[i] = wheel.getLinearVelocity()
+            self._wheel_omega[i] = wheel.getAngularVelocity()
+        total, which, force, point = self.contact.forces(self._wheel_pos, self._wheel_vel, self._wheel_omega)
+        for i, f, p in zip(which, force, point):
+            self.wheels[i].addExtForce(f, p, False, False)
+        self.world.step()
+        self.tau_applied = np.array(tau, dtype=float)
+        self.f_true = total.reshape(-1)
 
     def contact_forces_true(self) -> np.ndarray:
         """4x3 ground-reaction forces on the feet (world) during the last step. Evaluation only."""
