@@ -39,7 +39,7 @@ CONTACT_MODELS = ("compliant", "rigid")
 class ContactParams:
     """Wheel-ground contact of the simulated world (`sim.contact`)."""
 
-    model: str = "rigid"
+    model: str = "compliant"
     """'compliant' (this module's force law, applied by the project every physics step) or
     'rigid' (DART's own rigid contacts, ground truth by a least-squares inversion of the
     constraint forces). Default 'compliant': real tyres and wooden steps deform, and with

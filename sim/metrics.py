@@ -8,9 +8,10 @@ moment of contact". Here it is the ground truth, the largest vertical force on t
 the ticks with t_td <= t <= t_td + window after each touchdown of `leg` at t_td, in two forms:
 
 - `peak_touchdown_force_N`: from `fz_true_mean`, the force averaged over each 5 ms control
-  period (the impulse the ground gave in that period, divided by its length). DART's contacts
-  are rigid: a single physics step's impact force scales with 1 / dt (halving the step doubles
-  it), while the impulse over a fixed window does not.
+  period (the impulse the ground gave in that period, divided by its length). Under the rigid
+  contact model a single physics step's impact force scales with 1 / dt (halving the step
+  doubles it), while the impulse over a fixed window does not; under the compliant model
+  (default) the two agree to within a few percent.
 - `peak_touchdown_force_step_N`: from `fz_true_peak`, the largest single-physics-step force.
 
 And from the contact-force signal the paper's robot has: CENTAURO has no foot force sensors
@@ -20,6 +21,14 @@ estimate (`f_est`, z rows), over the same windows.
 
 `stance_kc_z_median_N_m`: the median Cartesian z-stiffness (`kc_z`, Eq. 19-20) of the legs not
 in swing, in every mode (the variable mode's target is 3e4 N/m, Sec. 4.2.1).
+
+`landing_force_median_N`: the median over landings (touchdowns other than the first contacts of
+step-up reflexes) of each landing's peak (`fz_true_mean`, as `peak_landing_force_N`).
+
+`stance_force_chatter`: the fraction of control ticks in which a leg that has been in stance for
+at least `CHATTER_MARGIN_S` and will stay in stance for at least as long again (within the log)
+reads a ground-truth vertical force (`f_true`) below `CHATTER_FORCE_N`: a settled stance foot
+that loses its load, as rigid contacts' bounces do.
 
 Logs without those channels fall back to the sampled vertical component of `f_true`.
 """
@@ -34,6 +43,10 @@ TOUCHDOWN_WINDOW_S = 0.3
 GOAL_TOLERANCE_M = 0.05
 """m. The base may stop this far short of the goal x and still count as arrived (issue 4)."""
 N_LEGS = 4
+CHATTER_MARGIN_S = 0.3
+"""s. A stance tick counts for `stance_force_chatter` this long after lift-off's end and before the next lift-off."""
+CHATTER_FORCE_N = 20.0
+"""N. A settled stance foot reading less than this vertical force is chattering."""
 _TIME_EPS = 1e-9  # ticks land on multiples of dt: keep the window's closed ends robust to rounding
 
 
@@ -112,6 +125,30 @@ def stance_z_stiffness(log: Any) -> float | None:
     return float(np.median(values)) if values.size else None
 
 
+def stance_force_chatter(log: Any, margin: float = CHATTER_MARGIN_S,
+                         threshold: float = CHATTER_FORCE_N) -> float | None:
+    """The fraction of settled stance ticks whose true vertical force is below `threshold`
+    (module docstring); None without the channels or without a settled stance tick."""
+    t, swing, f_true = channel(log, "t"), channel(log, "swing_leg"), channel(log, "f_true")
+    if t is None or swing is None or f_true is None or len(t) < 2:
+        return None
+    dt = float(np.median(np.diff(t)))
+    m = int(round(margin / dt))
+    fz = f_true[:, 2::3]
+    swing = np.nan_to_num(np.asarray(swing, dtype=float), nan=-1.0)
+    settled, low = 0, 0
+    for leg in range(fz.shape[1]):
+        stance = (swing != leg).astype(int)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], stance, [0]])))
+        for start, end in zip(edges[::2], edges[1::2]):
+            a, e = start + m, end - m  # ticks i with i - start >= m and end - 1 - i >= m
+            if e > a:
+                values = fz[a:e, leg]
+                settled += len(values)
+                low += int(np.count_nonzero(values < threshold))
+    return low / settled if settled else None
+
+
 def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool,
                  pitch_joints: Sequence[int], window: float = TOUCHDOWN_WINDOW_S) -> dict[str, Any]:
     """The walk's entries of summary.json (issue 4, item 8).
@@ -136,6 +173,7 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
     peak, per_leg = touchdown_force(t, fz_mean, touchdowns, window)
     landings = [e for e in touchdowns if str(e["kind"]) != "step-up"]
     landing_peak, _ = touchdown_force(t, fz_mean, landings, window)
+    landing_peaks = [p[1] for p in touchdown_peaks(t, fz_mean, landings, window) if p is not None] if landings else []
     step_peak, _ = touchdown_force(t, fz_step, touchdowns, window)
     est_peak = None if f_est is None else touchdown_force(t, f_est[:, 2::3], touchdowns, window)[0]
     return {
@@ -153,6 +191,8 @@ def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool
         "peak_touchdown_force_step_N": step_peak,
         "peak_touchdown_force_est_N": est_peak,
         "peak_landing_force_N": landing_peak,
+        "landing_force_median_N": float(np.median(landing_peaks)) if landing_peaks else None,
+        "stance_force_chatter": stance_force_chatter(log),
         "joint_tracking_rms_rad": tracking_rms(log, pitch_joints),
         "stance_kc_z_median_N_m": stance_z_stiffness(log),
     }

@@ -8,8 +8,8 @@ every physics step on the measured joint state:
     tau = sat(tau_ff + Kp (q_des - q) + Kd (qd_des - qd))     (Eq. 9, saturated at URDF efforts)
 
 The measured joint torque is the applied torque, plus optional white noise (config). Ground-
-truth contact forces are read from the simulator for evaluation only; the controller never sees
-them.
+truth contact forces (the compliant contact model's own forces, or DART's rigid constraint
+forces recovered by least squares) are for evaluation only; the controller never sees them.
 """
 from __future__ import annotations
 

@@ -169,3 +169,31 @@ def test_stance_z_stiffness_is_the_median_over_stance_legs_only():
     kc[:, [0, 2, 3]] = 2e4
     assert stance_z_stiffness(log) == 2e4
     assert stance_z_stiffness({"swing_leg": swing}) is None     # no kc_z channel (a stand log)
+
+
+def test_stance_force_chatter_counts_settled_stance_ticks_only():
+    """Leg 0 swings from 0.5 to 1.0 s; every other tick of leg 1 reads 0 N between 0.8 and
+    0.9 s; leg 0 reads 0 N just after its touchdown (unsettled: not counted)."""
+    from vsloco.sim.metrics import stance_force_chatter
+    n = 400
+    t = np.arange(n) * DT
+    swing = np.where((t >= 0.5) & (t < 1.0), 0.0, -1.0)
+    fz = np.full((n, 4), 250.0)
+    fz[(t >= 0.8) & (t < 0.9) & (np.arange(n) % 2 == 0), 1] = 0.0   # 10 ticks
+    fz[(t >= 1.0) & (t < 1.2), 0] = 5.0                               # within 0.3 s of touchdown
+    f_true = np.zeros((n, 12))
+    f_true[:, 2::3] = fz
+    log = {"t": t, "swing_leg": swing, "f_true": f_true}
+    m = 60  # 0.3 s of ticks
+    # settled ticks: legs 1-3 have one stance run of n ticks; leg 0 has [0, 100) and [200, 400)
+    settled = 3 * (n - 2 * m) + (100 - 2 * m if 100 > 2 * m else 0) + (200 - 2 * m)
+    assert stance_force_chatter(log) == pytest.approx(10 / settled)
+    assert stance_force_chatter({"t": t, "swing_leg": swing}) is None
+
+
+def test_landing_force_median_is_the_median_of_landing_peaks():
+    log = synthetic_log()
+    log_mean = {name: log[name] for name in ("t", "base_pos", "q", "q_des", "f_true")}
+    log_mean["fz_true_mean"] = log["fz_true_peak"]
+    s = _summary(log_mean)
+    assert s["landing_force_median_N"] == pytest.approx(np.median([700.0, 450.0, 650.0]))

@@ -87,3 +87,22 @@ def test_a_fall_stops_the_run_early_and_says_so(tmp_path, monkeypatch):
     summary = runner.run(cfg, tmp_path, progress=False)
     assert summary["fell"] is True and summary["stopped_early"] is True
     assert summary["duration_s"] < 5.0 and summary["fall_reason"]
+
+
+def test_standing_a_minute_on_compliant_contact_carries_the_weight_without_creep(tmp_path):
+    """60 s on the default compliant contact: the wheels' normal forces sum to the weight to 1%
+    at every tick after the first second, and the base creeps less than 1 mm after it has sunk
+    into its tyres (about 1 mm in the first second)."""
+    from vsloco.controller.model import RobotModel
+    from vsloco.sim.contact import ContactParams
+    cfg = RunConfig(scenario="stand", duration=60.0, terrain="flat",
+                    sim=SimParams(contact=ContactParams(model="compliant")))
+    summary = runner.run(cfg, tmp_path, progress=False)
+    log = load_log(tmp_path / "log.npz")
+    assert summary["fell"] is False
+    settled = log["t"] >= 1.0
+    weight = RobotModel().mass * 9.81
+    fz = log["f_true"][settled, 2::3].sum(axis=1)
+    assert np.abs(fz - weight).max() < 0.01 * weight
+    base = log["base_pos"][settled]
+    assert np.linalg.norm(base - base[0], axis=1).max() < 1e-3
