@@ -291,3 +291,10 @@ def test_real_stand_run_reproduces_from_saved_config(capsys, real_runner, tmp_pa
     assert channels == set(b) - {"schema", "meta"} and "t" in channels
     for name in channels:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+@pytest.mark.parametrize("override", ["sim.contact.stiffness=1e8", "sim.contact.dissipation=20",
+                                      "sim.contact.tangential_damping=1e4"])
+def test_unstable_contact_is_refused_naming_the_bound(capsys, override):
+    _bad(capsys, ["sim", "--set", override], override.split("=")[0], "must stay below",
+         "sim.physics_dt")

@@ -215,3 +215,14 @@ def test_stability_bound_is_checked():
     assert "unstable" in ContactParams(model="compliant", stiffness=1e8).stability_violation(0.0005, 1115.0)
     assert "damping" in ContactParams(model="compliant", dissipation=20.0).stability_violation(0.0005, 1115.0)
     assert ContactParams(model="rigid", stiffness=1e8).stability_violation(0.0005, 1115.0) is None
+
+
+def test_the_normal_force_never_pulls():
+    """Penetrating but separating faster than 1 / d: Hunt-Crossley would pull; the model gives 0."""
+    cc = CompliantContact(COMPLIANT, (GROUND,), 0.078, 1, 0.0005, 0.8)
+    centre = np.array([[0.0, 0.0, 0.077]])
+    for vz in (0.0, 0.4, 1.0 / COMPLIANT.dissipation + 0.1, 5.0):
+        total, *_ = cc.forces(centre, np.array([[0.0, 0.0, vz]]), np.zeros((1, 3)))
+        expected = max(0.0, COMPLIANT.stiffness * 0.001 * (1 - COMPLIANT.dissipation * vz))
+        assert total[0, 2] == pytest.approx(expected, abs=1e-9)
+        assert total[0, 2] >= 0.0
