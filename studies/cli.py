@@ -5,8 +5,9 @@
                [--config FILE] [--set KEY=VALUE ...] [--out DIR] [--seed N] [--no-progress]
                [--no-figures]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
-    vsloco study paper|steps-offsets|late-swing [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
-                                     [--no-progress] [--no-figures]
+    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness [--out DIR] [--duration S]
+                 [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures] [--figures]
+                 [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
 
 Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
 Flags override `--set`, which overrides the `--config` TOML file, which overrides the defaults of
@@ -118,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the "
                            "steps) or 'steps-offsets' (success with the steps shifted along x)")
-    study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets or late-swing")
+    study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets, late-swing, "
+                       "population or contact-stiffness")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -130,6 +132,20 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    study.add_argument("--figures", action="store_true",
+                       help="also draw each run's own figures and GIF (off in a study: they can take "
+                            "longer than a short run)")
+    study.add_argument("--engine", choices=("local", "ray"), default="local",
+                       help="where the runs go: 'local' (a process pool, default) or 'ray' (a Ray "
+                            "cluster; pip install \"vsloco[cluster]\")")
+    study.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                       help="runs at once (local), or CPUs of a local Ray instance (default: the cores)")
+    study.add_argument("--address", default=None, metavar="ADDR",
+                       help="Ray cluster address (default: start a local Ray instance)")
+    study.add_argument("--n", type=_positive_int, default=None, metavar="N",
+                       help="population study: runs per mode (default 20)")
+    study.add_argument("--quick", action="store_true",
+                       help="population study: a smoke test (a few short runs)")
     study.set_defaults(func=cmd_study)
     return parser
 
@@ -339,7 +355,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                  n_instances=args.instances)
 
 
-STUDY_NAMES = ("paper", "steps-offsets", "late-swing")
+STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness")
 """Known studies (see `_study`), listed here so bad names fail fast."""
 
 
@@ -351,6 +367,12 @@ def _study(name: str):
     if name == "late-swing":
         from vsloco.studies import late_swing_study
         return late_swing_study.run_late_swing, late_swing_study.FIXED_KEYS
+    if name == "population":
+        from vsloco.studies import population_study
+        return population_study.run_population, population_study.FIXED_KEYS
+    if name == "contact-stiffness":
+        from vsloco.studies import contact_stiffness_study
+        return contact_stiffness_study.run_contact_stiffness, contact_stiffness_study.FIXED_KEYS
     from vsloco.studies import robustness_study
     return robustness_study.run_steps_offsets, robustness_study.FIXED_KEYS
 
@@ -392,15 +414,29 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
 def cmd_study(args: argparse.Namespace) -> int:
     if args.name not in STUDY_NAMES:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
+    from vsloco.studies.sweep import SweepError, SweepOptions
+    if args.name != "population" and (args.n is not None or args.quick):
+        return _fail(f"--n/--quick: only the population study takes them, not {args.name!r}")
     runner, fixed_keys = _study(args.name)
     base = study_config(args, fixed_keys)
+    if args.address is not None and args.engine != "ray":
+        return _fail("--address: only with --engine ray")
+    try:
+        sweep = SweepOptions(engine=args.engine, jobs=args.jobs, address=args.address,
+                             figures=args.figures, progress=not args.no_progress)
+    except SweepError as exc:
+        return _fail(str(exc))
+    extra = {"n": args.n, "quick": args.quick} if args.name == "population" else {}
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
     try:
-        runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print)
+        runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print,
+               sweep=sweep, **{k: v for k, v in extra.items() if v is not None})
+    except SweepError as exc:  # Ray missing or unreachable
+        return _fail(str(exc))
     except KeyboardInterrupt:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from vsloco.sim.config import RunConfig
+from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
 
 KZ_LATE_SWING = (1.0e4, 2.0e4, 3.0e4)
 """N/m. Desired z-stiffness of the second half of a swing: the paper's 1e4 (Sec. 4.2.1), half-way
@@ -81,38 +81,47 @@ def late_swing_markdown(rows: dict[str, dict], terrain: str) -> str:
     return "\n".join(lines)
 
 
+def landing_post(run_dir: Path) -> dict[str, float | None]:
+    """`landing_medians` of the run folder's log (a sweep's post hook: runs on the worker)."""
+    from vsloco.sim.runlog import LOG_NAME, load_log
+    path = Path(run_dir) / LOG_NAME
+    return landing_medians(load_log(path)) if path.exists() else {}
+
+
 def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
-                   log: Callable[[str], None] = print) -> dict:
-    """The runs of `study_configs`, each in out_dir/<label>/, then late_swing.md / .json and
-    swing_landing_comparison.png. Returns {"rows": ..., "files": [...]}."""
-    from vsloco.sim import runner
-    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable, load_log
-    from vsloco.studies.config_io import save_config
+                   log: Callable[[str], None] = print, sweep: SweepOptions | None = None) -> dict:
+    """The runs of `study_configs` as one sweep, each in out_dir/<label>/, then late_swing.md /
+    .json and, if `figures`, swing_landing_comparison.png. Returns {"rows": ..., "files": [...]}."""
+    from vsloco.sim.runlog import LOG_NAME, _jsonable
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     configs = study_configs(base)
-    rows: dict[str, dict[str, Any]] = {}
+    kzs = {label: cfg.controller.cartesian_stiffness.kz_late_swing if cfg.mode == "variable" else None
+           for label, cfg in configs.items()}
     for k, (label, cfg) in enumerate(configs.items(), start=1):
-        run_dir = out_dir / label
-        run_dir.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, run_dir / CONFIG_NAME)
-        kz = cfg.controller.cartesian_stiffness.kz_late_swing if cfg.mode == "variable" else None
+        kz = kzs[label]
         log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}"
             + ("" if kz is None else f", kz_late_swing {kz:.0f} N/m") + f", terrain {cfg.terrain}")
-        wall0 = time.perf_counter()
-        summary = runner.run(cfg, run_dir, progress=progress)
-        if figures and (run_dir / LOG_NAME).exists():
-            from vsloco.studies.figures import make_figures
-            make_figures(run_dir / LOG_NAME, run_dir)
-        medians = landing_medians(load_log(run_dir / LOG_NAME)) if (run_dir / LOG_NAME).exists() else {}
-        rows[label] = {"kz_late_swing": kz, **{key: summary.get(key) for key in COLUMNS}, **medians,
-                       "run_dir": label}
-        force = rows[label].get("median_landing_force_N") or 0.0
-        speed = rows[label].get("median_landing_descent_m_s") or 0.0
-        log(f"  success {summary.get('success')} | peak {summary.get('peak_touchdown_force_N') or 0:.0f} N | "
-            f"median landing {force:.0f} N at {speed:.3f} m/s | tracking RMS "
-            f"{summary.get('joint_tracking_rms_rad') or 0:.4f} rad | {time.perf_counter() - wall0:.0f} s wall")
+
+    def describe(label: str, summary: dict | None, row: dict) -> str:
+        if summary is None:
+            return f"ERROR after {row['attempts']} attempts: {row['error']}"
+        force = summary.get("median_landing_force_N") or 0.0
+        speed = summary.get("median_landing_descent_m_s") or 0.0
+        return (f"success {summary.get('success')} | peak {summary.get('peak_touchdown_force_N') or 0:.0f} N | "
+                f"median landing {force:.0f} N at {speed:.3f} m/s | tracking RMS "
+                f"{summary.get('joint_tracking_rms_rad') or 0:.4f} rad | {row.get('wall_s') or 0:.0f} s wall")
+
+    options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
+    result = run_sweep([SweepRun(label, cfg) for label, cfg in configs.items()], out_dir, options,
+                       post=landing_post, describe=describe, log=log)
+    rows: dict[str, dict[str, Any]] = {}
+    for label in configs:
+        summary = result.summaries[label] or {}
+        rows[label] = {"kz_late_swing": kzs[label], **{key: summary.get(key) for key in COLUMNS},
+                       "median_landing_force_N": summary.get("median_landing_force_N"),
+                       "median_landing_descent_m_s": summary.get("median_landing_descent_m_s"),
+                       "run_dir": label, "status": result.rows[label]["status"]}
     md, js = out_dir / "late_swing.md", out_dir / "late_swing.json"
     md.write_text(late_swing_markdown(rows, base.terrain), encoding="utf-8")
     js.write_text(json.dumps(_jsonable({"terrain": base.terrain, "runs": rows}), indent=2) + "\n",
@@ -122,5 +131,6 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     if figures and logs:
         from vsloco.studies.walk_figures import landing_comparison_figure
         files.append(landing_comparison_figure(logs, out_dir))
+    files.append(result.table)
     log(f"late-swing comparison: {md}")
     return {"rows": rows, "files": files}

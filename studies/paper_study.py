@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from pathlib import Path
 from typing import Any, Callable
 
 from vsloco.sim.config import RunConfig
+from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
 
 RUNS: dict[str, dict[str, Any]] = {
     "variable": {"mode": "variable", "touchdown_adaptation": True},
@@ -199,36 +199,35 @@ def _line(label: str, s: dict, wall: float) -> str:
 
 
 def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
-                    log: Callable[[str], None] = print) -> dict:
-    """Run the four walks into out_dir/<label>/, then the comparison files and figures.
-    Returns {"rows": ..., "files": [...]}."""
-    from vsloco.sim import runner
-    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
-    from vsloco.studies.config_io import save_config
+                    log: Callable[[str], None] = print, sweep: SweepOptions | None = None) -> dict:
+    """Run the four walks into out_dir/<label>/ as one sweep (`studies.sweep`), then the
+    comparison files and, if `figures`, the comparison figures. Returns {"rows": ..., "files": [...]}."""
+    from vsloco.sim.runlog import LOG_NAME
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     configs = study_configs(base)
-    summaries: dict[str, dict] = {}
     for k, (label, cfg) in enumerate(configs.items(), start=1):
-        run_dir = out_dir / label
-        run_dir.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, run_dir / CONFIG_NAME)
         log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}, touchdown adaptation "
             f"{'on' if cfg.planner.touchdown_adaptation else 'off'}, steps terrain, up to {cfg.duration:g} s")
-        wall0 = time.perf_counter()
-        summaries[label] = runner.run(cfg, run_dir, progress=progress)
-        if figures and (run_dir / LOG_NAME).exists():
-            from vsloco.studies.figures import make_figures
-            make_figures(run_dir / LOG_NAME, run_dir)
-        log(_line(label, summaries[label], time.perf_counter() - wall0))
+    options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
+    result = run_sweep([SweepRun(label, cfg) for label, cfg in configs.items()], out_dir, options,
+                       describe=_describe, log=log)
+    summaries = {label: result.summaries[label] or {} for label in configs}
     rows = comparison_rows(summaries)
     for label in rows:
         rows[label]["run_dir"] = label
+        rows[label]["status"] = result.rows[label]["status"]
     meta = {"terrain": "steps", "duration_limit_s": base.duration, "paper": PAPER}
-    files = list(write_comparison(rows, out_dir, meta))
-    if figures:
+    files = list(write_comparison(rows, out_dir, meta)) + [result.table]
+    logs = {label: out_dir / label / LOG_NAME for label in COMPARED}
+    if figures and all(p.exists() for p in logs.values()):
         from vsloco.studies.walk_figures import comparison_figures
-        files += comparison_figures({label: out_dir / label / LOG_NAME for label in COMPARED}, out_dir)
+        files += comparison_figures(logs, out_dir)
     log(f"comparison: {out_dir / 'comparison.md'}")
     return {"rows": rows, "files": files}
+
+
+def _describe(label: str, summary: dict | None, row: dict) -> str:
+    if summary is None:
+        return f"ERROR after {row['attempts']} attempts: {row['error']}"
+    return _line(label, summary, row.get("wall_s") or 0.0).split(": ", 1)[1]

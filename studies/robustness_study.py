@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from pathlib import Path
 from typing import Any, Callable
 
 from vsloco.sim.config import RunConfig
+from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
 from vsloco.sim.terrain import STEP1_HEIGHT, STEP1_X, STEP2_HEIGHT, STEP2_X, STEPS_END_X
 
 OFFSETS_M = (-0.05, 0.0, 0.05, 0.10, 0.15)
@@ -75,42 +75,43 @@ def robustness_markdown(rows: dict[str, dict], mode: str) -> str:
 
 
 def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
-                      log: Callable[[str], None] = print, offsets=OFFSETS_M) -> dict:
-    """One walk per shift of the steps terrain, each in out_dir/shift<+d.dd>/, then
-    robustness.md and robustness.json. Returns {"rows": ..., "files": [...]}."""
-    from vsloco.sim import runner
-    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable
-    from vsloco.studies.config_io import save_config
+                      log: Callable[[str], None] = print, offsets=OFFSETS_M,
+                      sweep: SweepOptions | None = None) -> dict:
+    """One walk per shift of the steps terrain as one sweep, each in out_dir/shift<+d.dd>/ with
+    its terrain.toml, then robustness.md and robustness.json. Returns {"rows": ..., "files": [...]}."""
+    from vsloco.sim.runlog import _jsonable
 
     for offset in offsets:
         check_offset(offset, base.controller.stance_foot_x)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows: dict[str, dict[str, Any]] = {}
+    runs = []
     for k, offset in enumerate(offsets, start=1):
         label = _label(offset)
-        run_dir = out_dir / label
-        run_dir.mkdir(parents=True, exist_ok=True)
-        terrain_file = run_dir / "terrain.toml"
-        terrain_file.write_text(shifted_steps_toml(offset), encoding="utf-8")
+        terrain_file = (out_dir / label / "terrain.toml").resolve()
         # The goal moves with the steps: the base's goal x on the built-in terrain, shifted.
         cfg = dataclasses.replace(base, scenario="walk", terrain=str(terrain_file),
                                   distance=base.steps_goal_x + offset)
-        save_config(cfg, run_dir / CONFIG_NAME)
+        runs.append(SweepRun(label, cfg, {"terrain.toml": shifted_steps_toml(offset)}))
         log(f"[{k}/{len(offsets)}] steps shifted by {offset:+.2f} m, mode {cfg.mode}, up to {cfg.duration:g} s")
-        wall0 = time.perf_counter()
-        summary = runner.run(cfg, run_dir, progress=progress)
-        if figures and (run_dir / LOG_NAME).exists():
-            from vsloco.studies.figures import make_figures
-            make_figures(run_dir / LOG_NAME, run_dir)
-        rows[label] = {"offset_m": offset, **{key: summary.get(key) for key in COLUMNS}, "run_dir": label}
+
+    def describe(label: str, summary: dict | None, row: dict) -> str:
+        if summary is None:
+            return f"ERROR after {row['attempts']} attempts: {row['error']}"
         fell = f"FELL at {summary['duration_s']:.1f} s" if summary.get("fell") else "no fall"
-        log(f"  success {summary.get('success')} | {fell} | distance {summary.get('distance_m', 0):.2f} m | "
-            f"{time.perf_counter() - wall0:.0f} s wall")
+        return (f"success {summary.get('success')} | {fell} | distance {summary.get('distance_m') or 0:.2f} m | "
+                f"{row.get('wall_s') or 0:.0f} s wall")
+
+    options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
+    result = run_sweep(runs, out_dir, options, describe=describe, log=log)
+    rows: dict[str, dict[str, Any]] = {}
+    for offset, run in zip(offsets, runs):
+        summary = result.summaries[run.label] or {}
+        rows[run.label] = {"offset_m": offset, **{key: summary.get(key) for key in COLUMNS},
+                           "run_dir": run.label, "status": result.rows[run.label]["status"]}
     md, js = out_dir / "robustness.md", out_dir / "robustness.json"
     md.write_text(robustness_markdown(rows, base.mode), encoding="utf-8")
     wins = sum(bool(r.get("success")) for r in rows.values())
     js.write_text(json.dumps(_jsonable({"mode": base.mode, "runs": rows, "succeeded": wins,
                                         "of": len(rows)}), indent=2) + "\n", encoding="utf-8")
     log(f"succeeded {wins} of {len(rows)}: {md}")
-    return {"rows": rows, "files": [md, js]}
+    return {"rows": rows, "files": [md, js, result.table]}

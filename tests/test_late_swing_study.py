@@ -38,11 +38,10 @@ def test_landing_medians_leave_out_step_up_contacts():
 
 def test_late_swing_study_sweeps_the_late_swing_stiffness(tmp_path, monkeypatch):
     from vsloco.sim import runner
-    seen = []
+    from vsloco.studies.config_io import load_config
 
-    def fake_run(cfg, out_dir, progress=True):
+    def fake_run(cfg, out_dir, progress=True):  # runs in a sweep worker process
         kz = cfg.controller.cartesian_stiffness.kz_late_swing
-        seen.append((cfg.mode, kz, cfg.terrain))
         # a stand-in whose landings get faster and harder as the late swing gets softer
         descent = 0.1 if cfg.mode == "high" else 0.1 + 3e4 / kz * 0.03
         landing_log(descent, 300.0 + 1000.0 * descent).save(out_dir / LOG_NAME)
@@ -51,15 +50,18 @@ def test_late_swing_study_sweeps_the_late_swing_stiffness(tmp_path, monkeypatch)
 
     monkeypatch.setattr(runner, "run", fake_run)
     base = RunConfig(terrain="flat")
-    out = late_swing_study.run_late_swing(base, tmp_path, log=lambda s: None)
-    assert seen == [("variable", 1e4, "flat"), ("variable", 2e4, "flat"), ("variable", 3e4, "flat"),
-                    ("high", base.controller.cartesian_stiffness.kz_late_swing, "flat")]
+    out = late_swing_study.run_late_swing(base, tmp_path, log=lambda s: None, progress=False)
     rows = out["rows"]
     assert list(rows) == ["variable_kz1e4", "variable_kz2e4", "variable_kz3e4", "high"]
+    seen = [load_config(tmp_path / label / "config.toml") for label in rows]
+    assert [(c.mode, c.controller.cartesian_stiffness.kz_late_swing, c.terrain) for c in seen] == [
+        ("variable", 1e4, "flat"), ("variable", 2e4, "flat"), ("variable", 3e4, "flat"),
+        ("high", base.controller.cartesian_stiffness.kz_late_swing, "flat")]
     assert rows["variable_kz1e4"]["median_landing_descent_m_s"] == pytest.approx(0.19)
     assert rows["variable_kz1e4"]["median_landing_force_N"] == pytest.approx(490.0)
     assert rows["high"]["kz_late_swing"] is None
-    assert [p.name for p in out["files"]] == ["late_swing.md", "late_swing.json", "swing_landing_comparison.png"]
+    assert [p.name for p in out["files"]] == ["late_swing.md", "late_swing.json", "swing_landing_comparison.png",
+                                              "results.csv"]
     md = (tmp_path / "late_swing.md").read_text()
     assert "| variable_kz1e4 | 10000 | yes | no | 2000 |" in md and "terrain flat" in md
     assert json.loads((tmp_path / "late_swing.json").read_text())["runs"]["high"]["median_landing_force_N"] == 400.0

@@ -22,22 +22,24 @@ def test_the_four_runs_are_the_papers():
 
 def test_study_writes_the_comparison(monkeypatch, tmp_path, capsys):
     from vsloco.sim import runner
-    calls = []
+    from vsloco.studies.config_io import load_config
+    peaks = {"variable": 601.0, "high": 602.0, "low": 603.0}
 
-    def fake_run(cfg, out_dir, progress=True):
-        calls.append(cfg)
+    def fake_run(cfg, out_dir, progress=True):  # runs in a sweep worker process
         write_synthetic_log(out_dir / "log.npz", rows=60)
         summary = {"success": cfg.mode == "high", "fell": cfg.mode != "high", "distance_m": 0.5,
-                   "peak_touchdown_force_N": 600.0 + len(calls), "solver_failures": 0, "duration_s": 3.0}
+                   "peak_touchdown_force_N": peaks[cfg.mode], "solver_failures": 0, "duration_s": 3.0}
         if cfg.mode == "variable":
             summary.update(min_tank_energy_J=4.5, max_epsilon=0.01)
         return summary
 
     monkeypatch.setattr(runner, "run", fake_run)
     rc = cli.main(["study", "paper", "--out", str(tmp_path), "--duration", "3", "--no-figures",
-                   "--set", "planner.t_swing=1.2"])
+                   "--set", "planner.t_swing=1.2", "--no-progress"])
     assert rc == 0
-    assert all(c.duration == 3.0 and c.planner.t_swing == 1.2 for c in calls) and len(calls) == 4
+    calls = [load_config(tmp_path / label / "config.toml") for label in paper_study.RUNS]
+    assert all(c.duration == 3.0 and c.planner.t_swing == 1.2 for c in calls)
+    assert [c.mode for c in calls] == ["variable", "high", "low", "variable"]
     printed = capsys.readouterr().out
     assert "[4/4] variable_no_adaptation" in printed
     data = json.loads((tmp_path / "comparison.json").read_text())
@@ -49,6 +51,8 @@ def test_study_writes_the_comparison(monkeypatch, tmp_path, capsys):
     md = (tmp_path / "comparison.md").read_text()
     assert "| variable_no_adaptation | no | yes |" in md and "711" in md and "556" in md
     assert all((tmp_path / label).is_dir() for label in paper_study.RUNS)
+    table = (tmp_path / "results.csv").read_text().splitlines()
+    assert len(table) == 5 and table[0].startswith("label,status,reused,attempts,wall_s,error,run_dir,")
 
 
 def test_paper_checks_follow_the_measured_rows():
@@ -89,16 +93,19 @@ def test_steps_offsets_study_runs_each_shift_and_counts_successes(tmp_path, monk
     from vsloco.sim import runner
     from vsloco.sim.config import RunConfig
     from vsloco.studies import robustness_study
-    seen = []
-    def fake_run(cfg, out_dir, progress=True):
-        seen.append((cfg.terrain, cfg.distance))
+    from vsloco.studies.config_io import load_config
+
+    def fake_run(cfg, out_dir, progress=True):  # runs in a sweep worker process
         ok = cfg.distance > RunConfig().steps_goal_x
         return {"success": ok, "fell": not ok, "duration_s": 10.0, "distance_m": 1.0}
     monkeypatch.setattr(runner, "run", fake_run)
     out = robustness_study.run_steps_offsets(RunConfig(), tmp_path, figures=False, log=lambda s: None,
-                                             offsets=(-0.05, 0.0, 0.05))
-    assert [round(d - RunConfig().steps_goal_x, 3) for _, d in seen] == [-0.05, 0.0, 0.05]
-    assert all((tmp_path / f"shift{o:+.2f}" / "terrain.toml").exists() for o in (-0.05, 0.0, 0.05))
+                                             offsets=(-0.05, 0.0, 0.05), progress=False)
+    labels = [f"shift{o:+.2f}" for o in (-0.05, 0.0, 0.05)]
+    seen = [load_config(tmp_path / label / "config.toml") for label in labels]
+    assert [round(c.distance - RunConfig().steps_goal_x, 3) for c in seen] == [-0.05, 0.0, 0.05]
+    assert [c.terrain for c in seen] == [str((tmp_path / label / "terrain.toml").resolve()) for label in labels]
+    assert all((tmp_path / label / "terrain.toml").exists() for label in labels)
     text = (tmp_path / "robustness.md").read_text()
     assert "Succeeded: 1 of 3." in text and len(out["rows"]) == 3
 
