@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from vsloco.controller.params import ControllerParams, _non_negative, _positive
+from vsloco.controller.robot_description import RobotParams
 from vsloco.controller.planner import PlannerParams
 from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
 
@@ -44,6 +45,15 @@ class SimParams:
     """deg. A base tilt larger than this is a fall (issue 2). Default 30."""
     contact: ContactParams = field(default_factory=ContactParams)
     """Wheel-ground contact model (`vsloco.sim.contact`)."""
+    robot: RobotParams = field(default_factory=RobotParams)
+    """The simulated robot's masses and pelvis CoM (model mismatch): only the DART world is
+    built from it; the controller keeps the nominal model. Default: the nominal robot."""
+    joint_position_noise_std: float = 0.0
+    """rad. Standard deviation of white noise on the joint positions that the controller and the
+    contact estimator read (the log keeps the true ones). Default 0."""
+    joint_velocity_noise_std: float = 0.0
+    """rad/s. Standard deviation of white noise on the joint velocities that the controller and
+    the contact estimator read (the log keeps the true ones). Default 0."""
 
     def __post_init__(self) -> None:
         _positive("sim.physics_dt", self.physics_dt)
@@ -52,6 +62,8 @@ class SimParams:
         _positive("sim.planner_rate_hz", self.planner_rate_hz)
         _non_negative("sim.friction", self.friction)
         _non_negative("sim.torque_noise_std", self.torque_noise_std)
+        _non_negative("sim.joint_position_noise_std", self.joint_position_noise_std)
+        _non_negative("sim.joint_velocity_noise_std", self.joint_velocity_noise_std)
         _positive("sim.fall_tilt_deg", self.fall_tilt_deg)
         for name, rate in (("control_rate_hz", self.control_rate_hz),
                            ("estimator_rate_hz", self.estimator_rate_hz),

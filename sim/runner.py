@@ -51,6 +51,19 @@ def _period_steps(rate_hz: float, dt: float) -> int:
     return int(round(1.0 / (rate_hz * dt)))
 
 
+def measured_state(q: np.ndarray, v: np.ndarray, sp, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The joint positions and velocities as the robot's encoders report them: the true ones
+    plus white noise (`sim.joint_position_noise_std`, `sim.joint_velocity_noise_std`). No draw
+    is made for a zero standard deviation, so noise-free runs keep their random stream."""
+    if sp.joint_position_noise_std > 0:
+        q = q.copy()
+        q[7:] += rng.normal(0.0, sp.joint_position_noise_std, q.size - 7)
+    if sp.joint_velocity_noise_std > 0:
+        v = v.copy()
+        v[6:] += rng.normal(0.0, sp.joint_velocity_noise_std, v.size - 6)
+    return q, v
+
+
 def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> np.ndarray:
     q0 = nominal_stance(model, cfg.controller.stand_height, feet_xy=cfg.controller.stance_feet_xy())
     q0[2] += ground_z
@@ -88,7 +101,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     model = RobotModel()
     ground_z = terrain.height_at(0.0, 0.0)
     q0 = build_initial_state(model, cfg, ground_z)
-    world = World(terrain, physics_dt=dt, friction=sp.friction)
+    world = World(terrain, physics_dt=dt, friction=sp.friction, robot=sp.robot)  # the model stays nominal
     world.set_state(q0, np.zeros(26))
     controller = make_controller(cfg, model, q0, terrain)
     est_steps = _period_steps(sp.estimator_rate_hz, dt)
@@ -122,15 +135,16 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         for k in range(n_steps):
             if k % est_steps == 0 or k % ctrl_steps == 0:
                 q, v = world.state()  # once per step, shared by the estimator and the controller
+                q_meas, v_meas = measured_state(q, v, sp, rng)
             if k % est_steps == 0:
                 tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
                                                 if sp.torque_noise_std > 0 else 0.0)
-                f_est = estimator.update(q, v, tau_meas)
+                f_est = estimator.update(q_meas, v_meas, tau_meas)
             if k % plan_steps == 0:
                 controller.planner_tick(k * dt)
             if k % ctrl_steps == 0:
                 t_tick = time.perf_counter()
-                cmd = controller.tick(k * dt, q, v, estimator.in_contact())
+                cmd = controller.tick(k * dt, q_meas, v_meas, estimator.in_contact())
                 tick_ms.append(1e3 * (time.perf_counter() - t_tick))
                 R = quat_to_matrix(q[3:7])
                 rpy = rpy_from_matrix(R)
