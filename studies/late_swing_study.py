@@ -112,6 +112,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
                 f"median landing {force:.0f} N at {speed:.3f} m/s | tracking RMS "
                 f"{summary.get('joint_tracking_rms_rad') or 0:.4f} rad | {row.get('wall_s') or 0:.0f} s wall")
 
+    import vsloco.studies.walk_figures  # noqa: F401  (the post hook's; forked workers start with it)
     options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
     result = run_sweep([SweepRun(label, cfg) for label, cfg in configs.items()], out_dir, options,
                        post=landing_post, describe=describe, log=log)

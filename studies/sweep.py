@@ -76,6 +76,9 @@ class SweepRun:
     """Text files written into the run folder before the run (name -> contents), e.g. the
     terrain file the configuration names; a configuration naming one of them by its path in
     the run folder gets the worker's copy."""
+    tags: Mapping[str, Any] = field(default_factory=dict)
+    """Extra columns of the run's row in the results table (e.g. the parameters a terrain file
+    was generated from)."""
 
 
 @dataclass(frozen=True)
@@ -479,8 +482,8 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path | str, options: SweepOptio
 
     Table columns: label, status ('ok' or 'error'), reused (complete from an earlier sweep),
     attempts, wall_s (the run's wall time, figures excluded), error (one-line reason), run_dir,
-    `config.<key>` for each configuration key that varies between the runs, then every summary
-    field (tables flattened to dotted names)."""
+    `config.<key>` for each configuration key that varies between the runs, the runs' tags,
+    then every summary field (tables flattened to dotted names)."""
     out_dir = Path(out_dir)
     labels = [r.label for r in runs]
     if len(set(labels)) != len(labels):
@@ -497,6 +500,7 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path | str, options: SweepOptio
         row: dict[str, Any] = {"label": run.label, "status": None, "reused": False, "attempts": 0,
                                "wall_s": None, "error": None, "run_dir": run.label}
         row.update({f"config.{key}": values[k] for key, values in varying.items()})
+        row.update(run.tags)
         return row
 
     for k, run in enumerate(runs):

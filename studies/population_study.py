@@ -1,0 +1,435 @@
+"""`vsloco study population`: the paper's comparison (Sec. 4.2) over a population of terrains.
+
+One run per mode on one terrain says little here: shifting the steps by 5 cm changes which mode
+climbs (`vsloco study steps-offsets`). So every mode walks the same `n` terrains (a paired
+comparison), drawn from a family generated from the study's seed (`sample_terrains`):
+
+- the paper's two steps, each riser shifted along x independently over one gait cycle (one step
+  length, 0.20 m: shifts from -0.05 to +0.15 m, the range `steps-offsets` checks);
+- each step 3 to 8 cm high, up or down with equal odds (the paper's terrains are uneven, not
+  only rising);
+- ground friction 0.5 to 0.9 and torque measurement noise 0 to 2 Nm (standard deviation),
+  uniform; each terrain's run seed is drawn too.
+
+Modes: variable, high and low on all `n` terrains; variable without touchdown adaptation on the
+first `max(2, n // 4)` of them. The goal is 0.6 m of base travel past the second riser, as on
+the built-in steps.
+
+Output, besides the run folders and results.csv: per mode the success rate with its Wilson 95%
+interval; over the successful runs the median and 95th percentile of the per-landing peak forces
+(landings: touchdowns except the first contacts of step-up reflexes, peak as in summary.json)
+and the median pitch tracking RMS, each with a bootstrap 95% interval (runs resampled, so a
+run's landings stay together); paired differences against high on the terrains both ran;
+population.md / population.json and three figures (success rates, landing-force ECDFs, tracking
+RMS per mode).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from vsloco.sim.config import RunConfig
+from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
+
+MODES: dict[str, dict[str, Any]] = {
+    "variable": {"mode": "variable", "touchdown_adaptation": True},
+    "high": {"mode": "high", "touchdown_adaptation": True},
+    "low": {"mode": "low", "touchdown_adaptation": True},
+    "variable_no_adaptation": {"mode": "variable", "touchdown_adaptation": False},
+}
+"""Label -> what the mode's runs change in the base configuration (as `vsloco study paper`)."""
+REFERENCE = "high"
+"""The mode the paired differences are taken against."""
+
+DEFAULT_N = 20
+"""Runs per mode (terrains) by default."""
+QUICK_N, QUICK_DURATION_S = 2, 3.0
+"""--quick: terrains per mode, and the simulated time limit of each run (a smoke test: the
+runs stop long before the goal)."""
+
+SHIFT_RANGE_M = (-0.05, 0.15)
+"""m. Range of each riser's shift along x: one step length (0.20 m), the gait's period in
+space; -0.05 m is the least that keeps the first riser a wheel radius plus 2 cm ahead of the
+front wheels at the start (`robustness_study.check_offset`)."""
+HEIGHT_RANGE_M = (0.03, 0.08)
+"""m. Range of each step's height (the paper's are 6 and 4 cm)."""
+FRICTION_RANGE = (0.5, 0.9)
+"""-. Range of the ground friction coefficient."""
+TORQUE_NOISE_RANGE_NM = (0.0, 2.0)
+"""Nm. Range of the torque measurement noise's standard deviation."""
+TERRAIN_WIDTH_M, TERRAIN_DEPTH_M, START_X_M, TOP_LENGTH_M = 2.0, 0.3, -3.0, 1.6
+"""m. Width (y) of the boxes, depth below the lowest tread, where the start platform begins,
+and the length of the top tread (the built-in steps': 3.0 - 1.4)."""
+GOAL_PAST_RISER2_M = 0.6
+"""m. The walk's goal: base x this far past the second riser (2.0 - 1.4 on the built-in steps)."""
+
+CONFIDENCE = 0.95
+BOOTSTRAP_SAMPLES = 2000
+Z95 = 1.959963984540054
+
+FIXED_KEYS = ("scenario", "mode", "terrain", "distance", "planner.touchdown_adaptation",
+              "sim.friction", "sim.torque_noise_std")
+"""Configuration keys the study sets per run (a --set of them is refused); --seed picks the
+terrain family."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainSample:
+    """One member of the terrain family."""
+
+    index: int
+    shift1_m: float
+    """m. First riser's shift from x = 0.60 m."""
+    shift2_m: float
+    """m. Second riser's shift from x = 1.40 m."""
+    rise1_m: float
+    """m. Height change at the first riser (negative: a step down)."""
+    rise2_m: float
+    """m. Height change at the second riser."""
+    friction: float
+    torque_noise_std: float
+    seed: int
+    """Seed of the run's random numbers (noise)."""
+
+    @property
+    def riser_x(self) -> tuple[float, float]:
+        from vsloco.sim.terrain import STEP1_X, STEP2_X
+        return STEP1_X + self.shift1_m, STEP2_X + self.shift2_m
+
+    def tags(self) -> dict[str, Any]:
+        return {f"terrain.{f.name}": getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+def sample_terrains(n: int, family_seed: int) -> list[TerrainSample]:
+    """The first `n` terrains of the family of `family_seed` (terrain k does not depend on n)."""
+    out = []
+    for k in range(n):
+        rng = np.random.default_rng([family_seed, k])
+        shifts = rng.uniform(*SHIFT_RANGE_M, 2)
+        heights = rng.uniform(*HEIGHT_RANGE_M, 2) * rng.choice((-1.0, 1.0), 2)
+        out.append(TerrainSample(
+            index=k, shift1_m=round(float(shifts[0]), 4), shift2_m=round(float(shifts[1]), 4),
+            rise1_m=round(float(heights[0]), 4), rise2_m=round(float(heights[1]), 4),
+            friction=round(float(rng.uniform(*FRICTION_RANGE)), 3),
+            torque_noise_std=round(float(rng.uniform(*TORQUE_NOISE_RANGE_NM)), 3),
+            seed=int(rng.integers(0, 2**31 - 1))))
+    return out
+
+
+def terrain_toml(sample: TerrainSample) -> str:
+    """The sample as a terrain file: three boxes (start platform at z = 0, first tread, top
+    tread) and no infinite ground, so a tread may lie below the start."""
+    r1, r2 = sample.riser_x
+    levels = (0.0, sample.rise1_m, sample.rise1_m + sample.rise2_m)
+    bottom = min(levels) - TERRAIN_DEPTH_M
+    spans = ((START_X_M, r1), (r1, r2), (r2, r2 + TOP_LENGTH_M))
+    lines = [f"# vsloco study population, terrain {sample.index}: risers at x = {r1:.4f} and {r2:.4f} m, "
+             f"rises {sample.rise1_m:+.4f} and {sample.rise2_m:+.4f} m",
+             "ground = false"]
+    for (x0, x1), top in zip(spans, levels):
+        lines += ["[[box]]", f"position = [{(x0 + x1) / 2:.4f}, 0.0, {(top + bottom) / 2:.4f}]",
+                  f"size = [{x1 - x0:.4f}, {TERRAIN_WIDTH_M:.4f}, {top - bottom:.4f}]"]
+    return "\n".join(lines) + "\n"
+
+
+def mode_counts(n: int) -> dict[str, int]:
+    """Terrains per mode: n for variable, high and low; fewer without touchdown adaptation."""
+    return {label: (max(2, n // 4) if label == "variable_no_adaptation" else n) for label in MODES}
+
+
+def run_label(mode: str, index: int) -> str:
+    return f"{mode}-t{index:03d}"
+
+
+def study_runs(base: RunConfig, out_dir: Path, n: int) -> list[SweepRun]:
+    """The sweep: every mode on its terrains, each run with its own copy of the terrain file."""
+    from vsloco.studies.robustness_study import check_offset
+    terrains = sample_terrains(n, base.seed)
+    for t in terrains:
+        check_offset(t.shift1_m, base.controller.stance_foot_x)
+    runs = []
+    for label, counts in mode_counts(n).items():
+        change = MODES[label]
+        planner = dataclasses.replace(base.planner, touchdown_adaptation=change["touchdown_adaptation"])
+        for t in terrains[:counts]:
+            name = run_label(label, t.index)
+            terrain_file = (Path(out_dir) / name / "terrain.toml").resolve()
+            sim = dataclasses.replace(base.sim, friction=t.friction, torque_noise_std=t.torque_noise_std)
+            cfg = dataclasses.replace(base, scenario="walk", mode=change["mode"], planner=planner, sim=sim,
+                                      terrain=str(terrain_file), seed=t.seed,
+                                      distance=base.steps_goal_x + t.shift2_m)
+            runs.append(SweepRun(name, cfg, {"terrain.toml": terrain_toml(t)},
+                                 {"mode_label": label, **t.tags()}))
+    return runs
+
+
+def landing_post(run_dir: Path) -> dict[str, Any]:
+    """Per-landing peak forces of the run's log (N; touchdowns except step-up first contacts),
+    computed on the worker: the sweep keeps them in summary.json as landing_forces_N."""
+    from vsloco.sim.runlog import LOG_NAME, load_log
+    from vsloco.studies.walk_figures import landing_speeds
+    path = Path(run_dir) / LOG_NAME
+    if not path.exists():
+        return {"landing_forces_N": []}
+    log = load_log(path)
+    return {"landing_forces_N": [e["force"] for e in landing_speeds(log) if e["kind"] != "step-up"]}
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float | None, float | None]:
+    """Wilson score interval of a binomial proportion (None, None) for n = 0."""
+    if n <= 0:
+        return None, None
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def bootstrap_interval(groups: Sequence[Sequence[float]], statistic: Callable[[np.ndarray], float],
+                       seed: int = 0, samples: int = BOOTSTRAP_SAMPLES) -> tuple[float | None, ...]:
+    """(estimate, low, high): `statistic` of the pooled values of `groups`, and its percentile
+    bootstrap 95% interval resampling whole groups (runs) with replacement. None without values."""
+    groups = [np.asarray(g, dtype=float) for g in groups if len(g)]
+    if not groups:
+        return None, None, None
+    estimate = float(statistic(np.concatenate(groups)))
+    rng = np.random.default_rng(seed)
+    stats = np.empty(samples)
+    for b in range(samples):
+        pick = rng.integers(0, len(groups), len(groups))
+        stats[b] = statistic(np.concatenate([groups[i] for i in pick]))
+    alpha = (1.0 - CONFIDENCE) / 2
+    low, high = np.quantile(stats, (alpha, 1.0 - alpha))
+    return estimate, float(low), float(high)
+
+
+def _p95(x: np.ndarray) -> float:
+    return float(np.percentile(x, 95))
+
+
+def mode_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One mode's population figures from its runs' rows (status, success, landing_forces_N,
+    joint_tracking_rms_rad)."""
+    ran = [r for r in rows if r.get("status") == "ok"]
+    ok = [r for r in ran if r.get("success")]
+    low, high = wilson_interval(len(ok), len(ran))
+    forces = [r.get("landing_forces_N") or [] for r in ok]
+    rms = [[r["joint_tracking_rms_rad"]] for r in ok if r.get("joint_tracking_rms_rad") is not None]
+    return {
+        "runs": len(rows), "errors": len(rows) - len(ran), "successes": len(ok),
+        "success_rate": len(ok) / len(ran) if ran else None, "success_rate_ci": [low, high],
+        "landings": int(sum(len(f) for f in forces)),
+        "landing_force_median_N": _triple(bootstrap_interval(forces, np.median, seed=1)),
+        "landing_force_p95_N": _triple(bootstrap_interval(forces, _p95, seed=2)),
+        "tracking_rms_median_rad": _triple(bootstrap_interval(rms, np.median, seed=3)),
+    }
+
+
+def _triple(t: tuple) -> dict[str, float | None]:
+    return {"value": t[0], "ci": [t[1], t[2]]}
+
+
+def paired_differences(by_mode: Mapping[str, Sequence[Mapping[str, Any]]],
+                       reference: str = REFERENCE) -> dict[str, dict[str, Any]]:
+    """Per mode against `reference`, over the terrains both ran without error: the mean success
+    difference, and over the terrains both succeeded on, the median paired difference of each
+    run's median landing force and of its tracking RMS, each with a bootstrap 95% interval
+    (pairs resampled)."""
+    ref = {r["terrain.index"]: r for r in by_mode.get(reference, ()) if r.get("status") == "ok"}
+    out = {}
+    for label, rows in by_mode.items():
+        if label == reference:
+            continue
+        pairs = [(r, ref[r["terrain.index"]]) for r in rows
+                 if r.get("status") == "ok" and r["terrain.index"] in ref]
+        success = [[float(bool(a.get("success"))) - float(bool(b.get("success")))] for a, b in pairs]
+        both = [(a, b) for a, b in pairs if a.get("success") and b.get("success")]
+
+        def diff(key_of):
+            values = [[key_of(a) - key_of(b)] for a, b in both
+                      if key_of(a) is not None and key_of(b) is not None]
+            return _triple(bootstrap_interval(values, np.median, seed=4))
+
+        def median_landing(r):
+            f = r.get("landing_forces_N") or []
+            return float(np.median(f)) if len(f) else None
+
+        out[label] = {
+            "pairs": len(pairs), "pairs_both_succeeded": len(both),
+            "success_rate_difference": _triple(bootstrap_interval(success, np.mean, seed=5)),
+            "landing_force_median_difference_N": diff(median_landing),
+            "tracking_rms_difference_rad": diff(lambda r: r.get("joint_tracking_rms_rad")),
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _fmt(triple: Mapping[str, Any] | None, fmt: str, scale: float = 1.0) -> str:
+    if not triple or triple.get("value") is None:
+        return "-"
+    lo, hi = triple["ci"]
+    return (f"{format(scale * triple['value'], fmt)} [{format(scale * lo, fmt)}, "
+            f"{format(scale * hi, fmt)}]")
+
+
+def population_markdown(stats: Mapping[str, Mapping], paired: Mapping[str, Mapping], meta: Mapping) -> str:
+    lines = [f"# The paper's comparison over {meta['n']} terrains per mode (vsloco study population)", "",
+             f"Terrain family seed {meta['family_seed']}: both risers shifted by {SHIFT_RANGE_M[0]:+.2f} to "
+             f"{SHIFT_RANGE_M[1]:+.2f} m, steps {100 * HEIGHT_RANGE_M[0]:.0f} to {100 * HEIGHT_RANGE_M[1]:.0f} "
+             f"cm up or down, friction {FRICTION_RANGE[0]} to {FRICTION_RANGE[1]}, torque noise "
+             f"{TORQUE_NOISE_RANGE_NM[0]:g} to {TORQUE_NOISE_RANGE_NM[1]:g} Nm; the same terrains for every "
+             f"mode. Time limit per run: {meta['duration_limit_s']:g} s.", "",
+             "| mode | runs | errors | success | success rate [95% CI] | landings | median landing force [N] "
+             "| p95 landing force [N] | median tracking RMS [rad] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, s in stats.items():
+        rate = "-" if s["success_rate"] is None else (
+            f"{s['success_rate']:.2f} [{s['success_rate_ci'][0]:.2f}, {s['success_rate_ci'][1]:.2f}]")
+        lines.append(f"| {label} | {s['runs']} | {s['errors']} | {s['successes']} | {rate} | {s['landings']} | "
+                     f"{_fmt(s['landing_force_median_N'], '.0f')} | {_fmt(s['landing_force_p95_N'], '.0f')} | "
+                     f"{_fmt(s['tracking_rms_median_rad'], '.4f')} |")
+    lines += ["", f"## Paired differences against {REFERENCE} (mode minus {REFERENCE}, same terrain)", "",
+              "| mode | pairs | both succeeded | success rate difference | median landing force difference [N] "
+              "| tracking RMS difference [rad] |", "|---|---|---|---|---|---|"]
+    for label, d in paired.items():
+        lines.append(f"| {label} | {d['pairs']} | {d['pairs_both_succeeded']} | "
+                     f"{_fmt(d['success_rate_difference'], '+.2f')} | "
+                     f"{_fmt(d['landing_force_median_difference_N'], '+.0f')} | "
+                     f"{_fmt(d['tracking_rms_difference_rad'], '+.4f')} |")
+    lines += ["", "Success rate: Wilson 95% interval over the runs that ended without error. Forces and "
+              "tracking: successful runs only; landings are touchdowns except the first contacts of "
+              "step-up reflexes, each landing's peak of the 5 ms-mean ground-truth force within 0.3 s "
+              "(as peak_landing_force_N in summary.json); intervals are percentile bootstraps "
+              f"({BOOTSTRAP_SAMPLES} resamples of whole runs, or of terrain pairs). Paired differences: "
+              "mean for success, median of the per-terrain differences for the rest (each run's median "
+              "landing force; its tracking RMS).", ""]
+    return "\n".join(lines)
+
+
+def population_figures(by_mode: Mapping[str, Sequence[Mapping]], stats: Mapping[str, Mapping],
+                       out_dir: Path) -> list[Path]:
+    """population_success.png, population_landing_forces.png, population_tracking.png."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    labels = list(stats)
+    files = []
+
+    def save(fig, name):
+        FigureCanvasAgg(fig)
+        path = out_dir / name
+        fig.savefig(path, dpi=100)
+        files.append(path)
+
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.subplots()
+    for k, label in enumerate(labels):
+        s = stats[label]
+        if s["success_rate"] is None:
+            continue
+        lo, hi = s["success_rate_ci"]
+        ax.bar(k, s["success_rate"], color=f"C{k}", alpha=0.7)
+        ax.errorbar(k, s["success_rate"], yerr=[[s["success_rate"] - lo], [hi - s["success_rate"]]],
+                    color="k", capsize=6)
+        ax.text(k, 1.04, f"{s['successes']}/{s['runs'] - s['errors']}", ha="center", fontsize="small")
+    ax.set_xticks(range(len(labels)), labels, fontsize="small")
+    ax.set_ylim(0, 1.12)
+    ax.set_ylabel("success rate")
+    ax.set_title("Success rate per mode, Wilson 95% intervals")
+    save(fig, "population_success.png")
+
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.subplots()
+    for k, label in enumerate(labels):
+        forces = np.sort(np.concatenate([np.asarray(r.get("landing_forces_N") or [], dtype=float)
+                                         for r in by_mode[label] if r.get("status") == "ok" and r.get("success")]
+                                        + [np.empty(0)]))
+        if forces.size:
+            ax.step(forces, np.arange(1, forces.size + 1) / forces.size, where="post", color=f"C{k}",
+                    label=f"{label} ({forces.size} landings)")
+    ax.set_xlabel("per-landing peak force [N]")
+    ax.set_ylabel("fraction of landings")
+    ax.set_title("Landing forces of the successful runs (ECDF)")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small")
+    save(fig, "population_landing_forces.png")
+
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.subplots()
+    rng = np.random.default_rng(0)
+    for k, label in enumerate(labels):
+        rms = np.array([r["joint_tracking_rms_rad"] for r in by_mode[label]
+                        if r.get("status") == "ok" and r.get("success") and r.get("joint_tracking_rms_rad") is not None])
+        if rms.size:
+            ax.scatter(k + rng.uniform(-0.15, 0.15, rms.size), rms, s=14, color=f"C{k}")
+            med = stats[label]["tracking_rms_median_rad"]
+            ax.hlines(med["value"], k - 0.3, k + 0.3, color="k")
+            ax.vlines(k, *med["ci"], color="k", lw=2)
+    ax.set_xticks(range(len(labels)), labels, fontsize="small")
+    ax.set_ylabel("pitch tracking RMS [rad]")
+    ax.set_title("Tracking RMS of the successful runs (median, bootstrap 95% interval)")
+    save(fig, "population_tracking.png")
+    return files
+
+
+def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
+                   log: Callable[[str], None] = print, sweep: SweepOptions | None = None,
+                   n: int | None = None, quick: bool = False) -> dict:
+    """The population sweep into out_dir/<mode>-t<k>/, then population.md / .json and, if
+    `figures`, the three figures. `n` terrains per mode (default DEFAULT_N, or QUICK_N with
+    `quick`, which also limits each run to QUICK_DURATION_S). Returns {"stats", "paired", "files"}."""
+    from vsloco.sim.runlog import _jsonable
+
+    out_dir = Path(out_dir)
+    if n is None:
+        n = QUICK_N if quick else DEFAULT_N
+    if quick:
+        base = dataclasses.replace(base, duration=min(base.duration, QUICK_DURATION_S))
+    runs = study_runs(base, out_dir, n)
+    log(f"population: {len(runs)} runs ({', '.join(f'{k} {v}' for k, v in mode_counts(n).items())}), "
+        f"terrain family seed {base.seed}, up to {base.duration:g} s each")
+
+    def describe(label: str, summary: dict | None, row: dict) -> str:
+        if summary is None:
+            return f"ERROR after {row['attempts']} attempts: {row['error']}"
+        fell = f"fell at {summary.get('duration_s') or 0:.1f} s" if summary.get("fell") else "no fall"
+        return (f"success {summary.get('success')} | {fell} | peak landing "
+                f"{summary.get('peak_landing_force_N') or 0:.0f} N | {row.get('wall_s') or 0:.0f} s wall")
+
+    import vsloco.studies.walk_figures  # noqa: F401  (the post hook's; forked workers start with it)
+    options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
+    result = run_sweep(runs, out_dir, options, post=landing_post, describe=describe, log=log)
+    by_mode: dict[str, list[dict]] = {label: [] for label in MODES}
+    for run in runs:
+        summary = result.summaries[run.label] or {}
+        by_mode[run.tags["mode_label"]].append({**summary, **run.tags,
+                                                "status": result.rows[run.label]["status"]})
+    stats = {label: mode_statistics(rows) for label, rows in by_mode.items()}
+    paired = paired_differences(by_mode)
+    meta = {"n": n, "family_seed": base.seed, "duration_limit_s": base.duration, "quick": quick,
+            "modes": mode_counts(n)}
+    md, js = out_dir / "population.md", out_dir / "population.json"
+    md.write_text(population_markdown(stats, paired, meta), encoding="utf-8")
+    js.write_text(json.dumps(_jsonable({**meta, "stats": stats, "paired_vs_high": paired,
+                                        "terrains": [t.tags() for t in sample_terrains(n, base.seed)]}),
+                             indent=2) + "\n", encoding="utf-8")
+    files = [result.table, md, js]
+    if figures:
+        files += population_figures(by_mode, stats, out_dir)
+    for label, s in stats.items():
+        rate = "-" if s["success_rate"] is None else f"{s['success_rate']:.2f}"
+        log(f"  {label}: success {s['successes']}/{s['runs'] - s['errors']} ({rate}), median landing "
+            f"{_fmt(s['landing_force_median_N'], '.0f')} N, tracking RMS {_fmt(s['tracking_rms_median_rad'], '.4f')} rad")
+    log(f"population: {md}")
+    return {"stats": stats, "paired": paired, "files": files}
