@@ -1,0 +1,39 @@
+"""The Ray engine against a real local Ray instance (two worker CPUs, two short stand runs)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from vsloco.sim.config import RunConfig, SimParams  # noqa: E402
+from vsloco.sim.runlog import LOG_NAME, SUMMARY_NAME, load_log  # noqa: E402
+from vsloco.studies.sweep import SweepOptions, SweepRun, config_hash, run_sweep  # noqa: E402
+
+
+def test_two_stand_runs_on_a_local_ray_instance(tmp_path):
+    pytest.importorskip("dartpy")
+    runs = [SweepRun(f"seed{k}", RunConfig(scenario="stand", duration=0.5, seed=k,
+                                           sim=SimParams(torque_noise_std=1.0)))
+            for k in range(2)]
+    broken = SweepRun("broken", RunConfig(scenario="stand", duration=0.5, terrain=str(tmp_path / "none.toml")))
+    options = SweepOptions(engine="ray", jobs=2, progress=False)
+    result = run_sweep(runs + [broken], tmp_path, options, log=lambda s: None)
+    # a task that raises on its worker: retried once, then recorded with its one-line reason
+    assert result.rows["broken"]["status"] == "error" and result.rows["broken"]["attempts"] == 2
+    assert result.rows["broken"]["error"].startswith("TerrainError: terrain file") and "not found" in result.rows["broken"]["error"]
+    assert not ray.is_initialized()  # the sweep shut down the instance it started
+    for run in runs:
+        assert result.rows[run.label]["status"] == "ok", result.rows[run.label]
+        folder = tmp_path / run.label
+        summary = json.loads((folder / SUMMARY_NAME).read_text())
+        assert summary["config_hash"] == config_hash(run.config) and summary["fell"] is False
+        assert summary["duration_s"] == pytest.approx(0.5)
+        assert len(load_log(folder / LOG_NAME)["t"]) == 100  # 0.5 s at 200 Hz
+    # the worker's own process: the two seeds' noise differs, as in two local runs
+    a, b = (load_log(tmp_path / f"seed{k}" / LOG_NAME) for k in range(2))
+    assert not np.array_equal(a["f_est"], b["f_est"])
+    again = run_sweep(runs, tmp_path, options, log=lambda s: None)
+    assert all(row["reused"] for row in again.rows.values()) and not ray.is_initialized()
