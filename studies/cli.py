@@ -115,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also write the timings as JSON")
     bench.add_argument("--instances", type=_positive_int, default=None, metavar="N",
                        help="random instances per formulation")
+    bench.add_argument("--sweep", action="store_true",
+                       help="instead: runs per hour of the sweep engines (local 1 and 2 jobs, local Ray) "
+                            "on a batch of short flat walks (--instances: the batch size, default 6)")
     bench.set_defaults(func=cmd_bench)
 
     study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the "
@@ -351,6 +354,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if getattr(args, "sweep", False):
+        return _call("vsloco.studies.sweep_bench", "bench_sweeps", json_path=args.json,
+                     n_instances=args.instances)
     return _call("vsloco.studies.bench", "bench_all", json_path=args.json,
                  n_instances=args.instances)
 

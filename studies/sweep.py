@@ -25,6 +25,7 @@ Fault tolerance:
   in the run folder's error.json); the sweep goes on. A failed run is tried again by the next
   sweep over the same folder.
 
+A local worker's standard output and error go to worker.log in its run folder.
 Runs inside a sweep draw no per-run figures or GIF unless `SweepOptions.figures` (they can take
 longer than a short run). One progress line (tqdm, on stderr) shows runs done, failed, running
 and the estimated time left.
@@ -228,7 +229,18 @@ def _relocated(task: _Task, run_dir: Path) -> _Task:
     return dataclasses.replace(task, config=cfg, run_dir=str(run_dir))
 
 
+WORKER_LOG_NAME = "worker.log"
+
+
 def _child(conn, task: _Task) -> None:
+    # The run's own prints (solver loading, warnings) go to its folder, not between the
+    # sweep's lines; at the level of file descriptors, so C code's output goes there too.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    fd = os.open(Path(task.run_dir) / WORKER_LOG_NAME, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
     try:
         result = execute(task)
     except BaseException as exc:  # a run that raises is reported, never re-raised in the worker
