@@ -388,6 +388,9 @@ class _RayEngine:
                 target = run_dir / name
                 target.parent.mkdir(parents=True, exist_ok=True)
                 write_atomic(target, data)
+            from vsloco.sim.runlog import CONFIG_NAME
+            from vsloco.studies.config_io import save_config
+            save_config(task.config, run_dir / CONFIG_NAME)  # it named the worker's scratch terrain file
             done.append((task, "ok", result))
         return done
 

@@ -18,9 +18,13 @@ def test_two_stand_runs_on_a_local_ray_instance(tmp_path):
     runs = [SweepRun(f"seed{k}", RunConfig(scenario="stand", duration=0.5, seed=k,
                                            sim=SimParams(torque_noise_std=1.0)))
             for k in range(2)]
+    box = "[[box]]\nposition = [2.0, 0.0, 0.02]\nsize = [0.5, 2.0, 0.04]\n"
+    own_terrain = SweepRun("own_terrain", RunConfig(scenario="stand", duration=0.2,
+                                                    terrain=str(tmp_path / "own_terrain" / "terrain.toml")),
+                           {"terrain.toml": box})
     broken = SweepRun("broken", RunConfig(scenario="stand", duration=0.5, terrain=str(tmp_path / "none.toml")))
     options = SweepOptions(engine="ray", jobs=2, progress=False)
-    result = run_sweep(runs + [broken], tmp_path, options, log=lambda s: None)
+    result = run_sweep(runs + [own_terrain, broken], tmp_path, options, log=lambda s: None)
     # a task that raises on its worker: retried once, then recorded with its one-line reason
     assert result.rows["broken"]["status"] == "error" and result.rows["broken"]["attempts"] == 2
     assert result.rows["broken"]["error"].startswith("TerrainError: terrain file") and "not found" in result.rows["broken"]["error"]
@@ -32,6 +36,12 @@ def test_two_stand_runs_on_a_local_ray_instance(tmp_path):
         assert summary["config_hash"] == config_hash(run.config) and summary["fell"] is False
         assert summary["duration_s"] == pytest.approx(0.5)
         assert len(load_log(folder / LOG_NAME)["t"]) == 100  # 0.5 s at 200 Hz
+    # a terrain file of the run's own goes with it to the worker, and config.toml still names
+    # the run folder's copy (the worker ran in a scratch folder)
+    from vsloco.studies.config_io import load_config
+    assert result.rows["own_terrain"]["status"] == "ok", result.rows["own_terrain"]
+    assert load_config(tmp_path / "own_terrain" / "config.toml").terrain == own_terrain.config.terrain
+    assert result.summaries["own_terrain"]["terrain"] == "terrain"
     # the worker's own process: the two seeds' noise differs, as in two local runs
     a, b = (load_log(tmp_path / f"seed{k}" / LOG_NAME) for k in range(2))
     assert not np.array_equal(a["f_est"], b["f_est"])
