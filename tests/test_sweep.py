@@ -215,3 +215,24 @@ def test_real_stand_runs_in_a_sweep(tmp_path):
     assert not any((tmp_path / r.label / "base.png").exists() for r in runs)  # no per-run figures
     assert result.summaries["seed0"]["fell"] is False
     assert result.summaries["seed0"]["duration_s"] == pytest.approx(0.3)
+    # the same log as the run made directly from the folder's config.toml
+    import numpy as np
+    from vsloco.sim import runner
+    from vsloco.sim.runlog import load_log
+    from vsloco.studies.config_io import load_config
+    (tmp_path / "direct").mkdir()
+    runner.run(load_config(tmp_path / "seed1" / "config.toml"), tmp_path / "direct", progress=False)
+    a, b = load_log(tmp_path / "seed1" / "log.npz"), load_log(tmp_path / "direct" / "log.npz")
+    for name in ("q", "tau", "f_est"):
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_ray_engine_without_ray_is_one_line_input_error(capsys, monkeypatch, tmp_path):
+    from vsloco.sim import runner
+    from vsloco.studies import cli
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    monkeypatch.setattr(runner, "run", counting_runner(tmp_path / "calls.txt"))
+    assert cli.main(["study", "late-swing", "--engine", "ray", "--out", str(tmp_path / "s"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Ray is not installed" in err[0] and 'vsloco[cluster]' in err[0]
+    assert not (tmp_path / "calls.txt").exists()
