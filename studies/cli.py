@@ -120,8 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "on a batch of short flat walks (--instances: the batch size, default 6)")
     bench.set_defaults(func=cmd_bench)
 
-    study = sub.add_parser("study", help="run a named study: 'paper' (Sec. 4.2 comparison on the "
-                           "steps) or 'steps-offsets' (success with the steps shifted along x)")
+    study = sub.add_parser("study", help="run a named study as a sweep: 'paper' (Sec. 4.2 comparison on "
+                           "the steps), 'steps-offsets' (the steps shifted along x), 'late-swing', "
+                           "'population' (the comparison over a terrain family) or 'contact-stiffness'")
     study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets, late-swing, "
                        "population or contact-stiffness")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",

@@ -12,7 +12,7 @@ comparison), drawn from a family generated from the study's seed (`sample_terrai
   uniform; each terrain's run seed is drawn too.
 
 Modes: variable, high and low on all `n` terrains; variable without touchdown adaptation on the
-first `max(2, n // 4)` of them. The goal is 0.6 m of base travel past the second riser, as on
+first `min(n, max(2, n // 4))` of them. The goal is 0.6 m of base travel past the second riser, as on
 the built-in steps.
 
 Output, besides the run folders and results.csv: per mode the success rate with its Wilson 95%
@@ -139,7 +139,7 @@ def terrain_toml(sample: TerrainSample) -> str:
 
 def mode_counts(n: int) -> dict[str, int]:
     """Terrains per mode: n for variable, high and low; fewer without touchdown adaptation."""
-    return {label: (max(2, n // 4) if label == "variable_no_adaptation" else n) for label in MODES}
+    return {label: (min(n, max(2, n // 4)) if label == "variable_no_adaptation" else n) for label in MODES}
 
 
 def run_label(mode: str, index: int) -> str:

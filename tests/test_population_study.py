@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from test_late_swing_study import landing_log
-from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import LOG_NAME
 from vsloco.studies import cli, population_study as pop
 from vsloco.studies.config_io import load_config
