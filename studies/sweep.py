@@ -464,7 +464,10 @@ class _Bar:
         if enabled and total:
             from tqdm import tqdm
             tqdm.monitor_interval = 0  # no monitor thread in a process that forks workers
+            tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+            # a log file gets a line every 30 s, not a redraw every 0.1 s
             self.bar = tqdm(total=total, unit="run", desc="sweep", file=sys.stderr, dynamic_ncols=True,
+                            mininterval=0.5 if tty else 30.0,
                             bar_format="{desc}: {n_fmt}/{total_fmt} done{postfix} "
                                        "[{elapsed}<{remaining}, {rate_fmt}]")
 
