@@ -47,3 +47,32 @@ def test_two_stand_runs_on_a_local_ray_instance(tmp_path):
     assert not np.array_equal(a["f_est"], b["f_est"])
     again = run_sweep(runs, tmp_path, options, log=lambda s: None)
     assert all(row["reused"] for row in again.rows.values()) and not ray.is_initialized()
+
+
+def self_killing_runner(cfg, out_dir, progress=True):
+    """Kills its own worker process: always for seed 0, on the first attempt for seed 1 (the
+    attempts are counted in a file beside the sweep's folder)."""
+    import os
+    import signal
+    from pathlib import Path
+    marks = Path(cfg.terrain).parent / f"attempts{cfg.seed}.txt"
+    with open(marks, "a") as f:
+        f.write("x")
+    if cfg.seed == 0 or len(marks.read_text()) == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return {"fell": False, "seed": cfg.seed}
+
+
+def test_a_killed_ray_worker_is_retried_once_then_recorded_as_error(tmp_path):
+    import sys
+    from ray import cloudpickle
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import tests/
+    terrain = tmp_path / "flat.toml"
+    terrain.write_text("ground = true\n")
+    runs = [SweepRun(f"seed{k}", RunConfig(scenario="stand", seed=k, terrain=str(terrain))) for k in range(2)]
+    result = run_sweep(runs, tmp_path / "s", SweepOptions(engine="ray", jobs=2, progress=False),
+                       runner=self_killing_runner, log=lambda s: None)
+    assert result.rows["seed0"]["status"] == "error" and result.rows["seed0"]["attempts"] == 2
+    assert result.rows["seed0"]["error"].startswith("worker died") and "\n" not in result.rows["seed0"]["error"]
+    assert result.rows["seed1"]["status"] == "ok" and result.rows["seed1"]["attempts"] == 2
+    assert (tmp_path / "attempts0.txt").read_text() == "xx" and (tmp_path / "attempts1.txt").read_text() == "xx"
