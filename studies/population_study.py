@@ -83,6 +83,7 @@ class TerrainSample:
     """One member of the terrain family."""
 
     index: int
+    """Position in the family (terrain k is the same for any n)."""
     shift1_m: float
     """m. First riser's shift from x = 0.60 m."""
     shift2_m: float
@@ -92,7 +93,9 @@ class TerrainSample:
     rise2_m: float
     """m. Height change at the second riser."""
     friction: float
+    """-. Ground friction coefficient of the run (sim.friction)."""
     torque_noise_std: float
+    """Nm. Torque measurement noise of the run (sim.torque_noise_std)."""
     seed: int
     """Seed of the run's random numbers (noise)."""
 
