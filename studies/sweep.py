@@ -466,7 +466,11 @@ class _Bar:
             tqdm.monitor_interval = 0  # no monitor thread in a process that forks workers
             tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
             # a log file gets a line every 30 s, not a redraw every 0.1 s
-            self.bar = tqdm(total=total, unit="run", desc="sweep", file=sys.stderr, dynamic_ncols=True,
+            # shutil falls back to 80 x 24 where a terminal reports a size of 0 (tqdm then
+            # hides the bar)
+            size = shutil.get_terminal_size()
+            self.bar = tqdm(total=total, unit="run", desc="sweep", file=sys.stderr,
+                            ncols=size.columns, nrows=size.lines,
                             mininterval=0.5 if tty else 30.0,
                             bar_format="{desc}: {n_fmt}/{total_fmt} done{postfix} "
                                        "[{elapsed}<{remaining}, {rate_fmt}]")
