@@ -27,7 +27,7 @@ FIXED_KEYS = ("scenario", "mode", "terrain", "sim.contact.model", "sim.contact.s
 """Configuration keys the study sets per run."""
 
 COLUMNS = ("success", "fell", "peak_landing_force_N", "landing_force_median_N", "peak_touchdown_force_N",
-           "joint_tracking_rms_rad", "solver_failures")
+           "peak_touchdown_force_step_N", "stance_force_chatter", "joint_tracking_rms_rad", "solver_failures")
 """Columns of contact_stiffness.md: summary.json keys (None where a summary lacks one)."""
 
 

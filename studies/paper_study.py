@@ -46,7 +46,8 @@ PAPER = {
 """What the paper reports for each run (CENTAURO hardware, two wooden steps of 6 and 4 cm)."""
 
 COLUMNS = ("success", "fell", "distance_m", "base_height_gain_m", "peak_touchdown_force_N",
-           "peak_landing_force_N", "peak_touchdown_force_est_N", "joint_tracking_rms_rad",
+           "peak_touchdown_force_step_N", "peak_landing_force_N", "landing_force_median_N",
+           "peak_touchdown_force_est_N", "stance_force_chatter", "joint_tracking_rms_rad",
            "stance_kc_z_median_N_m", "min_tank_energy_J", "passivity_ok", "max_epsilon", "solver_failures")
 """Measured columns of the comparison, summary.json keys."""
 
