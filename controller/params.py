@@ -5,13 +5,34 @@ at the CLI boundary (`vsloco.studies`), which builds these dataclasses.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import Any, Collection, Mapping
+
+IK_LEVEL1_ROWS = 22
+"""Level-1 rows of the walk's IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
 
 
 def _positive(name: str, values) -> None:
     for v in (values if isinstance(values, tuple) else (values,)):
         if not v > 0:
             raise ValueError(f"{name}: must be positive, got {v}")
+
+
+def derive_fields(params, prefix: str, sources: Mapping[str, tuple[Any, str]],
+                  given: Collection[str] | None = None):
+    """`params` with each field of `sources` ({field: (value, where it comes from)}) set to its
+    value. A field given as input (its dotted key `prefix.field` in `given`; with `given` None,
+    a field that differs from its class default) that disagrees is a contradiction: ValueError
+    naming both keys. Set-up derives these values, so they are never silently overridden."""
+    default = type(params)()
+    for name, (value, where) in sources.items():
+        mine = getattr(params, name)
+        explicit = f"{prefix}.{name}" in given if given is not None else mine != getattr(default, name)
+        if explicit and mine != value:
+            hint = "set it there" if "." in where else "it is not an input"
+            raise ValueError(f"{prefix}.{name}: {mine!r} disagrees with {where} = {value!r} ({hint})")
+    return dataclasses.replace(params, **{name: value for name, (value, _) in sources.items()})
 
 
 def _non_negative(name: str, values) -> None:

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vsloco.controller.params import ControllerParams
+from vsloco.controller.params import ControllerParams, derive_fields
 from vsloco.controller.solvers import solved
 from vsloco.formulations import force_qp, stiffness_qp
 
@@ -75,20 +75,22 @@ def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
     return a
 
 
-def shared_params(sqp: stiffness_qp.Params, fqp: force_qp.Params, ctrl: ControllerParams) -> stiffness_qp.Params:
-    """The stiffness QP's parameters with one source for what it shares: the Eq. 6 part from
-    `fqp`, the pitch damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1) and the servo period dt
-    from `ctrl.control_dt` (Table 2). A shared field that `sqp` sets to neither its default nor
-    the source's value is a contradiction: ValueError naming it and where to set it."""
-    default = stiffness_qp.Params()
+def shared_sources(fqp: force_qp.Params, ctrl: ControllerParams) -> dict[str, tuple]:
+    """Where the stiffness QP's shared fields come from: the Eq. 6 part from `fqp`, the pitch
+    damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1) and the servo period dt from
+    `ctrl.control_dt` (Table 2); {field: (value, dotted source key)}."""
     sources = {name: (getattr(fqp, name), f"force_qp.{name}") for name in SHARED_FORCE_FIELDS}
     sources["kd_leg"] = (tuple(float(k) for k in ctrl.gains.kd_pitch), "controller.gains.kd_pitch")
     sources["dt"] = (float(ctrl.control_dt), "controller.control_dt")
-    for name, (value, where) in sources.items():
-        mine = getattr(sqp, name)
-        if mine != value and mine != getattr(default, name):
-            raise ValueError(f"stiffness_qp.{name}: {mine!r} disagrees with {where} = {value!r} (set it there)")
-    return dataclasses.replace(sqp, **{name: value for name, (value, _) in sources.items()})
+    return sources
+
+
+def shared_params(sqp: stiffness_qp.Params, fqp: force_qp.Params, ctrl: ControllerParams,
+                  given=None) -> stiffness_qp.Params:
+    """The stiffness QP's parameters with one source for what it shares (`shared_sources`). A
+    shared field given otherwise (see `derive_fields`) is a contradiction: ValueError naming it
+    and where to set it."""
+    return derive_fields(sqp, "stiffness_qp", shared_sources(fqp, ctrl), given)
 
 
 @dataclass

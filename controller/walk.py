@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsloco.controller.model import RobotModel
-from vsloco.controller.params import ControllerParams
+from vsloco.controller.params import IK_LEVEL1_ROWS, ControllerParams
 from vsloco.controller.planner import CrawlPlanner, PlannerParams, convex_halfplanes
 from vsloco.controller.solvers import solved
 from vsloco.controller.stand import Command, least_squares_forces, pitch_gains
@@ -68,7 +68,7 @@ class WalkController:
     """rad. The IK's reference is kept this far inside its joint ranges (see `_ik`): with six
     joints 1e-4 rad from their limits DAQP still failed the level-2 QP, at 1e-3 it solves it."""
 
-    N_TASK1 = 22
+    N_TASK1 = IK_LEVEL1_ROWS
     """Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
 
     LOG_CHANNELS = {

@@ -15,6 +15,9 @@ from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
 from vsloco.sim.contact import ContactParams
 from vsloco.sim.scenarios import MODES, SCENARIOS  # noqa: F401  (re-exported)
 
+GRAVITY = 9.81
+"""m/s^2. Gravity of the simulated world; every formulation's gravity is resolved to it."""
+
 DESIGN_LOAD_N = 1115.0
 """N. The largest normal load one wheel is checked for in the contact's stability bound: the
 robot's whole weight (113.66 kg x 9.81 m/s^2)."""

@@ -25,6 +25,7 @@ from vsloco.controller.stance import nominal_stance
 from vsloco.controller.stand import StandController
 from vsloco.controller.walk import WalkController
 from vsloco.sim.config import RunConfig
+from vsloco.sim.resolve import resolve
 from vsloco.sim.runlog import (
     LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, standard_channels, write_summary,
 )
@@ -61,28 +62,26 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
     if cfg.scenario == "stand":
         return StandController(model, cfg.controller, q0, cfg.mode)
     from vsloco.controller.solvers import load_solvers
-    pp = cfg.planner
-    cycle = 4 * (pp.t_all_stance + pp.t_swing)
-    mpc = dataclasses.replace(cfg.mpc, t_all_stance=pp.t_all_stance, t_swing=pp.t_swing,
-                              horizon=max(cfg.mpc.horizon, int(np.ceil(cycle / cfg.mpc.dt - 1e-9))))
-    ik = dataclasses.replace(cfg.ik, n_task1=WalkController.N_TASK1)
-    params = {"jerk_mpc": mpc, "ik_cascade": ik, "force_qp": cfg.force_qp}
+    # The formulations' parameters are the resolved ones (`vsloco.sim.resolve`), used as they are.
+    params = {"jerk_mpc": cfg.mpc, "ik_cascade": cfg.ik, "force_qp": cfg.force_qp}
     if cfg.mode == "variable":  # Eq. 18 replaces Eq. 6 (which stays loaded as the fallback)
-        from vsloco.controller.variable_stiffness import shared_params
-        params["stiffness_qp"] = shared_params(cfg.stiffness_qp, cfg.force_qp, cfg.controller)
+        params["stiffness_qp"] = cfg.stiffness_qp
     # Some calls (every 2 s) are kept for offline verification: `vsloco verify --run DIR`.
     solvers = load_solvers(params, record_every={"jerk_mpc": 20, "ik_cascade": 400, "force_qp": 400,
                                                  "stiffness_qp": 400})
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
     # The goal is on the base's x (the planner stops once the base has reached it).
     return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
-                          mpc_dt=mpc.dt, mpc_horizon=mpc.horizon, mpc_halfplanes=mpc.n_halfplanes)
+                          mpc_dt=cfg.mpc.dt, mpc_horizon=cfg.mpc.horizon, mpc_halfplanes=cfg.mpc.n_halfplanes)
 
 
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
-    """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary."""
+    """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary.
+    `cfg` is resolved first (`vsloco.sim.resolve`; a no-op on a resolved config, which is what
+    the CLI saves): a bad value or terrain raises ValueError before anything is built."""
     out_dir = Path(out_dir)
-    terrain = get_terrain(cfg.terrain)  # a bad terrain fails before anything is built
+    terrain = get_terrain(cfg.terrain)
+    cfg = resolve(cfg, terrain=terrain)
     sp = cfg.sim
     dt = sp.physics_dt
     model = RobotModel()

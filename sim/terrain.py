@@ -18,10 +18,13 @@ step is 1.6 m deep, so the whole robot can stand on top.
 """
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 
 class TerrainError(ValueError):
@@ -58,10 +61,18 @@ class Terrain:
     friction: float | None = None
     """Overrides the configured friction when the terrain file sets one."""
 
+    @functools.cached_property
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Box centres' xy, half sizes' xy and tops: `height_at` runs every control tick."""
+        pos = np.array([b.position for b in self.boxes], dtype=float).reshape(-1, 3)
+        size = np.array([b.size for b in self.boxes], dtype=float).reshape(-1, 3)
+        return pos[:, :2], size[:, :2] / 2, pos[:, 2] + size[:, 2] / 2
+
     def height_at(self, x: float, y: float) -> float:
         """Height of the highest box top under (x, y); -inf over a hole."""
-        tops = [b.top for b in self.boxes if b.contains_xy(x, y)]
-        return max(tops) if tops else -math.inf
+        centre, half, top = self._arrays
+        inside = np.all(np.abs(np.array([x, y]) - centre) <= half, axis=1)
+        return float(top[inside].max()) if inside.any() else -math.inf
 
 
 def flat() -> Terrain:
@@ -79,10 +90,19 @@ def steps() -> Terrain:
 BUILTIN = {"flat": flat, "steps": steps}
 
 
+EXTENT = 1000.0
+"""m. Largest |coordinate| and edge length of a box in a terrain file."""
+MAX_FRICTION = 5.0
+"""-. Largest friction coefficient of a terrain file (as `sim.friction`)."""
+
+
 def _vec3(path: Path, key: str, value) -> tuple[float, float, float]:
     if (not isinstance(value, list) or len(value) != 3
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
         raise TerrainError(f"terrain file {path}: {key} must be a list of 3 numbers")
+    if not all(math.isfinite(v) and abs(v) <= EXTENT for v in value):
+        raise TerrainError(f"terrain file {path}: {key} must be finite numbers within "
+                           f"[-{EXTENT:g}, {EXTENT:g}] m, got {value}")
     return tuple(float(v) for v in value)
 
 
@@ -101,8 +121,10 @@ def load_terrain_file(path: str | Path) -> Terrain:
     if not isinstance(ground, bool):
         raise TerrainError(f"terrain file {path}: ground must be true or false")
     friction = data.get("friction")
-    if friction is not None and (isinstance(friction, bool) or not isinstance(friction, (int, float)) or friction < 0):
-        raise TerrainError(f"terrain file {path}: friction must be a non-negative number")
+    if friction is not None and (isinstance(friction, bool) or not isinstance(friction, (int, float))
+                                 or not 0 <= friction <= MAX_FRICTION):
+        raise TerrainError(f"terrain file {path}: friction must be a number within [0, {MAX_FRICTION:g}], "
+                           f"got {friction!r}")
     raw = data.get("box", [])
     if not isinstance(raw, list):
         raise TerrainError(f"terrain file {path}: box must be an array of tables ([[box]])")

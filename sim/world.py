@@ -23,6 +23,7 @@ import numpy as np
 from vsloco.controller.robot_description import (
     WHEEL_RADIUS, RobotParams, joint_names, urdf_for, wheel_link_names,
 )
+from vsloco.sim.config import GRAVITY
 from vsloco.sim.terrain import Terrain
 
 
@@ -98,7 +99,7 @@ class World:
         self.friction = mu
         self.world = dart.simulation.World()
         self.world.setTimeStep(physics_dt)
-        self.world.setGravity([0.0, 0.0, -9.81])
+        self.world.setGravity([0.0, 0.0, -GRAVITY])
         loader = dart.utils.DartLoader()
         self.skel = loader.parseSkeletonString(urdf_for(robot), "")
         if self.skel is None:
@@ -126,16 +127,16 @@ class World:
         self._forces = np.zeros(self.skel.getNumDofs())
 
     def _add_terrain(self, terrain: Terrain, mu: float) -> None:
+        # One static body carrying every box as a shape node: DART adds a body node to a
+        # skeleton in time growing with the skeleton's size (10,000 boxes as bodies: 28 s).
         ground = dart.dynamics.Skeleton("terrain")
-        for k, box in enumerate(terrain.boxes):
-            parent = None
-            joint, body = ground.createWeldJointAndBodyNodePair(parent)
-            body.setName(f"box_{k}")
+        _, body = ground.createWeldJointAndBodyNodePair(None)
+        body.setName("terrain")
+        for box in terrain.boxes:
+            sn = body.createShapeNode(dart.dynamics.BoxShape(np.array(box.size)))
             tf = dart.math.Isometry3()
             tf.set_translation(np.array(box.position))
-            joint.setTransformFromParentBodyNode(tf)
-            shape = dart.dynamics.BoxShape(np.array(box.size))
-            sn = body.createShapeNode(shape)
+            sn.setRelativeTransform(tf)
             sn.createCollisionAspect()
             sn.createDynamicsAspect().setFrictionCoeff(mu)
             sn.createVisualAspect()

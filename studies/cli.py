@@ -154,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def resolve_config(args: argparse.Namespace):
     """The run's `RunConfig`: defaults < --config FILE < --set < flags. Raises BadInput."""
-    from vsloco.studies.config_io import ConfigError, find_key, load_config
+    from vsloco.studies.config_io import ConfigError, find_key, load_config, load_run_config
 
     overrides: dict[str, Any] = set_overrides(args.set_)
     flags = {"scenario": args.scenario, "mode": args.mode, "terrain": args.terrain,
@@ -176,8 +176,11 @@ def resolve_config(args: argparse.Namespace):
         raise BadInput(str(exc)) from None
     terrain = check_terrain(cfg.terrain)
     if terrain != cfg.terrain:
-        cfg = dataclasses.replace(cfg, terrain=terrain)
-    return cfg
+        overrides["terrain"] = terrain
+    try:  # the file and flags again, resolved with the keys they set (sim.resolve)
+        return load_run_config(args.config, overrides)
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
 
 
 def _terrain_module() -> ModuleType | None:
@@ -216,7 +219,7 @@ def default_out_dir(scenario: str, root: Path = Path("runs")) -> Path:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
-    from vsloco.studies.config_io import save_config
+    from vsloco.studies.config_io import save_run_config
 
     cfg = resolve_config(args)
     runner = _optional_module("vsloco.sim.runner")
@@ -227,7 +230,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
-    save_config(cfg, out_dir / CONFIG_NAME)
+    cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
     terrain_errors = _terrain_error_types()
     try:
         summary = runner.run(cfg, out_dir, progress=not args.no_progress)
@@ -379,12 +382,12 @@ def set_overrides(items: Sequence[str] | None, fixed_keys: Sequence[str] = ()) -
 
 def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
     """The base `RunConfig` of a study: defaults < --config FILE < --set < --duration/--seed."""
-    from vsloco.studies.config_io import ConfigError, load_config
+    from vsloco.studies.config_io import ConfigError, load_run_config
 
     overrides = set_overrides(args.set_, fixed_keys)
     overrides.update({"duration": args.duration, "seed": args.seed})
     try:
-        return load_config(args.config, overrides)
+        return load_run_config(args.config, overrides)
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
 
@@ -399,8 +402,11 @@ def cmd_study(args: argparse.Namespace) -> int:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    from vsloco.studies.config_io import ConfigError
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print)
+    except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
+        raise BadInput(str(exc)) from None
     except KeyboardInterrupt:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -63,6 +63,33 @@ def load_config(path: Path | str | None, overrides: Mapping[str, Any] | None = N
     return _build(cls, data, "", _Origin(source, cli_keys))
 
 
+def load_run_config(path: Path | str | None, overrides: Mapping[str, Any] | None = None,
+                    terrain=None) -> RunConfig:
+    """`load_config`, then `vsloco.sim.resolve.resolve` with the keys the file and the
+    overrides set (a derived key set to another value than it resolves to is refused): the
+    config that runs, as it is saved. Every failure is a one-line ConfigError."""
+    data: dict[str, Any] = _read_toml(Path(path)) if path is not None else {}
+    cli_keys: set[str] = set()
+    for key, value in (overrides or {}).items():
+        if value is not None:
+            _merge_dotted(data, key, value, cli_keys)
+    origin = _Origin(None if path is None else str(path), cli_keys)
+    cfg = _build(RunConfig, data, "", origin)
+    from vsloco.sim.resolve import resolve
+    try:
+        return resolve(cfg, given=set(_leaf_keys(data, "")), terrain=terrain)
+    except ValueError as exc:
+        raise ConfigError(f"config: {_one_line(exc)}{origin.any()}") from None
+
+
+def _leaf_keys(data: Mapping[str, Any], prefix: str):
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            yield from _leaf_keys(value, _join(prefix, key))
+        else:
+            yield _join(prefix, key)
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
         raw = path.read_bytes()
@@ -305,6 +332,18 @@ def save_config(cfg: Any, path: Path | str) -> Path:
     path.write_text("# vsloco run configuration (resolved; `vsloco sim --config` this file)\n"
                     + dump_toml(config_to_dict(cfg)), encoding="utf-8")
     return path
+
+
+def save_run_config(cfg: RunConfig, path: Path | str) -> RunConfig:
+    """Resolve `cfg` (`vsloco.sim.resolve`; ConfigError on a bad value) and save the resolved
+    tree to `path`: the file says exactly what runs. Returns the resolved config."""
+    from vsloco.sim.resolve import resolve
+    try:
+        cfg = resolve(cfg)
+    except ValueError as exc:
+        raise ConfigError(f"config: {_one_line(exc)}") from None
+    save_config(cfg, path)
+    return cfg
 
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")

@@ -87,7 +87,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     swing_landing_comparison.png. Returns {"rows": ..., "files": [...]}."""
     from vsloco.sim import runner
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable, load_log
-    from vsloco.studies.config_io import save_config
+    from vsloco.studies.config_io import save_run_config
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -96,7 +96,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     for k, (label, cfg) in enumerate(configs.items(), start=1):
         run_dir = out_dir / label
         run_dir.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, run_dir / CONFIG_NAME)
+        cfg = save_run_config(cfg, run_dir / CONFIG_NAME)
         kz = cfg.controller.cartesian_stiffness.kz_late_swing if cfg.mode == "variable" else None
         log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}"
             + ("" if kz is None else f", kz_late_swing {kz:.0f} N/m") + f", terrain {cfg.terrain}")

@@ -204,7 +204,7 @@ def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True,
     Returns {"rows": ..., "files": [...]}."""
     from vsloco.sim import runner
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
-    from vsloco.studies.config_io import save_config
+    from vsloco.studies.config_io import save_run_config
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -213,7 +213,7 @@ def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True,
     for k, (label, cfg) in enumerate(configs.items(), start=1):
         run_dir = out_dir / label
         run_dir.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, run_dir / CONFIG_NAME)
+        cfg = save_run_config(cfg, run_dir / CONFIG_NAME)
         log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}, touchdown adaptation "
             f"{'on' if cfg.planner.touchdown_adaptation else 'off'}, steps terrain, up to {cfg.duration:g} s")
         wall0 = time.perf_counter()

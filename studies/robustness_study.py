@@ -80,7 +80,7 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
     robustness.md and robustness.json. Returns {"rows": ..., "files": [...]}."""
     from vsloco.sim import runner
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, _jsonable
-    from vsloco.studies.config_io import save_config
+    from vsloco.studies.config_io import save_run_config
 
     for offset in offsets:
         check_offset(offset, base.controller.stance_foot_x)
@@ -96,7 +96,7 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
         # The goal moves with the steps: the base's goal x on the built-in terrain, shifted.
         cfg = dataclasses.replace(base, scenario="walk", terrain=str(terrain_file),
                                   distance=base.steps_goal_x + offset)
-        save_config(cfg, run_dir / CONFIG_NAME)
+        cfg = save_run_config(cfg, run_dir / CONFIG_NAME)
         log(f"[{k}/{len(offsets)}] steps shifted by {offset:+.2f} m, mode {cfg.mode}, up to {cfg.duration:g} s")
         wall0 = time.perf_counter()
         summary = runner.run(cfg, run_dir, progress=progress)

@@ -1,0 +1,210 @@
+"""The resolved run configuration: every value set-up derives, decided once, before a run.
+
+`resolve(cfg)` returns the `RunConfig` that runs, field for field: the jerk MPC's phase times,
+period and horizon from the planner and the planner rate, the IK's sizes from the robot model
+and the controller's task layout, the formulations' gravity from the simulated world, the
+stiffness QP's shared fields from the contact-force QP and the controller
+(`variable_stiffness.shared_sources`). The CLI saves exactly this tree as `config.toml`, and
+the runner builds the controller from it with no further change.
+
+It refuses, with one line naming the keys (ValueError):
+- a float that is not finite, anywhere in the tree;
+- a value outside its physical range (`RANGES`);
+- a derived key given as input with another value than the one it is derived to (`given` are
+  the dotted keys the user set; without it, a field that differs from its class default counts
+  as given), and a horizon given shorter than one crawl cycle;
+- contradicting fields (control rate and control period, kp_low above kp_high, ...);
+- a terrain the robot cannot start on (`check_start`).
+
+Resolving a resolved config changes nothing, so a saved `config.toml` runs again as it is.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Collection
+
+from vsloco.controller.params import IK_LEVEL1_ROWS, derive_fields
+from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, PITCH_IN_LEG, WHEEL_RADIUS
+from vsloco.controller.variable_stiffness import shared_sources
+from vsloco.sim.config import GRAVITY, RunConfig
+
+N_LEGS = len(LEG_NAMES)
+N_ACT = N_LEGS * len(JOINTS_PER_LEG)
+MODEL = "the robot model"
+
+MAX_LOG_ROWS = 1_000_000
+"""Rows a run's log may preallocate (duration x control rate): 5000 s at 200 Hz, about 2.5 GB."""
+
+RANGES: dict[str, tuple[float, float]] = {
+    "duration": (0.0, 3600.0),
+    "distance": (0.0, 100.0),
+    "steps_goal_x": (-100.0, 100.0),
+    "sim.physics_dt": (1e-5, 0.005),
+    "sim.friction": (0.0, 5.0),
+    "sim.torque_noise_std": (0.0, 100.0),
+    "sim.fall_height": (0.0, 2.0),
+    "sim.fall_tilt_deg": (0.0, 90.0),
+    "controller.gains.kp_high": (0.0, 1e5),
+    "controller.gains.kp_low": (0.0, 1e5),
+    "controller.gains.kp_yaw": (0.0, 1e5),
+    "controller.gains.kd_pitch": (0.0, 1e3),
+    "controller.gains.kd_yaw": (0.0, 1e3),
+    "controller.cartesian_stiffness.kz_stance": (0.0, 1e7),
+    "controller.cartesian_stiffness.kz_late_swing": (0.0, 1e7),
+    "controller.stand_height": (0.5, 0.9),
+    "controller.stance_foot_x": (0.0, 0.7),
+    "controller.stance_foot_y": (0.1, 0.5),
+    "controller.estimator.f_up": (0.0, 2000.0),
+    "planner.step_length": (0.0, 0.5),
+    "planner.swing_apex": (0.0, 0.3),
+    "planner.t_all_stance": (0.0, 10.0),
+    "planner.t_swing": (0.0, 10.0),
+}
+"""Physical range [lo, hi] of keys (tuples: every entry) beyond their own checks. Our choices:
+a range holds every value that can give a meaningful run on this robot (stand heights the
+legs reach with bent knees, feet within the legs' reach, noise and gains below what saturates
+every joint at once, a log that fits in memory); values outside are typos or unit slips."""
+
+
+def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) -> RunConfig:
+    """The config that runs (module doc). `terrain` is the loaded `cfg.terrain` if the caller
+    has it (else it is loaded here). Raises ValueError with one line."""
+    _check_finite(cfg, "")
+    _check_ranges(cfg)
+    _check_rules(cfg)
+    sp, pp, ctrl = cfg.sim, cfg.planner, cfg.controller
+    mpc = derive_fields(cfg.mpc, "mpc", {
+        "t_all_stance": (pp.t_all_stance, "planner.t_all_stance"),
+        "t_swing": (pp.t_swing, "planner.t_swing"),
+        "dt": (1.0 / sp.planner_rate_hz, "1 / sim.planner_rate_hz"),
+        "n_legs": (N_LEGS, MODEL),
+        "gravity": (GRAVITY, "the simulated gravity"),
+        "horizon": (_horizon(cfg, given), "one crawl cycle, 4 x (planner.t_all_stance + planner.t_swing) / mpc.dt"),
+    }, given)
+    ik = derive_fields(cfg.ik, "ik", {
+        "nv": (6 + N_ACT, MODEL), "n_base": (6, MODEL), "n_task2": (N_ACT, MODEL),
+        "n_task1": (IK_LEVEL1_ROWS, "the controller's task layout"),
+        "dt": (ctrl.control_dt, "controller.control_dt"),
+    }, given)
+    model = {"n_feet": (N_LEGS, MODEL), "n_act": (N_ACT, MODEL), "gravity": (GRAVITY, "the simulated gravity")}
+    fqp = derive_fields(cfg.force_qp, "force_qp", model, given)
+    sqp = derive_fields(cfg.stiffness_qp, "stiffness_qp", {
+        "joints_per_leg": (len(JOINTS_PER_LEG), MODEL), "pitch_joints": (PITCH_IN_LEG, MODEL),
+        **shared_sources(fqp, ctrl)}, given)
+    if cfg.mode == "variable" and any(k < sqp.kp_min for k in ctrl.gains.kp_high):
+        raise ValueError(f"controller.gains.kp_high: {ctrl.gains.kp_high} (the variable mode's initial "
+                         f"stiffness) is below stiffness_qp.kp_min = {sqp.kp_min}")
+    out = dataclasses.replace(cfg, mpc=mpc, ik=ik, force_qp=fqp, stiffness_qp=sqp)
+    if terrain is None:
+        from vsloco.sim.terrain import get_terrain
+        terrain = get_terrain(cfg.terrain)
+    check_start(terrain, out)
+    return out
+
+
+def _horizon(cfg: RunConfig, given: Collection[str] | None) -> int:
+    """Steps of the MPC horizon: the one given, which must cover a crawl cycle, else the
+    default stretched to cover one."""
+    p = cfg.planner
+    dt = 1.0 / cfg.sim.planner_rate_hz
+    needed = int(math.ceil(N_LEGS * (p.t_all_stance + p.t_swing) / dt - 1e-9))
+    horizon = cfg.mpc.horizon
+    explicit = "mpc.horizon" in given if given is not None else horizon != type(cfg.mpc)().horizon
+    if explicit and horizon < needed:
+        raise ValueError(f"mpc.horizon: {horizon} steps of {dt:g} s do not cover one crawl cycle, "
+                         f"4 x (planner.t_all_stance + planner.t_swing) = "
+                         f"{N_LEGS * (p.t_all_stance + p.t_swing):g} s ({needed} steps)")
+    return horizon if explicit else max(horizon, needed)
+
+
+def _check_finite(node: Any, prefix: str) -> None:
+    for f in dataclasses.fields(node):
+        value = getattr(node, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            _check_finite(value, key + ".")
+            continue
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"{key}: must be a finite number, got {value!r}")
+
+
+def _get(cfg: RunConfig, key: str) -> Any:
+    node = cfg
+    for part in key.split("."):
+        node = getattr(node, part)
+    return node
+
+
+def _check_ranges(cfg: RunConfig) -> None:
+    for key, (lo, hi) in RANGES.items():
+        value = _get(cfg, key)
+        if not all(lo <= v <= hi for v in (value if isinstance(value, tuple) else (value,))):
+            raise ValueError(f"{key}: must be within [{lo:g}, {hi:g}], got {value!r}")
+    if not 0 <= cfg.seed < 2**63:
+        raise ValueError(f"seed: must be an integer in [0, 2^63), got {cfg.seed}")
+
+
+def _check_rules(cfg: RunConfig) -> None:
+    sp, ctrl, g = cfg.sim, cfg.controller, cfg.controller.gains
+    if abs(sp.control_rate_hz * ctrl.control_dt - 1.0) > 1e-9:
+        raise ValueError(f"sim.control_rate_hz: {sp.control_rate_hz:g} Hz disagrees with controller.control_dt "
+                         f"= {ctrl.control_dt:g} s (the rate must be 1 / control_dt)")
+    for name, lo, hi in zip(("hip pitch", "knee pitch", "ankle pitch"), g.kp_low, g.kp_high):
+        if lo > hi:
+            raise ValueError(f"controller.gains.kp_low: {g.kp_low} is above controller.gains.kp_high "
+                             f"= {g.kp_high} ({name})")
+    if not ctrl.estimator.cutoff_hz < sp.estimator_rate_hz / 2:
+        raise ValueError(f"controller.estimator.cutoff_hz: {ctrl.estimator.cutoff_hz:g} Hz is not below half "
+                         f"of sim.estimator_rate_hz = {sp.estimator_rate_hz:g} Hz")
+    if not sp.planner_rate_hz <= sp.control_rate_hz:
+        raise ValueError(f"sim.planner_rate_hz: {sp.planner_rate_hz:g} Hz is above sim.control_rate_hz "
+                         f"= {sp.control_rate_hz:g} Hz")
+    if not sp.fall_height < ctrl.stand_height:
+        raise ValueError(f"sim.fall_height: {sp.fall_height:g} m is not below controller.stand_height = "
+                         f"{ctrl.stand_height:g} m (the run would stop as a fall at once)")
+    rows = cfg.duration * sp.control_rate_hz
+    if rows > MAX_LOG_ROWS:
+        raise ValueError(f"duration: {cfg.duration:g} s at sim.control_rate_hz = {sp.control_rate_hz:g} Hz "
+                         f"is {rows:.3g} log rows, more than {MAX_LOG_ROWS:.0e}")
+
+
+START_TOLERANCE = 0.005
+"""m. A wheel's support may lie this far from the height of the ground at the origin, where
+the robot is placed."""
+
+BODY_CLEARANCE = (0.01, 0.08, 0.35)
+"""m. Margins of the robot's starting volume around its wheels' footprint (x, past the wheel
+radius; y) and above its pelvis height (z): wheels, shanks and the pelvis lie inside it. The
+x margin is small: the steps terrain, shifted 5 cm back (`vsloco study steps-offsets`), has its
+riser 2.2 cm ahead of the front wheels."""
+
+
+def check_start(terrain, cfg: RunConfig) -> None:
+    """The robot can start on `terrain`: a support under every wheel at the height of the
+    ground at the origin (where the pelvis is placed), and no box inside the volume the robot
+    occupies. Raises ValueError naming the wheel or the box."""
+    name = f"terrain {terrain.name!r}"
+    ground = terrain.height_at(0.0, 0.0)
+    if not math.isfinite(ground):
+        raise ValueError(f"{name}: no support under the robot's origin (0, 0)")
+    feet = cfg.controller.stance_feet_xy()
+    for leg, (x, y) in zip(LEG_NAMES, feet):
+        h = terrain.height_at(x, y)
+        if not math.isfinite(h):
+            raise ValueError(f"{name}: no support under the {leg} wheel at ({x:g}, {y:g})")
+        if abs(h - ground) > START_TOLERANCE:
+            raise ValueError(f"{name}: the {leg} wheel at ({x:g}, {y:g}) stands at {h:g} m, the robot is "
+                             f"placed for {ground:g} m (the height at the origin)")
+    mx, my, mz = BODY_CLEARANCE
+    x_hi = max(abs(x) for x, _ in feet) + WHEEL_RADIUS + mx
+    y_hi = max(abs(y) for _, y in feet) + my
+    z_lo, z_hi = ground + START_TOLERANCE, ground + cfg.controller.stand_height + mz
+    for k, box in enumerate(terrain.boxes):
+        (px, py, pz), (sx, sy, sz) = box.position, box.size
+        if (abs(px) - sx / 2 < x_hi and abs(py) - sy / 2 < y_hi
+                and pz + sz / 2 > z_lo and pz - sz / 2 < z_hi):
+            raise ValueError(f"{name}: box {k} at {box.position} reaches into the robot's starting volume "
+                             f"(|x| < {x_hi:.2f} m, |y| < {y_hi:.2f} m, z in [{z_lo:.3f}, {z_hi:.3f}] m)")
