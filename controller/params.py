@@ -19,6 +19,10 @@ def _positive(name: str, values) -> None:
             raise ValueError(f"{name}: must be positive, got {v}")
 
 
+class Contradiction(ValueError):
+    """A derived field given as input with another value than the one it is derived to."""
+
+
 def derive_fields(params, prefix: str, sources: Mapping[str, tuple[Any, str]],
                   given: Collection[str] | None = None):
     """`params` with each field of `sources` ({field: (value, where it comes from)}) set to its
@@ -31,7 +35,7 @@ def derive_fields(params, prefix: str, sources: Mapping[str, tuple[Any, str]],
         explicit = f"{prefix}.{name}" in given if given is not None else mine != getattr(default, name)
         if explicit and mine != value:
             hint = "set it there" if "." in where else "it is not an input"
-            raise ValueError(f"{prefix}.{name}: {mine!r} disagrees with {where} = {value!r} ({hint})")
+            raise Contradiction(f"{prefix}.{name}: {mine!r} disagrees with {where} = {value!r} ({hint})")
     return dataclasses.replace(params, **{name: value for name, (value, _) in sources.items()})
 
 

@@ -24,7 +24,7 @@ import dataclasses
 import math
 from typing import Any, Collection
 
-from vsloco.controller.params import IK_LEVEL1_ROWS, derive_fields
+from vsloco.controller.params import IK_LEVEL1_ROWS, Contradiction, derive_fields
 from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, PITCH_IN_LEG, WHEEL_RADIUS
 from vsloco.controller.variable_stiffness import shared_sources
 from vsloco.sim.config import GRAVITY, RunConfig
@@ -89,10 +89,18 @@ def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) 
     }, given)
     model = {"n_feet": (N_LEGS, MODEL), "n_act": (N_ACT, MODEL), "gravity": (GRAVITY, "the simulated gravity")}
     fqp = derive_fields(cfg.force_qp, "force_qp", model, given)
-    sqp = derive_fields(cfg.stiffness_qp, "stiffness_qp", {
-        "joints_per_leg": (len(JOINTS_PER_LEG), MODEL), "pitch_joints": (PITCH_IN_LEG, MODEL),
-        **shared_sources(fqp, ctrl)}, given)
-    if cfg.mode == "variable" and any(k < sqp.kp_min for k in ctrl.gains.kp_high):
+    uses_sqp = cfg.scenario == "walk" and cfg.mode == "variable"
+    try:
+        sqp = derive_fields(cfg.stiffness_qp, "stiffness_qp", {
+            "joints_per_leg": (len(JOINTS_PER_LEG), MODEL), "pitch_joints": (PITCH_IN_LEG, MODEL),
+            **shared_sources(fqp, ctrl)}, given)
+    except Contradiction:
+        raise
+    except ValueError:  # its sources make it invalid (zero pitch damping, say): fatal only if it runs
+        if uses_sqp:
+            raise
+        sqp = cfg.stiffness_qp
+    if uses_sqp and any(k < sqp.kp_min for k in ctrl.gains.kp_high):
         raise ValueError(f"controller.gains.kp_high: {ctrl.gains.kp_high} (the variable mode's initial "
                          f"stiffness) is below stiffness_qp.kp_min = {sqp.kp_min}")
     out = dataclasses.replace(cfg, mpc=mpc, ik=ik, force_qp=fqp, stiffness_qp=sqp)

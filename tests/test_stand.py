@@ -74,7 +74,7 @@ def test_interrupted_run_leaves_a_readable_partial_log(tmp_path, monkeypatch):
 def test_a_fall_stops_the_run_early_and_says_so(tmp_path, monkeypatch):
     # No stiffness at all: the robot collapses, and the run must stop and report it.
     from vsloco.controller.params import ControllerParams, GainParams
-    limp = GainParams(kp_high=(0.0, 0.0, 0.0), kd_pitch=(0.0, 0.0, 0.0), kp_yaw=(0.0, 0.0), kd_yaw=(0.0, 0.0))
+    limp = GainParams(kp_high=(0.0, 0.0, 0.0), kp_low=(0.0, 0.0, 0.0), kd_pitch=(0.0, 0.0, 0.0), kp_yaw=(0.0, 0.0), kd_yaw=(0.0, 0.0))
     cfg = RunConfig(scenario="stand", duration=5.0, controller=dataclasses.replace(ControllerParams(), gains=limp))
 
     class Limp(runner.StandController):
