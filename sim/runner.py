@@ -14,6 +14,9 @@ them.
 from __future__ import annotations
 
 import dataclasses
+import math
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -75,6 +78,38 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
                           mpc_dt=cfg.mpc.dt, mpc_horizon=cfg.mpc.horizon, mpc_halfplanes=cfg.mpc.n_halfplanes)
 
 
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT or SIGTERM); its partial log was saved."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class _DeferSignals:
+    """Within the block, SIGINT and SIGTERM only set `signum` (the first one received): the
+    loop stops at its next physics step and the log is saved whatever else arrives (two Ctrl-C
+    20 ms apart used to interrupt the save itself). Outside the main thread, a no-op."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._old: dict = {}
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = self.signum or signum
+
+    def __enter__(self) -> "_DeferSignals":
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+
+
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary.
     `cfg` is resolved first (`vsloco.sim.resolve`; a no-op on a resolved config, which is what
@@ -90,24 +125,47 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     world = World(terrain, physics_dt=dt, friction=sp.friction)
     world.set_state(q0, np.zeros(26))
     controller = make_controller(cfg, model, q0, terrain)
-    est_steps = _period_steps(sp.estimator_rate_hz, dt)
-    ctrl_steps = _period_steps(sp.control_rate_hz, dt)
-    plan_steps = _period_steps(sp.planner_rate_hz, dt)
-    estimator = ContactEstimator(model, cfg.controller.estimator, est_steps * dt)
-    rng = np.random.default_rng(cfg.seed)
-    tau_max = model.tau_max
+    estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)
     n_steps = int(round(cfg.duration / dt))
     extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}
     channels = standard_channels(*LOG_CHANNELS)
     channels.update({name: shape for name, (shape, _, _) in extra.items()})
-    log = RunLog(channels, n_steps // ctrl_steps + 2,
+    log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
                  info={name: (unit, desc) for name, (_, unit, desc) in extra.items()},
                  meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name,
                        "config": dataclasses.asdict(cfg)})
 
+    with _DeferSignals() as signals:
+        summary = _loop(cfg, terrain, model, world, controller, estimator, log, q0, signals, progress)
+        log.save(out_dir / LOG_NAME, complete=not summary["interrupted"], touchdowns=summary.pop("_events"),
+                 stop_reason=summary["stop_reason"])
+        if hasattr(controller, "solvers"):
+            from vsloco.controller.solvers import FAILED_NAME, INSTANCES_NAME, save_recorded
+            save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
+            save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
+        write_summary(out_dir / SUMMARY_NAME, summary)
+    if signals.signum:
+        raise Interrupted(signals.signum)
+    if summary["interrupted"]:
+        raise KeyboardInterrupt
+    return summary
+
+
+def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, estimator: ContactEstimator,
+          log: RunLog, q0: np.ndarray, signals: _DeferSignals, progress: bool) -> dict:
+    """The multi-rate loop (module doc) until the duration, a fall, the goal, a signal or a
+    non-finite torque; returns the summary (with the touchdown events under "_events")."""
+    sp = cfg.sim
+    dt = sp.physics_dt
+    est_steps = _period_steps(sp.estimator_rate_hz, dt)
+    ctrl_steps = _period_steps(sp.control_rate_hz, dt)
+    plan_steps = _period_steps(sp.planner_rate_hz, dt)
+    rng = np.random.default_rng(cfg.seed)
+    tau_max = model.tau_max
+    n_steps = int(round(cfg.duration / dt))
     base0 = q0[:3].copy()
     max_drift = 0.0
-    fell, fall_reason = False, ""
+    fell, fall_reason, stop_reason = False, "", ""
     tick_ms: list[float] = []
     interrupted = False
     f_est = np.zeros(12)
@@ -119,6 +177,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     k = 0
     try:
         for k in range(n_steps):
+            if signals.signum:
+                raise KeyboardInterrupt
             if k % est_steps == 0 or k % ctrl_steps == 0:
                 q, v = world.state()  # once per step, shared by the estimator and the controller
             if k % est_steps == 0:
@@ -151,14 +211,20 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
             pos, vel = world.joint_state()
             tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
             np.clip(tau, -tau_max, tau_max, out=tau)
+            if not math.isfinite(tau.sum()):  # the last gate: clipping keeps inf finite, not NaN
+                bad = [int(j) for j in np.flatnonzero(~np.isfinite(tau))]
+                stop_reason = f"non-finite torque at t = {k * dt:.4f} s on joints {bad}"
+                break
             world.step(tau)
             np.maximum(fz_peak, world.f_true[2::3], out=fz_peak)
             fz_sum += world.f_true[2::3]
             steps_in_tick += 1
     except KeyboardInterrupt:
         interrupted = True
+        stop_reason = f"interrupted ({signal.Signals(signals.signum).name})" if signals.signum else "interrupted"
     wall = time.perf_counter() - wall0
-    sim_time = (k + (0 if (fell or interrupted) else 1)) * dt
+    ended_early = fell or interrupted or bool(stop_reason)
+    sim_time = (k + (0 if ended_early else 1)) * dt
     bar.close(sim_time)
     q, _ = world.state()
     summary = {
@@ -172,7 +238,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "mpc_retries": getattr(controller, "mpc_retries", 0),
         "mpc_reanchors": getattr(controller, "mpc_reanchors", 0),
         "mpc_polygon_growth_max_m": getattr(controller, "mpc_growth_max", 0.0), "interrupted": interrupted,
-        "stopped_early": fell or interrupted, "seed": cfg.seed,
+        "stopped_early": ended_early, "stop_reason": stop_reason or fall_reason, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()
     if cfg.scenario == "walk":
@@ -182,12 +248,5 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     if cfg.mode == "variable" and "e_tank" in log.shapes:
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
-    log.save(out_dir / LOG_NAME, complete=not interrupted, touchdowns=events)
-    if hasattr(controller, "solvers"):
-        from vsloco.controller.solvers import FAILED_NAME, INSTANCES_NAME, save_recorded
-        save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
-        save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
-    write_summary(out_dir / SUMMARY_NAME, summary)
-    if interrupted:
-        raise KeyboardInterrupt
+    summary["_events"] = events
     return summary

@@ -8,7 +8,9 @@
     vsloco study paper|steps-offsets|late-swing [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N]
                                      [--no-progress] [--no-figures]
 
-Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
+Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
+kept), 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
+terminated (SIGTERM; the partial log is kept either way).
 Flags override `--set`, which overrides the `--config` TOML file, which overrides the defaults of
 `RunConfig`.
 Heavy modules (the DART runner, solvers) are imported inside the commands, so `--help` and
@@ -28,6 +30,7 @@ from typing import Any, Sequence
 PROG = "vsloco"
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_RUN_STOPPED = 1
 
 
 class BadInput(Exception):
@@ -225,18 +228,14 @@ def cmd_sim(args: argparse.Namespace) -> int:
     runner = _optional_module("vsloco.sim.runner")
     if runner is None:
         return _fail("the simulation runner (vsloco.sim.runner) is not available yet")
-    out_dir = args.out if args.out is not None else default_out_dir(cfg.scenario)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(cfg.scenario))
     cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
     terrain_errors = _terrain_error_types()
     try:
         summary = runner.run(cfg, out_dir, progress=not args.no_progress)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"interrupted: partial log in {out_dir}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupt_status(exc)
     except NotImplementedError as exc:
         return _fail(str(exc) or f"scenario {cfg.scenario!r} is not implemented yet")
     except terrain_errors as exc:  # the world builder may reject a terrain the loader accepted
@@ -252,7 +251,28 @@ def cmd_sim(args: argparse.Namespace) -> int:
             print(f"interrupted while drawing figures: log in {out_dir}", file=sys.stderr)
             return EXIT_INTERRUPTED
     print(format_summary(summary or {}, out_dir, len(figures)))
+    if summary and summary.get("stop_reason", "").startswith("non-finite torque"):
+        print(f"{PROG}: the run stopped: {summary['stop_reason']} (log kept in {out_dir})", file=sys.stderr)
+        return EXIT_RUN_STOPPED
     return 0
+
+
+def _interrupt_status(exc: KeyboardInterrupt) -> int:
+    """130 for Ctrl-C, 128 + the signal's number for a signal the runner deferred (SIGTERM: 143)."""
+    return 128 + exc.signum if isinstance(getattr(exc, "signum", None), int) else EXIT_INTERRUPTED
+
+
+def fresh_out_dir(out_dir: Path) -> Path:
+    """`out_dir`, created; a folder that already holds files (another run's log, figures or
+    GIF) is refused rather than mixed with this run's. Raises BadInput."""
+    try:
+        if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+            raise BadInput(f"--out: {out_dir} is not an empty folder (another run's files would sit "
+                           f"beside this one's); choose a new folder")
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    return out_dir
 
 
 def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -> str:
@@ -397,19 +417,15 @@ def cmd_study(args: argparse.Namespace) -> int:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
     runner, fixed_keys = _study(args.name)
     base = study_config(args, fixed_keys)
-    out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(f"study-{args.name}"))
     from vsloco.studies.config_io import ConfigError
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print)
     except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
         raise BadInput(str(exc)) from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupt_status(exc)
     return 0
 
 
