@@ -23,6 +23,7 @@ import inspect
 import os
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -124,11 +125,57 @@ def compile_shared(c_path: Path, plugin: str) -> Path:
     return so_path
 
 
+def _elf_machine(path: Path) -> int | None:
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(20)
+    except OSError:
+        return None
+    if len(head) < 20 or head[:4] != b"\x7fELF":
+        return None
+    return struct.unpack_from("<H" if head[5] == 1 else ">H", head, 18)[0]
+
+
+def library_problem(so_path: Path) -> str | None:
+    """Why the file cannot be a complete shared library for this machine, or None. Loading a
+    truncated library kills the process (SIGBUS) where no exception can catch it, so the cache
+    is checked first: an ELF header, the machine of the running Python, and every program
+    segment and the section table inside the file."""
+    so_path = Path(so_path)
+    try:
+        data = so_path.read_bytes()
+    except OSError as exc:
+        return f"unreadable ({exc.strerror or exc})"
+    if not data:
+        return "empty"
+    if len(data) < 64 or data[:4] != b"\x7fELF" or data[4] != 2:
+        return "not a 64-bit ELF shared library"
+    end = "<" if data[5] == 1 else ">"
+    machine = struct.unpack_from(end + "H", data, 18)[0]
+    host = _elf_machine(Path(sys.executable).resolve())
+    if host is not None and machine != host:
+        return f"built for another machine (ELF machine {machine}, this one {host})"
+    phoff, shoff = struct.unpack_from(end + "QQ", data, 32)
+    phentsize, phnum, shentsize, shnum = struct.unpack_from(end + "HHHH", data, 54)
+    if shoff + shnum * shentsize > len(data) or phoff + phnum * phentsize > len(data):
+        return f"truncated ({len(data)} bytes)"
+    for i in range(phnum):
+        if phoff + i * phentsize + 56 > len(data):
+            return f"truncated ({len(data)} bytes)"
+        _type, _flags, offset, _vaddr, _paddr, filesz = struct.unpack_from(end + "IIQQQQ", data, phoff + i * phentsize)
+        if offset + filesz > len(data):
+            return f"truncated ({len(data)} bytes, a segment ends at {offset + filesz})"
+    return None
+
+
 def load(so_path: Path, name: str) -> ca.Function:
     """casadi.external(name, so_path) with a one-line CodegenError on failure."""
     so_path = Path(so_path)
     if not so_path.is_file():
         raise CodegenError(f"load {name}: no such library {so_path}")
+    problem = library_problem(so_path)
+    if problem:
+        raise CodegenError(f"load {name}: {so_path} is {problem}")
     try:
         return ca.external(name, str(so_path))
     except RuntimeError as exc:
@@ -219,13 +266,25 @@ def get_solver(formulation, params=None, cache_dir: Path | None = None, *, solve
         return module.build(params, solver=solver, solver_options=solver_options), "interpreted"
     so = library_path(module, params, solver, solver_options, cache_dir)
     try:
-        if not so.is_file():
+        problem = library_problem(so) if so.is_file() else None
+        if problem and build:  # a damaged cache entry is rebuilt in place (atomic rename)
+            log(f"[{module.NAME}] cached {so} is {problem}: rebuilding it")
+            build_library(module, params, solver, solver_options, cache_dir, log=log, force=True)
+        elif not so.is_file():
             if not build:
                 raise CodegenError(f"no generated library {so.name} (run `vsloco generate`)")
             build_library(module, params, solver, solver_options, cache_dir, log=log)
-        fun = load(so, module.NAME)
+        try:
+            fun = load(so, module.NAME)
+        except CodegenError as exc:
+            if not build:
+                raise
+            # a foreign library (another formulation's, another casadi's) under this name
+            log(f"[{module.NAME}] cached {so} does not load as {module.NAME}: rebuilding it")
+            build_library(module, params, solver, solver_options, cache_dir, log=log, force=True)
+            fun = load(so, module.NAME)
         log(f"[{module.NAME}] load: {so}")
         return fun, "generated"
-    except CodegenError as exc:
-        _warn_once(module.NAME, str(exc))
+    except (CodegenError, OSError) as exc:  # OSError: an unwritable or unreadable cache
+        _warn_once(module.NAME, " ".join(str(exc).split()))
         return module.build(params, solver=solver, solver_options=solver_options), "interpreted"
