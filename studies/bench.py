@@ -81,6 +81,27 @@ def format_table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def terrain_boxes(n_boxes: int) -> tuple:
+    """The ground and `n_boxes` 9 cm tiles, 2 cm high, on a 10 cm grid starting 5 m ahead."""
+    from vsloco.sim.terrain import GROUND, Box
+    side = int(np.ceil(np.sqrt(n_boxes)))
+    return (GROUND, *(Box((5.0 + 0.1 * (k % side), -0.05 * side + 0.1 * (k // side), 0.01), (0.09, 0.09, 0.02))
+                      for k in range(n_boxes)))
+
+
+def bench_world(n_boxes: int = 10_000) -> dict:
+    """Wall time of building the simulated world (robot and terrain) on a terrain of
+    `n_boxes` boxes, and of its first physics step."""
+    from vsloco.sim.terrain import Terrain
+    from vsloco.sim.world import World
+    terrain = Terrain("tiles", terrain_boxes(n_boxes))
+    t0 = time.perf_counter()
+    world = World(terrain)
+    t1 = time.perf_counter()
+    world.step(np.zeros(20))
+    return {"boxes": n_boxes, "build_s": t1 - t0, "first_step_s": time.perf_counter() - t1}
+
+
 def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=None,
               formulations=None, build: bool = True, log=print) -> int:
     """Print the benchmark table; with ``json_path`` also write it as JSON (one object per
@@ -93,6 +114,10 @@ def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=N
     log(format_table(rows))
     log("times per solve in microseconds (median/p99); generated and interp use "
         "Function.buffer, 'interp call' the plain keyword call")
+    if formulations is None:  # the whole benchmark: also the world's set-up on a large terrain
+        world = rows["world"] = bench_world()
+        log(f"world with {world['boxes']} terrain boxes: built in {world['build_s']:.2f} s, "
+            f"first physics step {1e3 * world['first_step_s']:.0f} ms")
     if json_path is not None:
         Path(json_path).write_text(json.dumps(rows, indent=2) + "\n")
         log(f"wrote {json_path}")
