@@ -60,11 +60,14 @@ RANGES: dict[str, tuple[float, float]] = {
     "planner.swing_apex": (0.0, 0.3),
     "planner.t_all_stance": (0.0, 10.0),
     "planner.t_swing": (0.0, 10.0),
+    "mpc.horizon": (1, 300),
+    "mpc.n_halfplanes": (3, 8),
 }
 """Physical range [lo, hi] of keys (tuples: every entry) beyond their own checks. Our choices:
 a range holds every value that can give a meaningful run on this robot (stand heights the
 legs reach with bent knees, feet within the legs' reach, noise and gains below what saturates
-every joint at once, a log that fits in memory); values outside are typos or unit slips."""
+every joint at once, a log that fits in memory, solvers that compile in minutes, not hours);
+values outside are typos or unit slips."""
 
 
 def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) -> RunConfig:

@@ -55,10 +55,31 @@ def _period_steps(rate_hz: float, dt: float) -> int:
     return int(round(1.0 / (rate_hz * dt)))
 
 
+class SetupError(ValueError):
+    """A configuration the robot cannot start from (one-line message naming the keys)."""
+
+
 def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> np.ndarray:
-    q0 = nominal_stance(model, cfg.controller.stand_height, feet_xy=cfg.controller.stance_feet_xy())
+    """The nominal stance on the ground at `ground_z`; SetupError if the legs cannot reach it
+    within their joint limits."""
+    c = cfg.controller
+    where = (f"controller.stand_height = {c.stand_height:g} m, controller.stance_foot_x = {c.stance_foot_x:g} m, "
+             f"controller.stance_foot_y = {c.stance_foot_y:g} m")
+    try:
+        q0 = nominal_stance(model, c.stand_height, feet_xy=c.stance_feet_xy())
+    except RuntimeError:
+        raise SetupError(f"{where}: the legs cannot reach this stance") from None
+    joints = q0[7:]
+    outside = np.flatnonzero((joints < model.q_min - 1e-9) | (joints > model.q_max + 1e-9))
+    if outside.size:
+        raise SetupError(f"{where}: the stance puts joints {outside.tolist()} outside their limits")
     q0[2] += ground_z
     return q0
+
+
+def check_start_state(cfg: RunConfig) -> None:
+    """Raise SetupError if the robot cannot take its starting stance (checked before a run)."""
+    build_initial_state(RobotModel(), cfg, 0.0)
 
 
 def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):

@@ -228,6 +228,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
     runner = _optional_module("vsloco.sim.runner")
     if runner is None:
         return _fail("the simulation runner (vsloco.sim.runner) is not available yet")
+    try:
+        if hasattr(runner, "check_start_state"):
+            runner.check_start_state(cfg)
+    except runner.SetupError as exc:
+        raise BadInput(f"config: {exc}") from None
     out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(cfg.scenario))
     cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
     terrain_errors = _terrain_error_types()
@@ -417,12 +422,19 @@ def cmd_study(args: argparse.Namespace) -> int:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
     runner, fixed_keys = _study(args.name)
     base = study_config(args, fixed_keys)
+    sim_runner = _optional_module("vsloco.sim.runner")
+    if sim_runner is not None and hasattr(sim_runner, "check_start_state"):
+        try:
+            sim_runner.check_start_state(base)
+        except sim_runner.SetupError as exc:
+            raise BadInput(f"config: {exc}") from None
     out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(f"study-{args.name}"))
     from vsloco.studies.config_io import ConfigError
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print)
     except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
         raise BadInput(str(exc)) from None
+
     except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return _interrupt_status(exc)

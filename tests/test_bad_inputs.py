@@ -60,6 +60,8 @@ OUT_OF_RANGE = [
     ("controller.gains.kp_high=[1e12, 2000.0, 1000.0]", "controller.gains.kp_high"),
     ("sim.physics_dt=1e-9", "sim.physics_dt"),
     ("seed=-1", "seed"),
+    ("mpc.horizon=100000", "mpc.horizon"),
+    ("mpc.n_halfplanes=50", "mpc.n_halfplanes"),
 ]
 CONTRADICTIONS = [
     ("controller.gains.kp_low=[3000.0, 600.0, 300.0]", "controller.gains.kp_low", "controller.gains.kp_high"),
@@ -145,3 +147,15 @@ def test_the_saved_resolved_config_is_accepted_as_it_is(tmp_path):
     assert (cfg.mpc.t_all_stance, cfg.mpc.horizon, cfg.ik.n_task1, cfg.stiffness_qp.mu) == (0.8, 72, 22, 0.5)
     with pytest.raises(ConfigError, match="mpc.t_all_stance"):
         load_run_config(tmp_path / "config.toml", {"planner.t_all_stance": 0.6})
+
+
+@pytest.mark.parametrize("item", ["controller.stance_foot_y=0.5", "controller.stand_height=0.9"])
+def test_a_stance_the_legs_cannot_take_is_refused(capsys, tmp_path, monkeypatch, item):
+    runner = pytest.importorskip("vsloco.sim.runner")  # the check builds the robot model
+
+    def run(*args, **kwargs):
+        raise AssertionError("a bad input reached the runner")
+    monkeypatch.setattr(runner, "run", run)
+    refused(capsys, STAND + ["--out", str(tmp_path / "run"), "--set", item], item.split("=")[0],
+            "cannot reach this stance")
+    assert not (tmp_path / "run").exists()
