@@ -4,7 +4,7 @@
 period and horizon from the planner and the planner rate, the IK's sizes from the robot model
 and the controller's task layout, the formulations' gravity from the simulated world, the
 stiffness QP's shared fields from the contact-force QP and the controller
-(`variable_stiffness.shared_sources`). The CLI saves exactly this tree as `config.toml`, and
+(`variable_stiffness.shared_sources`), the ground friction from a terrain file that sets one. The CLI saves exactly this tree as `config.toml`, and
 the runner builds the controller from it with no further change.
 
 It refuses, with one line naming the keys (ValueError):
@@ -106,10 +106,12 @@ def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) 
     if uses_sqp and any(k < sqp.kp_min for k in ctrl.gains.kp_high):
         raise ValueError(f"controller.gains.kp_high: {ctrl.gains.kp_high} (the variable mode's initial "
                          f"stiffness) is below stiffness_qp.kp_min = {sqp.kp_min}")
-    out = dataclasses.replace(cfg, mpc=mpc, ik=ik, force_qp=fqp, stiffness_qp=sqp)
     if terrain is None:
         from vsloco.sim.terrain import get_terrain
         terrain = get_terrain(cfg.terrain)
+    if terrain.friction is not None:  # a terrain file's friction is the one the world uses
+        sp = derive_fields(sp, "sim", {"friction": (terrain.friction, f"friction in {cfg.terrain}")}, given)
+    out = dataclasses.replace(cfg, sim=sp, mpc=mpc, ik=ik, force_qp=fqp, stiffness_qp=sqp)
     check_start(terrain, out)
     return out
 

@@ -92,6 +92,9 @@ BUILTIN = {"flat": flat, "steps": steps}
 
 EXTENT = 1000.0
 """m. Largest |coordinate| and edge length of a box in a terrain file."""
+MAX_BOXES = 20_000
+"""Most boxes in a terrain file: the collision set-up grows faster than linearly with the count
+(10,000 boxes: about 1.7 s, `vsloco bench`)."""
 MAX_FRICTION = 5.0
 """-. Largest friction coefficient of a terrain file (as `sim.friction`)."""
 
@@ -128,6 +131,8 @@ def load_terrain_file(path: str | Path) -> Terrain:
     raw = data.get("box", [])
     if not isinstance(raw, list):
         raise TerrainError(f"terrain file {path}: box must be an array of tables ([[box]])")
+    if len(raw) > MAX_BOXES:
+        raise TerrainError(f"terrain file {path}: {len(raw)} boxes, more than {MAX_BOXES}")
     boxes = [GROUND] if ground else []
     for k, entry in enumerate(raw):
         if not isinstance(entry, dict):

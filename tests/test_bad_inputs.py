@@ -117,6 +117,7 @@ TERRAINS = {
     "inf.toml": ("[[box]]\nposition = [2.0, 0.0, 0.0]\nsize = [1.0, inf, 0.1]\n", "box[0].size"),
     "huge.toml": ("[[box]]\nposition = [2.0, 0.0, 1e300]\nsize = [1.0, 1.0, 0.1]\n", "box[0].position"),
     "friction.toml": ("friction = inf\n", "friction"),
+    "many.toml": ("[[box]]\nposition = [5.0, 0.0, 0.0]\nsize = [0.1, 0.1, 0.1]\n" * 20_001, "20001 boxes"),
     "leg.toml": ("[[box]]\nposition = [0.45, 0.2224, 0.3]\nsize = [0.1, 0.1, 0.6]\n", "LF wheel"),
     "body.toml": ("[[box]]\nposition = [0.15, 0.0, 0.5]\nsize = [0.1, 0.1, 0.2]\n", "box 1"),
     "riser.toml": ("[[box]]\nposition = [0.8, 0.0, 0.03]\nsize = [0.6, 2.0, 0.06]\n", "box 1"),
@@ -159,3 +160,11 @@ def test_a_stance_the_legs_cannot_take_is_refused(capsys, tmp_path, monkeypatch,
     refused(capsys, STAND + ["--out", str(tmp_path / "run"), "--set", item], item.split("=")[0],
             "cannot reach this stance")
     assert not (tmp_path / "run").exists()
+
+
+def test_a_terrain_files_friction_is_the_resolved_one(capsys, no_runner, tmp_path):
+    path = tmp_path / "slippery.toml"
+    path.write_text("friction = 0.5\n")
+    assert resolve(RunConfig(terrain=str(path))).sim.friction == 0.5
+    refused(capsys, STAND + ["--out", str(tmp_path / "run"), "--terrain", str(path), "--set", "sim.friction=0.9"],
+            "sim.friction", "friction in")
