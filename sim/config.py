@@ -96,15 +96,19 @@ class RunConfig:
     controller: ControllerParams = field(default_factory=ControllerParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: jerk_mpc.Params = field(default_factory=jerk_mpc.Params)
-    """Jerk MPC (Eq. 1). Its t_all_stance / t_swing follow `planner`, and its horizon is
-    stretched to cover one crawl cycle if needed (controller set-up)."""
+    """Jerk MPC (Eq. 1). Resolved before the run (`vsloco.sim.resolve`): t_all_stance / t_swing
+    from `planner`, dt from `sim.planner_rate_hz`, n_legs and gravity from the robot and the
+    world, and a horizon not given stretched to cover one crawl cycle."""
     ik: ik_cascade.Params = field(default_factory=ik_cascade.Params)
-    """IK cascade (Eq. 2). n_task1 is set by the controller's task layout."""
+    """IK cascade (Eq. 2). Resolved before the run: its sizes from the robot model and the
+    controller's task layout (n_task1 22), dt from `controller.control_dt`."""
     force_qp: force_qp.Params = field(default_factory=lambda: force_qp.Params(mu=0.5))
     """Contact-force QP (Eq. 6). Its friction cone (mu 0.5) keeps a margin inside the ground's
     (0.8): the feedback torques add tangential force that the plan does not see."""
     stiffness_qp: stiffness_qp.Params = field(default_factory=stiffness_qp.Params)
-    """Stiffness-and-force QP (Eq. 18), Table 2 (used by the variable mode)."""
+    """Stiffness-and-force QP (Eq. 18), Table 2 (used by the variable mode). Resolved before
+    the run: its Eq. 6 part from `force_qp`, kd_leg from `controller.gains.kd_pitch`, dt from
+    `controller.control_dt`."""
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
