@@ -135,8 +135,13 @@ def save_recorded(path, solvers: dict[str, NamedCall], which: str = "recorded") 
         for key in calls[0]:
             entries[f"{name}/{key}"] = np.stack([r[key] for r in calls])
         entries[f"{name}/params"] = np.array(json.dumps(dataclasses.asdict(s.params)))
-    if entries:
-        np.savez_compressed(path, **entries)
+    if entries:  # to a temporary name, renamed: an interrupted write leaves no truncated file
+        import os
+        from pathlib import Path
+        tmp = Path(path).with_name(Path(path).name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **entries)
+        os.replace(tmp, path)
 
 
 def load_recorded(path) -> tuple[dict[str, list[dict]], dict]:

@@ -158,6 +158,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
 
     with _DeferSignals() as signals:
         summary = _loop(cfg, terrain, model, world, controller, estimator, log, q0, signals, progress)
+        error = summary.pop("_error")
         log.save(out_dir / LOG_NAME, complete=not summary["interrupted"], touchdowns=summary.pop("_events"),
                  stop_reason=summary["stop_reason"])
         if hasattr(controller, "solvers"):
@@ -165,6 +166,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
             save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
             save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
         write_summary(out_dir / SUMMARY_NAME, summary)
+    if error is not None:
+        raise error
     if signals.signum:
         raise Interrupted(signals.signum)
     if summary["interrupted"]:
@@ -188,7 +191,7 @@ def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, 
     max_drift = 0.0
     fell, fall_reason, stop_reason = False, "", ""
     tick_ms: list[float] = []
-    interrupted = False
+    interrupted, error = False, None
     f_est = np.zeros(12)
     cmd = None
     tau = np.zeros(20)
@@ -243,6 +246,9 @@ def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, 
     except KeyboardInterrupt:
         interrupted = True
         stop_reason = f"interrupted ({signal.Signals(signals.signum).name})" if signals.signum else "interrupted"
+    except Exception as exc:  # a bug mid-run: the rows so far are still saved, then it propagates
+        interrupted, error = True, exc
+        stop_reason = f"error: {type(exc).__name__}: {' '.join(str(exc).split())}"
     wall = time.perf_counter() - wall0
     ended_early = fell or interrupted or bool(stop_reason)
     sim_time = (k + (0 if ended_early else 1)) * dt
@@ -269,5 +275,5 @@ def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, 
     if cfg.mode == "variable" and "e_tank" in log.shapes:
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
-    summary["_events"] = events
+    summary["_events"], summary["_error"] = events, error
     return summary

@@ -50,36 +50,31 @@ def load_config(path: Path | str | None, overrides: Mapping[str, Any] | None = N
     `overrides` maps dotted keys ("controller.gains.kp_high") or nested dicts to values;
     a value of None means "not given" and is skipped.
     """
-    data: dict[str, Any] = {}
-    source = None
-    if path is not None:
-        source = str(path)
-        data = _read_toml(Path(path))
-    cli_keys: set[str] = set()
-    for key, value in (overrides or {}).items():
-        if value is None:
-            continue
-        _merge_dotted(data, key, value, cli_keys)
-    return _build(cls, data, "", _Origin(source, cli_keys))
+    data, origin = _raw(path, overrides)
+    return _build(cls, data, "", origin)
 
 
-def load_run_config(path: Path | str | None, overrides: Mapping[str, Any] | None = None,
-                    terrain=None) -> RunConfig:
+def load_run_config(path: Path | str | None, overrides: Mapping[str, Any] | None = None) -> RunConfig:
     """`load_config`, then `vsloco.sim.resolve.resolve` with the keys the file and the
     overrides set (a derived key set to another value than it resolves to is refused): the
     config that runs, as it is saved. Every failure is a one-line ConfigError."""
+    from vsloco.sim.resolve import resolve
+    data, origin = _raw(path, overrides)
+    cfg = _build(RunConfig, data, "", origin)
+    try:
+        return resolve(cfg, given=set(_leaf_keys(data, "")))
+    except ValueError as exc:
+        raise ConfigError(f"config: {_one_line(exc)}{origin.any()}") from None
+
+
+def _raw(path: Path | str | None, overrides: Mapping[str, Any] | None) -> tuple[dict[str, Any], "_Origin"]:
+    """The file's tables with the overrides merged in, and where each value came from."""
     data: dict[str, Any] = _read_toml(Path(path)) if path is not None else {}
     cli_keys: set[str] = set()
     for key, value in (overrides or {}).items():
         if value is not None:
             _merge_dotted(data, key, value, cli_keys)
-    origin = _Origin(None if path is None else str(path), cli_keys)
-    cfg = _build(RunConfig, data, "", origin)
-    from vsloco.sim.resolve import resolve
-    try:
-        return resolve(cfg, given=set(_leaf_keys(data, "")), terrain=terrain)
-    except ValueError as exc:
-        raise ConfigError(f"config: {_one_line(exc)}{origin.any()}") from None
+    return data, _Origin(None if path is None else str(path), cli_keys)
 
 
 def _leaf_keys(data: Mapping[str, Any], prefix: str):
