@@ -107,21 +107,26 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-class _DeferSignals:
-    """Within the block, SIGINT and SIGTERM only set `signum` (the first one received): the
-    loop stops at its next physics step and the log is saved whatever else arrives (two Ctrl-C
-    20 ms apart used to interrupt the save itself). Outside the main thread, a no-op."""
+class _Signals:
+    """SIGINT and SIGTERM while a run is set up raise `Interrupted` at once; once `defer` is
+    set (the loop and the save), they only record `signum` (the first one received): the loop
+    stops at its next physics step and the log is saved whatever else arrives (two Ctrl-C 20 ms
+    apart used to interrupt the save itself, and SIGTERM killed the process). Outside the main
+    thread, a no-op."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.signum = 0
+        self.defer = False
         self._old: dict = {}
 
     def _handle(self, signum, frame) -> None:
+        if not self.defer:
+            raise Interrupted(signum)
         self.signum = self.signum or signum
 
-    def __enter__(self) -> "_DeferSignals":
+    def __enter__(self) -> "_Signals":
         if threading.current_thread() is threading.main_thread():
             self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
         return self
@@ -138,25 +143,20 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     out_dir = Path(out_dir)
     terrain = get_terrain(cfg.terrain)
     cfg = resolve(cfg, terrain=terrain)
-    sp = cfg.sim
-    dt = sp.physics_dt
-    model = RobotModel()
-    ground_z = terrain.height_at(0.0, 0.0)
-    q0 = build_initial_state(model, cfg, ground_z)
-    world = World(terrain, physics_dt=dt, friction=sp.friction)
-    world.set_state(q0, np.zeros(26))
-    controller = make_controller(cfg, model, q0, terrain)
-    estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)
-    n_steps = int(round(cfg.duration / dt))
-    extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}
-    channels = standard_channels(*LOG_CHANNELS)
-    channels.update({name: shape for name, (shape, _, _) in extra.items()})
-    log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
-                 info={name: (unit, desc) for name, (_, unit, desc) in extra.items()},
-                 meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name,
-                       "config": dataclasses.asdict(cfg)})
-
-    with _DeferSignals() as signals:
+    meta = {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name, "config": dataclasses.asdict(cfg)}
+    with _Signals() as signals:
+        try:
+            model, world, controller, estimator, log, q0 = _set_up(cfg, terrain, meta)
+        except Interrupted as exc:  # during set-up (solvers may be compiling): an empty partial log
+            reason = f"interrupted during set-up ({signal.Signals(exc.signum).name})"
+            signals.defer = True
+            RunLog(standard_channels(*LOG_CHANNELS), 1, meta=meta).save(out_dir / LOG_NAME, complete=False,
+                                                                         stop_reason=reason)
+            write_summary(out_dir / SUMMARY_NAME, {"scenario": cfg.scenario, "mode": cfg.mode,
+                                                   "terrain": terrain.name, "duration_s": 0.0, "interrupted": True,
+                                                   "stopped_early": True, "stop_reason": reason, "seed": cfg.seed})
+            raise
+        signals.defer = True
         summary = _loop(cfg, terrain, model, world, controller, estimator, log, q0, signals, progress)
         error = summary.pop("_error")
         log.save(out_dir / LOG_NAME, complete=not summary["interrupted"], touchdowns=summary.pop("_events"),
@@ -175,8 +175,27 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     return summary
 
 
+def _set_up(cfg: RunConfig, terrain, meta: dict):
+    """Model, world, controller, estimator and the empty log of a run."""
+    sp = cfg.sim
+    dt = sp.physics_dt
+    model = RobotModel()
+    q0 = build_initial_state(model, cfg, terrain.height_at(0.0, 0.0))
+    world = World(terrain, physics_dt=dt, friction=sp.friction)
+    world.set_state(q0, np.zeros(26))
+    controller = make_controller(cfg, model, q0, terrain)
+    estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)
+    n_steps = int(round(cfg.duration / dt))
+    extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}
+    channels = standard_channels(*LOG_CHANNELS)
+    channels.update({name: shape for name, (shape, _, _) in extra.items()})
+    log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
+                 info={name: (unit, desc) for name, (_, unit, desc) in extra.items()}, meta=meta)
+    return model, world, controller, estimator, log, q0
+
+
 def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, estimator: ContactEstimator,
-          log: RunLog, q0: np.ndarray, signals: _DeferSignals, progress: bool) -> dict:
+          log: RunLog, q0: np.ndarray, signals: _Signals, progress: bool) -> dict:
     """The multi-rate loop (module doc) until the duration, a fall, the goal, a signal or a
     non-finite torque; returns the summary (with the touchdown events under "_events")."""
     sp = cfg.sim

@@ -207,3 +207,17 @@ def test_every_value_the_walk_uses_is_the_saved_one(tmp_path, monkeypatch, mode)
     np.testing.assert_array_equal(c.kd[c.model.pitch], np.tile(gains.kd_pitch, 4))
     assert made["world"] == {"physics_dt": saved.sim.physics_dt, "friction": saved.sim.friction}
     assert load_log(out / "log.npz")["meta"]["config"] == json.loads(json.dumps(dataclasses.asdict(saved)))
+
+
+def test_a_signal_during_set_up_leaves_an_empty_partial_log(tmp_path, monkeypatch):
+    original = runner.make_controller
+
+    def make_controller(*args):
+        os.kill(os.getpid(), signal.SIGTERM)  # while the solvers would be loading or compiling
+        return original(*args)
+    monkeypatch.setattr(runner, "make_controller", make_controller)
+    with pytest.raises(runner.Interrupted):
+        runner.run(RunConfig(scenario="stand", duration=1.0), tmp_path, progress=False)
+    log = load_log(tmp_path / "log.npz")
+    assert log["meta"]["complete"] is False and len(log["t"]) == 0
+    assert log["meta"]["stop_reason"] == "interrupted during set-up (SIGTERM)"
