@@ -229,6 +229,7 @@ def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, 
                                                 if sp.torque_noise_std > 0 else 0.0)
                 f_est = estimator.update(q, v, tau_meas)
             if k % plan_steps == 0:
+                world.update_terrain(q[0], q[1])
                 controller.planner_tick(k * dt)
             if k % ctrl_steps == 0:
                 t_tick = time.perf_counter()

@@ -126,23 +126,53 @@ class World:
         self.f_true = np.zeros(12)
         self._forces = np.zeros(self.skel.getNumDofs())
 
+    TERRAIN_RADIUS = (2.0, 3.0)
+    """m. A box takes part in collisions once its footprint comes within the first radius of
+    the base, and leaves them beyond the second (`update_terrain`, at every planner tick). The
+    robot reaches less than 1 m from its base and moves a few cm per tick, so it only ever
+    touches boxes that take part: the physics is that of the whole terrain. DART's costs grow
+    with the number of colliding shapes: set-up about quadratically (10,000 boxes at once: 1.7
+    to 2.4 s), each physics step linearly (2.6 ms with 6,000 boxes, 0.1 ms on flat ground)."""
+
     def _add_terrain(self, terrain: Terrain, mu: float) -> None:
-        # One static body carrying every box as a shape node: DART adds a body node to a
-        # skeleton in time growing with the skeleton's size (10,000 boxes as bodies: 28 s).
+        # One static body carrying the boxes as shape nodes: DART adds a body node to a skeleton
+        # in time growing with the skeleton's size (10,000 boxes as bodies: 28.6 s).
         ground = dart.dynamics.Skeleton("terrain")
-        _, body = ground.createWeldJointAndBodyNodePair(None)
-        body.setName("terrain")
-        for box in terrain.boxes:
-            sn = body.createShapeNode(dart.dynamics.BoxShape(np.array(box.size)))
-            tf = dart.math.Isometry3()
-            tf.set_translation(np.array(box.position))
-            sn.setRelativeTransform(tf)
-            sn.createCollisionAspect()
-            sn.createDynamicsAspect().setFrictionCoeff(mu)
-            sn.createVisualAspect()
+        _, self._terrain_body = ground.createWeldJointAndBodyNodePair(None)
+        self._terrain_body.setName("terrain")
+        self._terrain_mu = mu
+        xy = np.array([b.position[:2] for b in terrain.boxes], dtype=float).reshape(-1, 2)
+        half = np.array([b.size[:2] for b in terrain.boxes], dtype=float).reshape(-1, 2) / 2
+        self._box_lo, self._box_hi = xy - half, xy + half
+        self._box_nodes: list = [None] * len(terrain.boxes)
+        self.box_active = np.zeros(len(terrain.boxes), dtype=bool)
+        """Which terrain boxes take part in collisions now."""
+        self.update_terrain(0.0, 0.0)  # the robot starts over the origin
         ground.setMobile(False)
         self.world.addSkeleton(ground)
         self.ground = ground
+
+    def update_terrain(self, x: float, y: float) -> None:
+        """Boxes near the base at (x, y) take part in collisions, far ones leave (TERRAIN_RADIUS)."""
+        p = np.array([x, y])
+        gap = np.maximum(np.maximum(self._box_lo - p, p - self._box_hi), 0.0)
+        d2 = np.einsum("ij,ij->i", gap, gap)
+        r_in, r_out = self.TERRAIN_RADIUS
+        for k in np.flatnonzero(~self.box_active & (d2 <= r_in ** 2)):
+            node = self._box_nodes[k]
+            if node is None:
+                box = self.terrain.boxes[k]
+                node = self._box_nodes[k] = self._terrain_body.createShapeNode(dart.dynamics.BoxShape(np.array(box.size)))
+                tf = dart.math.Isometry3()
+                tf.set_translation(np.array(box.position))
+                node.setRelativeTransform(tf)
+                node.createDynamicsAspect().setFrictionCoeff(self._terrain_mu)
+                node.createVisualAspect()
+            node.createCollisionAspect()
+            self.box_active[k] = True
+        for k in np.flatnonzero(self.box_active & (d2 > r_out ** 2)):
+            self._box_nodes[k].removeCollisionAspect()
+            self.box_active[k] = False
 
     # -- state in the controller's convention ---------------------------------------------
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:

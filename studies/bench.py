@@ -81,17 +81,19 @@ def format_table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def terrain_boxes(n_boxes: int) -> tuple:
-    """The ground and `n_boxes` 9 cm tiles, 2 cm high, on a 10 cm grid starting 5 m ahead."""
+def terrain_boxes(n_boxes: int, x0: float = 0.6) -> tuple:
+    """The ground and `n_boxes` 9 cm tiles, 2 cm high, on a 10 cm grid from x = `x0`, centred
+    on y = 0 (100 x 100 tiles, 10 m x 10 m, for 10,000)."""
     from vsloco.sim.terrain import GROUND, Box
     side = int(np.ceil(np.sqrt(n_boxes)))
-    return (GROUND, *(Box((5.0 + 0.1 * (k % side), -0.05 * side + 0.1 * (k // side), 0.01), (0.09, 0.09, 0.02))
-                      for k in range(n_boxes)))
+    return (GROUND, *(Box((x0 + 0.05 + 0.1 * (k % side), 0.1 * (k // side - (side - 1) / 2), 0.01),
+                          (0.09, 0.09, 0.02)) for k in range(n_boxes)))
 
 
 def bench_world(n_boxes: int = 10_000) -> dict:
-    """Wall time of building the simulated world (robot and terrain) on a terrain of
-    `n_boxes` boxes, and of its first physics step."""
+    """Wall times on a terrain of `n_boxes` boxes: building the simulated world (robot and the
+    boxes near it), its first physics step, and a base moving along x from 0 to the far end at
+    10 Hz and 0.1 m/s (`World.update_terrain`, then one physics step per tick)."""
     from vsloco.sim.terrain import Terrain
     from vsloco.sim.world import World
     terrain = Terrain("tiles", terrain_boxes(n_boxes))
@@ -99,7 +101,17 @@ def bench_world(n_boxes: int = 10_000) -> dict:
     world = World(terrain)
     t1 = time.perf_counter()
     world.step(np.zeros(20))
-    return {"boxes": n_boxes, "build_s": t1 - t0, "first_step_s": time.perf_counter() - t1}
+    t2 = time.perf_counter()
+    at_start = int(world.box_active.sum())
+    end = max(b.position[0] for b in terrain.boxes)
+    ticks, most = 0, at_start
+    for x in np.arange(0.0, end + 0.01, 0.01):
+        world.update_terrain(x, 0.0)
+        world.step(np.zeros(20))
+        ticks, most = ticks + 1, max(most, int(world.box_active.sum()))
+    return {"boxes": n_boxes, "build_s": t1 - t0, "first_step_s": t2 - t1, "boxes_at_start": at_start,
+            "walk_ticks": ticks, "walk_tick_ms": 1e3 * (time.perf_counter() - t2) / ticks,
+            "walk_most_active_boxes": most}
 
 
 def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=None,
@@ -116,8 +128,11 @@ def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=N
         "Function.buffer, 'interp call' the plain keyword call")
     if formulations is None:  # the whole benchmark: also the world's set-up on a large terrain
         world = rows["world"] = bench_world()
-        log(f"world with {world['boxes']} terrain boxes: built in {world['build_s']:.2f} s, "
-            f"first physics step {1e3 * world['first_step_s']:.0f} ms")
+        log(f"world with {world['boxes']} terrain boxes: built in {world['build_s']:.2f} s "
+            f"({world['boxes_at_start']} boxes near the start), first physics step "
+            f"{1e3 * world['first_step_s']:.0f} ms; walking across: "
+            f"{world['walk_tick_ms']:.2f} ms per update and step, at most "
+            f"{world['walk_most_active_boxes']} boxes colliding")
     if json_path is not None:
         Path(json_path).write_text(json.dumps(rows, indent=2) + "\n")
         log(f"wrote {json_path}")

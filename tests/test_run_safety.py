@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import signal
 import subprocess
@@ -157,17 +158,53 @@ def test_a_damaged_library_without_building_or_an_unusable_cache_falls_back(tmp_
 
 def test_terrain_boxes_are_shape_nodes_of_one_static_body():
     from vsloco.sim.terrain import steps
-    from vsloco.studies.bench import terrain_boxes
     terrain = steps()
     world = world_mod.World(terrain)
     body = world.ground.getBodyNode(0)
     assert world.ground.getNumBodyNodes() == 1 and body.getNumShapeNodes() == len(terrain.boxes)
+    assert world.box_active.all()
     for k, box in enumerate(terrain.boxes):
         node = body.getShapeNode(k)
         np.testing.assert_allclose(node.getRelativeTransform().translation(), box.position)
         np.testing.assert_allclose(node.getShape().getSize(), box.size)
-    big = runner.get_terrain("flat").__class__("tiles", terrain_boxes(2000))
-    assert big.height_at(5.0, -0.05) == pytest.approx(0.02) and big.height_at(5.05, -0.05) == 0.0
+
+
+def test_only_boxes_near_the_base_collide():
+    from vsloco.sim.terrain import Terrain
+    from vsloco.studies.bench import terrain_boxes
+    terrain = Terrain("tiles", terrain_boxes(2500))  # 5 m x 5 m of tiles from x = 0.6 m
+    world = world_mod.World(terrain)
+    r_in, r_out = world.TERRAIN_RADIUS
+
+    def distances(x):
+        return np.array([math.hypot(max(abs(b.position[0] - x) - b.size[0] / 2, 0.0),
+                                    max(abs(b.position[1]) - b.size[1] / 2, 0.0)) for b in terrain.boxes])
+    for x in (0.0, 2.0, 4.5, 1.0):
+        world.update_terrain(x, 0.0)
+        d = distances(x)
+        assert world.box_active[d <= r_in].all() and not world.box_active[d > r_out].any()
+    world.step(np.zeros(20))
+    group = world.world.getConstraintSolver().getCollisionGroup()
+    assert group.getNumShapeFrames() == world.box_active.sum() + 4  # the four wheels
+    big = Terrain("tiles", terrain_boxes(2000))
+    assert big.height_at(0.65, 0.0) == pytest.approx(0.02) and big.height_at(0.7, 0.0) == 0.0
+
+
+def test_far_boxes_change_nothing(tmp_path):
+    # the steps terrain, alone and with 400 tiles 10 m away: the same log
+    from vsloco.sim.terrain import STEP1_HEIGHT, steps
+    boxes = "".join(f"[[box]]\nposition = {list(b.position)}\nsize = {list(b.size)}\n" for b in steps().boxes[1:])
+    tiles = "".join(f"[[box]]\nposition = [{10.0 + 0.1 * (k % 20)}, {0.1 * (k // 20)}, 0.01]\n"
+                    f"size = [0.09, 0.09, 0.02]\n" for k in range(400))
+    logs = []
+    for name, text in (("alone", boxes), ("with_tiles", boxes + tiles)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        runner.run(RunConfig(scenario="stand", duration=0.3, terrain=str(path)), tmp_path / name, progress=False)
+        logs.append(load_log(tmp_path / name / "log.npz"))
+    assert STEP1_HEIGHT > 0 and len(logs[0]["t"]) == 60
+    for channel in ("q", "tau", "f_true", "base_pos"):
+        np.testing.assert_array_equal(logs[0][channel], logs[1][channel])
 
 
 # -- the saved config is the one that ran --------------------------------------------------------
