@@ -93,8 +93,8 @@ BUILTIN = {"flat": flat, "steps": steps}
 EXTENT = 1000.0
 """m. Largest |coordinate| and edge length of a box in a terrain file."""
 MAX_BOXES = 20_000
-"""Most boxes in a terrain file: the collision set-up grows faster than linearly with the count
-(10,000 boxes: about 1.7 s, `vsloco bench`)."""
+"""Most boxes in a terrain file: every planner tick measures each box's distance to the robot
+(`World.update_terrain`; 0.2 ms for 10,000 boxes)."""
 MAX_FRICTION = 5.0
 """-. Largest friction coefficient of a terrain file (as `sim.friction`)."""
 
