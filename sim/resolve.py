@@ -178,6 +178,9 @@ def _check_rules(cfg: RunConfig) -> None:
     if not sp.fall_height < ctrl.stand_height:
         raise ValueError(f"sim.fall_height: {sp.fall_height:g} m is not below controller.stand_height = "
                          f"{ctrl.stand_height:g} m (the run would stop as a fall at once)")
+    if cfg.duration < ctrl.control_dt:
+        raise ValueError(f"duration: {cfg.duration:g} s is shorter than one control period "
+                         f"(controller.control_dt = {ctrl.control_dt:g} s)")
     rows = cfg.duration * sp.control_rate_hz
     if rows > MAX_LOG_ROWS:
         raise ValueError(f"duration: {cfg.duration:g} s at sim.control_rate_hz = {sp.control_rate_hz:g} Hz "

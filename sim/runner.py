@@ -288,11 +288,11 @@ def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, 
         "stopped_early": ended_early, "stop_reason": stop_reason or fall_reason, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()
-    if cfg.scenario == "walk":
+    if cfg.scenario == "walk" and len(log):  # a signal may come before the first tick
         from vsloco.sim.metrics import walk_summary
         summary.update(walk_summary(log, events, goal_x=controller.goal_base_x, fell=fell,
                                     pitch_joints=model.pitch))
-    if cfg.mode == "variable" and "e_tank" in log.shapes:
+    if cfg.mode == "variable" and "e_tank" in log.shapes and len(log):
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
     summary["_events"], summary["_error"] = events, error

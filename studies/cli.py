@@ -363,6 +363,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.json is not None and not args.json.parent.resolve().is_dir():
+        return _fail(f"--json {args.json}: no folder {args.json.parent} to write it in")
     return _call("vsloco.studies.bench", "bench_all", json_path=args.json,
                  n_instances=args.instances)
 

@@ -99,6 +99,8 @@ def test_bad_flags_are_refused(capsys, no_runner, tmp_path):
     refused(capsys, STAND[:3] + ["--duration", "inf", "--out", str(tmp_path / "b")], "duration")
     refused(capsys, STAND[:3] + ["--duration", "1e9", "--out", str(tmp_path / "c")], "duration")
     refused(capsys, STAND[:3] + ["--set", "duration=inf", "--out", str(tmp_path / "d")], "duration")
+    refused(capsys, WALK[:3] + ["--duration", "1e-6", "--out", str(tmp_path / "e")], "duration", "control period")
+    refused(capsys, ["bench", "--json", str(tmp_path / "no" / "such" / "b.json")], "--json")
 
 
 def test_walk_only_rules(capsys, no_runner, tmp_path):
