@@ -14,6 +14,9 @@ forces recovered by least squares) are for evaluation only; the controller never
 from __future__ import annotations
 
 import dataclasses
+import math
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -25,6 +28,7 @@ from vsloco.controller.stance import nominal_stance
 from vsloco.controller.stand import StandController
 from vsloco.controller.walk import WalkController
 from vsloco.sim.config import RunConfig
+from vsloco.sim.resolve import resolve
 from vsloco.sim.runlog import (
     LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, standard_channels, write_summary,
 )
@@ -64,67 +68,163 @@ def measured_state(q: np.ndarray, v: np.ndarray, sp, rng: np.random.Generator) -
     return q, v
 
 
+class SetupError(ValueError):
+    """A configuration the robot cannot start from (one-line message naming the keys)."""
+
+
 def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> np.ndarray:
-    q0 = nominal_stance(model, cfg.controller.stand_height, feet_xy=cfg.controller.stance_feet_xy())
+    """The nominal stance on the ground at `ground_z`; SetupError if the legs cannot reach it
+    within their joint limits."""
+    c = cfg.controller
+    where = (f"controller.stand_height = {c.stand_height:g} m, controller.stance_foot_x = {c.stance_foot_x:g} m, "
+             f"controller.stance_foot_y = {c.stance_foot_y:g} m")
+    try:
+        q0 = nominal_stance(model, c.stand_height, feet_xy=c.stance_feet_xy())
+    except RuntimeError:
+        raise SetupError(f"{where}: the legs cannot reach this stance") from None
+    joints = q0[7:]
+    outside = np.flatnonzero((joints < model.q_min - 1e-9) | (joints > model.q_max + 1e-9))
+    if outside.size:
+        raise SetupError(f"{where}: the stance puts joints {outside.tolist()} outside their limits")
     q0[2] += ground_z
     return q0
+
+
+def check_start_state(cfg: RunConfig) -> None:
+    """Raise SetupError if the robot cannot take its starting stance (checked before a run)."""
+    build_initial_state(RobotModel(), cfg, 0.0)
 
 
 def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
     if cfg.scenario == "stand":
         return StandController(model, cfg.controller, q0, cfg.mode)
     from vsloco.controller.solvers import load_solvers
-    pp = cfg.planner
-    cycle = 4 * (pp.t_all_stance + pp.t_swing)
-    mpc = dataclasses.replace(cfg.mpc, t_all_stance=pp.t_all_stance, t_swing=pp.t_swing,
-                              horizon=max(cfg.mpc.horizon, int(np.ceil(cycle / cfg.mpc.dt - 1e-9))))
-    ik = dataclasses.replace(cfg.ik, n_task1=WalkController.N_TASK1)
-    params = {"jerk_mpc": mpc, "ik_cascade": ik, "force_qp": cfg.force_qp}
+    # The formulations' parameters are the resolved ones (`vsloco.sim.resolve`), used as they are.
+    params = {"jerk_mpc": cfg.mpc, "ik_cascade": cfg.ik, "force_qp": cfg.force_qp}
     if cfg.mode == "variable":  # Eq. 18 replaces Eq. 6 (which stays loaded as the fallback)
-        from vsloco.controller.variable_stiffness import shared_params
-        params["stiffness_qp"] = shared_params(cfg.stiffness_qp, cfg.force_qp, cfg.controller)
+        params["stiffness_qp"] = cfg.stiffness_qp
     # Some calls (every 2 s) are kept for offline verification: `vsloco verify --run DIR`.
     solvers = load_solvers(params, record_every={"jerk_mpc": 20, "ik_cascade": 400, "force_qp": 400,
                                                  "stiffness_qp": 400})
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
     # The goal is on the base's x (the planner stops once the base has reached it).
     return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
-                          mpc_dt=mpc.dt, mpc_horizon=mpc.horizon, mpc_halfplanes=mpc.n_halfplanes)
+                          mpc_dt=cfg.mpc.dt, mpc_horizon=cfg.mpc.horizon, mpc_halfplanes=cfg.mpc.n_halfplanes)
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT or SIGTERM); its partial log was saved."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class _Signals:
+    """SIGINT and SIGTERM while a run is set up raise `Interrupted` at once; once `defer` is
+    set (the loop and the save), they only record `signum` (the first one received): the loop
+    stops at its next physics step and the log is saved whatever else arrives (two Ctrl-C 20 ms
+    apart used to interrupt the save itself, and SIGTERM killed the process). Outside the main
+    thread, a no-op."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self.defer = False
+        self._old: dict = {}
+
+    def _handle(self, signum, frame) -> None:
+        if not self.defer:
+            raise Interrupted(signum)
+        self.signum = self.signum or signum
+
+    def __enter__(self) -> "_Signals":
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
 
 
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
-    """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary."""
+    """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary.
+    `cfg` is resolved first (`vsloco.sim.resolve`; a no-op on a resolved config, which is what
+    the CLI saves): a bad value or terrain raises ValueError before anything is built."""
     out_dir = Path(out_dir)
-    terrain = get_terrain(cfg.terrain)  # a bad terrain fails before anything is built
+    terrain = get_terrain(cfg.terrain)
+    cfg = resolve(cfg, terrain=terrain)
+    meta = {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name, "config": dataclasses.asdict(cfg)}
+    with _Signals() as signals:
+        try:
+            model, world, controller, estimator, log, q0 = _set_up(cfg, terrain, meta)
+        except Interrupted as exc:  # during set-up (solvers may be compiling): an empty partial log
+            reason = f"interrupted during set-up ({signal.Signals(exc.signum).name})"
+            signals.defer = True
+            RunLog(standard_channels(*LOG_CHANNELS), 1, meta=meta).save(out_dir / LOG_NAME, complete=False,
+                                                                         stop_reason=reason)
+            write_summary(out_dir / SUMMARY_NAME, {"scenario": cfg.scenario, "mode": cfg.mode,
+                                                   "terrain": terrain.name, "duration_s": 0.0, "interrupted": True,
+                                                   "stopped_early": True, "stop_reason": reason, "seed": cfg.seed})
+            raise
+        signals.defer = True
+        summary = _loop(cfg, terrain, model, world, controller, estimator, log, q0, signals, progress)
+        error = summary.pop("_error")
+        log.save(out_dir / LOG_NAME, complete=not summary["interrupted"], touchdowns=summary.pop("_events"),
+                 stop_reason=summary["stop_reason"])
+        if hasattr(controller, "solvers"):
+            from vsloco.controller.solvers import FAILED_NAME, INSTANCES_NAME, save_recorded
+            save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
+            save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
+        write_summary(out_dir / SUMMARY_NAME, summary)
+    if error is not None:
+        raise error
+    if signals.signum:
+        raise Interrupted(signals.signum)
+    if summary["interrupted"]:
+        raise KeyboardInterrupt
+    return summary
+
+
+def _set_up(cfg: RunConfig, terrain, meta: dict):
+    """Model, world, controller, estimator and the empty log of a run."""
     sp = cfg.sim
     dt = sp.physics_dt
     model = RobotModel()
-    ground_z = terrain.height_at(0.0, 0.0)
-    q0 = build_initial_state(model, cfg, ground_z)
+    q0 = build_initial_state(model, cfg, terrain.height_at(0.0, 0.0))
     world = World(terrain, physics_dt=dt, friction=sp.friction, robot=sp.robot,  # the model stays nominal
                   contact=sp.contact)
     world.set_state(q0, np.zeros(26))
     controller = make_controller(cfg, model, q0, terrain)
-    est_steps = _period_steps(sp.estimator_rate_hz, dt)
-    ctrl_steps = _period_steps(sp.control_rate_hz, dt)
-    plan_steps = _period_steps(sp.planner_rate_hz, dt)
-    estimator = ContactEstimator(model, cfg.controller.estimator, est_steps * dt)
-    rng = np.random.default_rng(cfg.seed)
-    tau_max = model.tau_max
+    estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)
     n_steps = int(round(cfg.duration / dt))
     extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}
     channels = standard_channels(*LOG_CHANNELS)
     channels.update({name: shape for name, (shape, _, _) in extra.items()})
-    log = RunLog(channels, n_steps // ctrl_steps + 2,
-                 info={name: (unit, desc) for name, (_, unit, desc) in extra.items()},
-                 meta={"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name,
-                       "config": dataclasses.asdict(cfg)})
+    log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
+                 info={name: (unit, desc) for name, (_, unit, desc) in extra.items()}, meta=meta)
+    return model, world, controller, estimator, log, q0
 
+
+def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, estimator: ContactEstimator,
+          log: RunLog, q0: np.ndarray, signals: _Signals, progress: bool) -> dict:
+    """The multi-rate loop (module doc) until the duration, a fall, the goal, a signal or a
+    non-finite torque; returns the summary (with the touchdown events under "_events")."""
+    sp = cfg.sim
+    dt = sp.physics_dt
+    est_steps = _period_steps(sp.estimator_rate_hz, dt)
+    ctrl_steps = _period_steps(sp.control_rate_hz, dt)
+    plan_steps = _period_steps(sp.planner_rate_hz, dt)
+    rng = np.random.default_rng(cfg.seed)
+    tau_max = model.tau_max
+    n_steps = int(round(cfg.duration / dt))
     base0 = q0[:3].copy()
     max_drift = 0.0
-    fell, fall_reason = False, ""
+    fell, fall_reason, stop_reason = False, "", ""
     tick_ms: list[float] = []
-    interrupted = False
+    interrupted, error = False, None
     f_est = np.zeros(12)
     cmd = None
     tau = np.zeros(20)
@@ -134,6 +234,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     k = 0
     try:
         for k in range(n_steps):
+            if signals.signum:
+                raise KeyboardInterrupt
             if k % est_steps == 0 or k % ctrl_steps == 0:
                 q, v = world.state()  # once per step, shared by the estimator and the controller
                 q_meas, v_meas = measured_state(q, v, sp, rng)
@@ -142,6 +244,7 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
                                                 if sp.torque_noise_std > 0 else 0.0)
                 f_est = estimator.update(q_meas, v_meas, tau_meas)
             if k % plan_steps == 0:
+                world.update_terrain(q[0], q[1])
                 controller.planner_tick(k * dt)
             if k % ctrl_steps == 0:
                 t_tick = time.perf_counter()
@@ -167,14 +270,23 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
             pos, vel = world.joint_state()
             tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
             np.clip(tau, -tau_max, tau_max, out=tau)
+            if not math.isfinite(tau.sum()):  # the last gate: clipping keeps inf finite, not NaN
+                bad = [int(j) for j in np.flatnonzero(~np.isfinite(tau))]
+                stop_reason = f"non-finite torque at t = {k * dt:.4f} s on joints {bad}"
+                break
             world.step(tau)
             np.maximum(fz_peak, world.f_true[2::3], out=fz_peak)
             fz_sum += world.f_true[2::3]
             steps_in_tick += 1
     except KeyboardInterrupt:
         interrupted = True
+        stop_reason = f"interrupted ({signal.Signals(signals.signum).name})" if signals.signum else "interrupted"
+    except Exception as exc:  # a bug mid-run: the rows so far are still saved, then it propagates
+        interrupted, error = True, exc
+        stop_reason = f"error: {type(exc).__name__}: {' '.join(str(exc).split())}"
     wall = time.perf_counter() - wall0
-    sim_time = (k + (0 if (fell or interrupted) else 1)) * dt
+    ended_early = fell or interrupted or bool(stop_reason)
+    sim_time = (k + (0 if ended_early else 1)) * dt
     bar.close(sim_time)
     q, _ = world.state()
     summary = {
@@ -188,22 +300,15 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
         "mpc_retries": getattr(controller, "mpc_retries", 0),
         "mpc_reanchors": getattr(controller, "mpc_reanchors", 0),
         "mpc_polygon_growth_max_m": getattr(controller, "mpc_growth_max", 0.0), "interrupted": interrupted,
-        "stopped_early": fell or interrupted, "seed": cfg.seed,
+        "stopped_early": ended_early, "stop_reason": stop_reason or fall_reason, "seed": cfg.seed,
     }
     events = getattr(controller, "touchdown_events", lambda: [])()
-    if cfg.scenario == "walk":
+    if cfg.scenario == "walk" and len(log):  # a signal may come before the first tick
         from vsloco.sim.metrics import walk_summary
         summary.update(walk_summary(log, events, goal_x=controller.goal_base_x, fell=fell,
                                     pitch_joints=model.pitch))
-    if cfg.mode == "variable" and "e_tank" in log.shapes:
+    if cfg.mode == "variable" and "e_tank" in log.shapes and len(log):
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
-    log.save(out_dir / LOG_NAME, complete=not interrupted, touchdowns=events)
-    if hasattr(controller, "solvers"):
-        from vsloco.controller.solvers import FAILED_NAME, INSTANCES_NAME, save_recorded
-        save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
-        save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
-    write_summary(out_dir / SUMMARY_NAME, summary)
-    if interrupted:
-        raise KeyboardInterrupt
+    summary["_events"], summary["_error"] = events, error
     return summary

@@ -9,7 +9,9 @@
                  [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures] [--figures]
                  [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
 
-Exit status: 0 success, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted.
+Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
+kept), 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
+terminated (SIGTERM; the partial log is kept either way).
 Flags override `--set`, which overrides the `--config` TOML file, which overrides the defaults of
 `RunConfig`.
 Heavy modules (the DART runner, solvers) are imported inside the commands, so `--help` and
@@ -29,6 +31,7 @@ from typing import Any, Sequence
 PROG = "vsloco"
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_RUN_STOPPED = 1
 
 
 class BadInput(Exception):
@@ -174,7 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def resolve_config(args: argparse.Namespace):
     """The run's `RunConfig`: defaults < --config FILE < --set < flags. Raises BadInput."""
-    from vsloco.studies.config_io import ConfigError, find_key, load_config
+    from vsloco.studies.config_io import ConfigError, find_key, load_config, load_run_config
 
     overrides: dict[str, Any] = set_overrides(args.set_)
     flags = {"scenario": args.scenario, "mode": args.mode, "terrain": args.terrain,
@@ -196,8 +199,11 @@ def resolve_config(args: argparse.Namespace):
         raise BadInput(str(exc)) from None
     terrain = check_terrain(cfg.terrain)
     if terrain != cfg.terrain:
-        cfg = dataclasses.replace(cfg, terrain=terrain)
-    return cfg
+        overrides["terrain"] = terrain
+    try:  # the file and flags again, resolved with the keys they set (sim.resolve)
+        return load_run_config(args.config, overrides)
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
 
 
 def _terrain_module() -> ModuleType | None:
@@ -236,24 +242,25 @@ def default_out_dir(scenario: str, root: Path = Path("runs")) -> Path:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
-    from vsloco.studies.config_io import save_config
+    from vsloco.studies.config_io import save_run_config
 
     cfg = resolve_config(args)
     runner = _optional_module("vsloco.sim.runner")
     if runner is None:
         return _fail("the simulation runner (vsloco.sim.runner) is not available yet")
-    out_dir = args.out if args.out is not None else default_out_dir(cfg.scenario)
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
-    save_config(cfg, out_dir / CONFIG_NAME)
+        if hasattr(runner, "check_start_state"):
+            runner.check_start_state(cfg)
+    except runner.SetupError as exc:
+        raise BadInput(f"config: {exc}") from None
+    out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(cfg.scenario))
+    cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
     terrain_errors = _terrain_error_types()
     try:
         summary = runner.run(cfg, out_dir, progress=not args.no_progress)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"interrupted: partial log in {out_dir}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupt_status(exc)
     except NotImplementedError as exc:
         return _fail(str(exc) or f"scenario {cfg.scenario!r} is not implemented yet")
     except terrain_errors as exc:  # the world builder may reject a terrain the loader accepted
@@ -269,7 +276,36 @@ def cmd_sim(args: argparse.Namespace) -> int:
             print(f"interrupted while drawing figures: log in {out_dir}", file=sys.stderr)
             return EXIT_INTERRUPTED
     print(format_summary(summary or {}, out_dir, len(figures)))
+    if summary and summary.get("stop_reason", "").startswith("non-finite torque"):
+        print(f"{PROG}: the run stopped: {summary['stop_reason']} (log kept in {out_dir})", file=sys.stderr)
+        return EXIT_RUN_STOPPED
     return 0
+
+
+def _interrupt_status(exc: KeyboardInterrupt) -> int:
+    """130 for Ctrl-C, 128 + the signal's number for a signal the runner deferred (SIGTERM: 143)."""
+    return 128 + exc.signum if isinstance(getattr(exc, "signum", None), int) else EXIT_INTERRUPTED
+
+
+def _is_sweep_folder(path: Path) -> bool:
+    """A folder a sweep has written into (its results table, or a run folder's config.toml)."""
+    try:
+        return path.is_dir() and ((path / "results.csv").is_file() or any(path.glob("*/config.toml")))
+    except OSError:
+        return False
+
+
+def fresh_out_dir(out_dir: Path) -> Path:
+    """`out_dir`, created; a folder that already holds files (another run's log, figures or
+    GIF) is refused rather than mixed with this run's. Raises BadInput."""
+    try:
+        if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+            raise BadInput(f"--out: {out_dir} is not an empty folder (another run's files would sit "
+                           f"beside this one's); choose a new folder")
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    return out_dir
 
 
 def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -> str:
@@ -355,6 +391,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.json is not None and not args.json.parent.resolve().is_dir():
+        return _fail(f"--json {args.json}: no folder {args.json.parent} to write it in")
     if getattr(args, "sweep", False):
         return _call("vsloco.studies.sweep_bench", "bench_sweeps", json_path=args.json,
                      n_instances=args.instances)
@@ -408,12 +446,12 @@ def set_overrides(items: Sequence[str] | None, fixed_keys: Sequence[str] = ()) -
 
 def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
     """The base `RunConfig` of a study: defaults < --config FILE < --set < --duration/--seed."""
-    from vsloco.studies.config_io import ConfigError, load_config
+    from vsloco.studies.config_io import ConfigError, load_run_config
 
     overrides = set_overrides(args.set_, fixed_keys)
     overrides.update({"duration": args.duration, "seed": args.seed})
     try:
-        return load_config(args.config, overrides)
+        return load_run_config(args.config, overrides)
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
 
@@ -433,20 +471,29 @@ def cmd_study(args: argparse.Namespace) -> int:
                              figures=args.figures, progress=not args.no_progress)
     except SweepError as exc:
         return _fail(str(exc))
+    sim_runner = _optional_module("vsloco.sim.runner")
+    if sim_runner is not None and hasattr(sim_runner, "check_start_state"):
+        try:
+            sim_runner.check_start_state(base)
+        except sim_runner.SetupError as exc:
+            raise BadInput(f"config: {exc}") from None
     extra = {"n": args.n, "quick": args.quick} if args.name == "population" else {}
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    if _is_sweep_folder(out_dir):  # resumed on purpose: the sweep skips the runs it already holds
+        pass
+    else:
+        out_dir = fresh_out_dir(out_dir)
+    from vsloco.studies.config_io import ConfigError
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print,
                sweep=sweep, **{k: v for k, v in extra.items() if v is not None})
     except SweepError as exc:  # Ray missing or unreachable
         return _fail(str(exc))
-    except KeyboardInterrupt:
+    except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
+        raise BadInput(str(exc)) from None
+    except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupt_status(exc)
     return 0
 
 

@@ -201,14 +201,19 @@ def execute(task: _Task) -> dict:
     """Run one task into task.run_dir: its files, config.toml, the run, figures when asked, the
     post hook. Returns {"summary", "wall_s", "extra"}; exceptions propagate."""
     from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
-    from vsloco.studies.config_io import save_config
+    from vsloco.studies.config_io import save_run_config
 
     run_dir = Path(task.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     for name, text in task.files.items():
         (run_dir / name).write_text(text, encoding="utf-8")
+    from vsloco.sim.config import RunConfig
     cfg = task.config
-    save_config(cfg, run_dir / CONFIG_NAME)
+    if isinstance(cfg, RunConfig):  # config.toml says what runs: the resolved config
+        cfg = save_run_config(cfg, run_dir / CONFIG_NAME)
+    else:
+        from vsloco.studies.config_io import save_config
+        save_config(cfg, run_dir / CONFIG_NAME)
     runner = task.runner or _default_runner()
     wall0 = time.perf_counter()
     summary = runner(cfg, run_dir, progress=False)
@@ -389,8 +394,8 @@ class _RayEngine:
                 target.parent.mkdir(parents=True, exist_ok=True)
                 write_atomic(target, data)
             from vsloco.sim.runlog import CONFIG_NAME
-            from vsloco.studies.config_io import save_config
-            save_config(task.config, run_dir / CONFIG_NAME)  # it named the worker's scratch terrain file
+            from vsloco.studies.config_io import save_run_config
+            save_run_config(task.config, run_dir / CONFIG_NAME)  # it named the worker's scratch terrain file
             done.append((task, "ok", result))
         return done
 

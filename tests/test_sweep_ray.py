@@ -27,7 +27,7 @@ def test_two_stand_runs_on_a_local_ray_instance(tmp_path):
     result = run_sweep(runs + [own_terrain, broken], tmp_path, options, log=lambda s: None)
     # a task that raises on its worker: retried once, then recorded with its one-line reason
     assert result.rows["broken"]["status"] == "error" and result.rows["broken"]["attempts"] == 2
-    assert result.rows["broken"]["error"].startswith("TerrainError: terrain file") and "not found" in result.rows["broken"]["error"]
+    assert "terrain file" in result.rows["broken"]["error"] and "not found" in result.rows["broken"]["error"]
     assert not ray.is_initialized()  # the sweep shut down the instance it started
     for run in runs:
         assert result.rows[run.label]["status"] == "ok", result.rows[run.label]
