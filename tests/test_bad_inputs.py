@@ -54,6 +54,10 @@ NON_FINITE = [
 ]
 OUT_OF_RANGE = [
     ("sim.torque_noise_std=1e308", "sim.torque_noise_std"),
+    ("sim.contact.stiffness=10.0", "sim.contact.stiffness"),
+    ("sim.contact.effective_mass=1000.0", "sim.contact.effective_mass"),
+    ("sim.contact.stiffness=1e8", "sim.contact.stiffness", "unstable"),
+    ("sim.contact.model=soft", "sim.contact.model"),
     ("sim.friction=100.0", "sim.friction"),
     ("controller.stand_height=5.0", "controller.stand_height"),
     ("controller.stance_foot_x=3.0", "controller.stance_foot_x"),
