@@ -3,11 +3,12 @@
     vsloco sim [--scenario stand|walk] [--duration S] [--mode high|low|variable]
                [--terrain flat|steps|FILE.toml] [--distance M] [--no-touchdown-adaptation]
                [--config FILE] [--set KEY=VALUE ...] [--out DIR] [--seed N] [--no-progress]
-               [--no-figures]
+               [--no-figures] [--replay]
+    vsloco replay RUN_DIR [--out FILE] [--spawn]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
     vsloco study paper|steps-offsets|late-swing|population|contact-stiffness [--out DIR] [--duration S]
                  [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures] [--figures]
-                 [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
+                 [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick] [--replay]
 
 Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
 kept), 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
@@ -100,7 +101,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
     sim.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    sim.add_argument("--replay", action="store_true",
+                     help="also write the Rerun replay (replay.rrd) into the run folder (needs vsloco[replay])")
     sim.set_defaults(func=cmd_sim)
+
+    rep = sub.add_parser("replay", help="write a run's Rerun replay (RUN_DIR/replay.rrd): the robot in 3D, "
+                         "forces, footholds and traces on one timeline (needs vsloco[replay])")
+    rep.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder (holding log.npz)")
+    rep.add_argument("--out", type=Path, default=None, metavar="FILE",
+                     help="where to write the replay (default RUN_DIR/replay.rrd)")
+    rep.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the replay")
+    rep.set_defaults(func=cmd_replay)
 
     gen = sub.add_parser("generate", help="generate and build the C code of every formulation")
     gen.set_defaults(func=cmd_generate)
@@ -153,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="population study: runs per mode (default 20)")
     study.add_argument("--quick", action="store_true",
                        help="population study: a smoke test (a few short runs)")
+    study.add_argument("--replay", action="store_true",
+                       help="write each run's Rerun replay into its folder (needs vsloco[replay]); "
+                            "a study writes none unless asked")
     study.set_defaults(func=cmd_study)
     return parser
 
@@ -164,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
         return int(exc.code or 0)
     if args.command is None:
-        return _fail("a command is required: sim, generate, verify, bench or study "
+        return _fail("a command is required: sim, replay, generate, verify, bench or study "
                      "(see vsloco --help)")
     try:
         return int(args.func(args))
@@ -245,6 +259,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from vsloco.studies.config_io import save_run_config
 
     cfg = resolve_config(args)
+    if args.replay:
+        _replay("rerun_module")  # a missing SDK is said before the run, not after it
     runner = _optional_module("vsloco.sim.runner")
     if runner is None:
         return _fail("the simulation runner (vsloco.sim.runner) is not available yet")
@@ -276,6 +292,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
             print(f"interrupted while drawing figures: log in {out_dir}", file=sys.stderr)
             return EXIT_INTERRUPTED
     print(format_summary(summary or {}, out_dir, len(figures)))
+    if args.replay and log_path.exists():
+        print(f"replay: {_write_replay(out_dir)}")
     if summary and summary.get("stop_reason", "").startswith("non-finite torque"):
         print(f"{PROG}: the run stopped: {summary['stop_reason']} (log kept in {out_dir})", file=sys.stderr)
         return EXIT_RUN_STOPPED
@@ -339,6 +357,41 @@ def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -
         stats = f"max base drift {num('base_max_drift_m', '.3g')} m | {speed}"
     figs = f" ({n_figures} figures)" if n_figures else ""
     return f"{head}\n{stats}\nrun folder: {out_dir}{figs}"
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def _replay(function: str, *args: Any) -> Any:
+    """Call vsloco.studies.replay.`function`; its ReplayError (the SDK missing, a folder with
+    no usable log) is bad input: one line, exit 2."""
+    from vsloco.studies import replay
+    try:
+        return getattr(replay, function)(*args)
+    except replay.ReplayError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _write_replay(run_dir: Path, out: Path | None = None) -> Path:
+    return _replay("write_replay", run_dir, out)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    _replay("rerun_module")
+    if not args.run_dir.is_dir():
+        raise BadInput(f"RUN_DIR: {args.run_dir} is not a folder")
+    if args.out is not None and args.out.is_dir():
+        raise BadInput(f"--out: {args.out} is a folder; give a file name (e.g. replay.rrd)")
+    if args.out is not None and not args.out.parent.is_dir():
+        raise BadInput(f"--out: the folder {args.out.parent} does not exist")
+    t0 = time.perf_counter()
+    path = _write_replay(args.run_dir, args.out)
+    print(f"replay: {path} ({path.stat().st_size / 1e6:.1f} MB, written in {time.perf_counter() - t0:.1f} s)")
+    if args.spawn:
+        _replay("open_viewer", path)
+    else:
+        print(f"open it with: rerun {path}   (or vsloco replay {args.run_dir} --spawn)")
+    return 0
 
 
 # --------------------------------------------------------------------------- others
@@ -459,6 +512,8 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
 def cmd_study(args: argparse.Namespace) -> int:
     if args.name not in STUDY_NAMES:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
+    if args.replay:
+        _replay("rerun_module")
     from vsloco.studies.sweep import SweepError, SweepOptions
     if args.name != "population" and (args.n is not None or args.quick):
         return _fail(f"--n/--quick: only the population study takes them, not {args.name!r}")
@@ -494,6 +549,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return _interrupt_status(exc)
+    if args.replay:
+        from vsloco.sim.runlog import LOG_NAME
+        paths = [_write_replay(log.parent) for log in sorted(out_dir.glob(f"**/{LOG_NAME}"))]
+        print(f"replays: {len(paths)} written (replay.rrd in each run folder)")
     return 0
 
 
