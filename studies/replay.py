@@ -418,9 +418,9 @@ def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
     return out
 
 
-def robot_urdf(meta: Mapping[str, Any]) -> str:
-    """The description the controller's model uses (the nominal one: a run's model mismatch
-    lives in the simulated world only)."""
+def robot_urdf() -> str:
+    """The nominal description: a model-mismatch run changes masses only (RobotParams), never
+    the kinematics the replay draws."""
     from vsloco.controller.robot_description import urdf_for
     return urdf_for(None)
 
@@ -472,7 +472,7 @@ def _write(rr, log: Mapping[str, Any], path: Path) -> None:
                                                 colors=_terrain_colors(boxes), fill_mode="solid"),
                     static=True)
 
-        links = urdf_links(robot_urdf(meta))
+        links = urdf_links(robot_urdf())
         poses = link_poses(links, np.asarray(log["base_pos"], float), np.asarray(log["base_quat"], float),
                            np.asarray(log["q"], float))
         stance = stance_mask(log)

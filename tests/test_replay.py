@@ -67,7 +67,7 @@ def test_the_run_reaches_the_riser_and_lands(run):
 def test_every_temporal_entity_has_one_frame_per_log_row(run):
     log, _, _, rrd = run
     t = _ns(log["t"])
-    links = [f"/world/robot/{lk.name}" for lk in replay.urdf_links(replay.robot_urdf({}))]
+    links = [f"/world/robot/{lk.name}" for lk in replay.urdf_links(replay.robot_urdf())]
     assert len(links) == 1 + 4 * 6
     drawn = {**{lk: "Transform3D:translation" for lk in links},
              "/world/forces/true": "Arrows3D:vectors", "/world/forces/estimated": "Arrows3D:vectors",
@@ -116,7 +116,7 @@ def test_link_poses_equal_pinocchio_forward_kinematics(run):
     log, _, _, rrd = run
     model = RobotModel()
     rows = np.linspace(0, len(log["t"]) - 1, 9).astype(int)
-    names = [lk.name for lk in replay.urdf_links(replay.robot_urdf({}))]
+    names = [lk.name for lk in replay.urdf_links(replay.robot_urdf())]
     worst = 0.0
     for row in rows:
         q = np.concatenate([log["base_pos"][row], log["base_quat"][row], log["q"][row]])
@@ -140,7 +140,7 @@ def test_urdf_forward_kinematics_matches_pinocchio_at_random_configurations(seed
     quat = rng.normal(size=(n, 4))
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     base, joints = rng.uniform(-2, 2, (n, 3)), rng.uniform(model.q_min, model.q_max, (n, 20))
-    links = replay.urdf_links(replay.robot_urdf({}))
+    links = replay.urdf_links(replay.robot_urdf())
     poses = replay.link_poses(links, base, quat, joints)
     for k in range(n):
         model.update(np.concatenate([base[k], quat[k], joints[k]]), np.zeros(26))
@@ -252,8 +252,22 @@ def test_without_the_sdk_each_command_says_how_to_install_it(run, tmp_path, monk
     import sys
     monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun now raises ImportError
     for argv in (["replay", str(run[1])],
-                 ["sim", "--scenario", "stand", "--duration", "0.1", "--replay", "--out", str(tmp_path / "s")]):
+                 ["sim", "--scenario", "stand", "--duration", "0.1", "--replay", "--out", str(tmp_path / "s")],
+                 ["study", "paper", "--replay", "--out", str(tmp_path / "s")]):
         assert cli.main(argv) == 2
         err = capsys.readouterr().err
         assert 'pip install "vsloco[replay]"' in err and err.count("\n") == 1
     assert not (tmp_path / "s").exists()  # refused before the run folder is made
+
+
+def test_sim_replay_writes_it_at_the_end_of_a_stand(tmp_path, capsys):
+    out = tmp_path / "stand"
+    assert cli.main(["sim", "--scenario", "stand", "--duration", "0.3", "--no-progress", "--no-figures",
+                     "--replay", "--out", str(out)]) == 0
+    assert f"replay: {out / replay.REPLAY_NAME}" in capsys.readouterr().out
+    rrd = read_rrd(out / replay.REPLAY_NAME)
+    n = len(np.load(out / "log.npz")["t"])
+    assert len(frames(rrd["/world/robot/wheel_4"], "Transform3D:translation")) == n
+    assert len(frames(rrd["/world/support_polygon"], "LineStrips3D:strips")) == n
+    assert "/world/com/reference" not in rrd  # a stand logs no MPC reference: nothing is made up
+    assert not (tmp_path / "stand" / "replay.rrd.tmp").exists()
