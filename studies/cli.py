@@ -376,6 +376,12 @@ def _write_replay(run_dir: Path, out: Path | None = None) -> Path:
     return _replay("write_replay", run_dir, out)
 
 
+def write_replays(study_dir: Path) -> list[Path]:
+    """The replay of every run folder (a folder holding a log) under a study's folder."""
+    from vsloco.sim.runlog import LOG_NAME
+    return [_write_replay(log.parent) for log in sorted(study_dir.glob(f"**/{LOG_NAME}"))]
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     _replay("rerun_module")
     if not args.run_dir.is_dir():
@@ -550,9 +556,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return _interrupt_status(exc)
     if args.replay:
-        from vsloco.sim.runlog import LOG_NAME
-        paths = [_write_replay(log.parent) for log in sorted(out_dir.glob(f"**/{LOG_NAME}"))]
-        print(f"replays: {len(paths)} written (replay.rrd in each run folder)")
+        paths = write_replays(out_dir)
+        print(f"replays: {len(paths)} written (replay.rrd in each run folder under {out_dir})")
     return 0
 
 

@@ -271,3 +271,23 @@ def test_sim_replay_writes_it_at_the_end_of_a_stand(tmp_path, capsys):
     assert len(frames(rrd["/world/support_polygon"], "LineStrips3D:strips")) == n
     assert "/world/com/reference" not in rrd  # a stand logs no MPC reference: nothing is made up
     assert not (tmp_path / "stand" / "replay.rrd.tmp").exists()
+
+
+def test_study_replays_are_written_into_each_run_folder(run, tmp_path):
+    import shutil
+    for name in ("a", "b"):
+        (tmp_path / "study" / name).mkdir(parents=True)
+        shutil.copy(run[1] / "log.npz", tmp_path / "study" / name / "log.npz")
+    (tmp_path / "study" / "results.csv").write_text("label\n")
+    paths = cli.write_replays(tmp_path / "study")
+    assert paths == [tmp_path / "study" / n / replay.REPLAY_NAME for n in ("a", "b")]
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_spawn_opens_the_viewer_on_the_written_file(run, tmp_path, monkeypatch, capsys):
+    import sys
+    calls = []
+    monkeypatch.setattr(replay.subprocess, "Popen", lambda argv: calls.append(argv))
+    out = tmp_path / "r.rrd"
+    assert cli.main(["replay", str(run[1]), "--out", str(out), "--spawn"]) == 0
+    assert calls == [[sys.executable, "-m", "rerun", str(out)]]
