@@ -135,6 +135,8 @@ def _z_to(d: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Shape:
+    """A shape a link is drawn with, in the link's frame."""
+
     kind: str
     """box, cylinder, sphere or capsule."""
     size: tuple[float, ...]
@@ -148,18 +150,26 @@ class Shape:
 
 @dataclass(frozen=True)
 class Link:
+    """One URDF link and the joint from its parent, as the forward kinematics reads them."""
+
     name: str
+    """The link's (and its pinocchio frame's) name."""
     parent: str | None
     """Parent link; None for the root (the floating base)."""
     joint: str | None
     """The joint from the parent (None for the root)."""
     joint_type: str = "fixed"
+    """URDF joint type: revolute, continuous or fixed."""
     origin_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """m. Joint origin in the parent link's frame (URDF origin xyz)."""
     origin_quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    """-. Joint origin orientation (URDF origin rpy) as a quaternion x, y, z, w."""
     axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """-. Joint axis in the joint frame (URDF axis; its default is x when absent)."""
     leg: int = -1
     """Leg of the link (0..3 = LF RF LB RB), -1 for the base."""
     shapes: tuple[Shape, ...] = field(default_factory=tuple)
+    """What the link is drawn with (see `urdf_links`)."""
 
 
 def _floats(text: str | None, default: tuple[float, ...]) -> tuple[float, ...]:
