@@ -146,11 +146,13 @@ class VariableStiffness:
         return kinetic + 0.5 * np.sum((self.kp * q_err ** 2).reshape(n, npl), axis=1)
 
     def step(self, force_inputs: dict, jc_act: np.ndarray, h_act: np.ndarray, mass_matrix: np.ndarray,
-             q_err: np.ndarray, qd_err: np.ndarray, kc_des: np.ndarray) -> StiffnessStep:
+             q_err: np.ndarray, qd_err: np.ndarray, swing_leg: int, swing_progress: float) -> StiffnessStep:
         """One solve of Eq. 18 and the tank update. `force_inputs`: the contact-force part's inputs
         (p_foot_com, mass, com_acc_des, contact_mask); `jc_act`, `h_act` at the measured state;
-        q_err / qd_err over the pitch joints (module docstring); kc_des per leg (N/m)."""
+        q_err / qd_err over the pitch joints (module docstring); the planner's phase: the leg in
+        swing (-1 none) and its swing progress, which set kc_des (`desired_z_stiffness`)."""
         p = self.p
+        kc_des = self.desired_z_stiffness(swing_leg, swing_progress)
         a_p = self.a_p(jc_act)
         out = self.solver(**force_inputs, jc_act=jc_act, h_act=h_act, kp_prev=self.kp, q_err=q_err,
                           qd_err=qd_err, a_p=a_p, kc_des=kc_des, e_tank=self.e_tank)

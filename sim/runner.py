@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass, field
 import signal
 import threading
 import time
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vsloco.controller.command import Command, Controller, Report
 from vsloco.controller.estimator import ContactEstimator
 from vsloco.controller.model import RobotModel
 from vsloco.controller.stance import nominal_stance
@@ -95,7 +97,7 @@ def check_start_state(cfg: RunConfig) -> None:
     build_initial_state(RobotModel(), cfg, 0.0)
 
 
-def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
+def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain) -> Controller:
     if cfg.scenario == "stand":
         return StandController(model, cfg.controller, q0, cfg.mode)
     from vsloco.controller.solvers import load_solvers
@@ -109,7 +111,7 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain):
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
     # The goal is on the base's x (the planner stops once the base has reached it).
     return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
-                          mpc_dt=cfg.mpc.dt, mpc_horizon=cfg.mpc.horizon, mpc_halfplanes=cfg.mpc.n_halfplanes)
+                          mpc_params=cfg.mpc, stiffness_params=params.get("stiffness_qp"))
 
 
 class Interrupted(KeyboardInterrupt):
@@ -149,6 +151,41 @@ class _Signals:
             signal.signal(s, handler)
 
 
+@dataclass
+class Setup:
+    """What a run is built from (`build`)."""
+
+    cfg: RunConfig
+    terrain: object
+    model: RobotModel
+    world: World
+    controller: Controller
+    estimator: ContactEstimator
+    log: RunLog
+    q0: np.ndarray
+
+
+@dataclass
+class LoopState:
+    """What the loop carries between physics steps and hands to `summarize`."""
+
+    cmd: Command | None = None
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(20))
+    f_est: np.ndarray = field(default_factory=lambda: np.zeros(12))
+    fz_peak: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    fz_sum: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    steps_in_tick: int = 0
+    k: int = 0
+    max_drift: float = 0.0
+    fell: bool = False
+    fall_reason: str = ""
+    stop_reason: str = ""
+    interrupted: bool = False
+    error: Exception | None = None
+    tick_ms: list = field(default_factory=list)
+    wall: float = 0.0
+
+
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary.
     `cfg` is resolved first (`vsloco.sim.resolve`; a no-op on a resolved config, which is what
@@ -159,28 +196,24 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     meta = {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name, "config": dataclasses.asdict(cfg)}
     with _Signals() as signals:
         try:
-            model, world, controller, estimator, log, q0 = _set_up(cfg, terrain, meta)
+            setup = build(cfg, terrain, meta)
         except Interrupted as exc:  # during set-up (solvers may be compiling): an empty partial log
-            reason = f"interrupted during set-up ({signal.Signals(exc.signum).name})"
             signals.defer = True
-            RunLog(standard_channels(*LOG_CHANNELS), 1, meta=meta).save(out_dir / LOG_NAME, complete=False,
-                                                                         stop_reason=reason)
-            write_summary(out_dir / SUMMARY_NAME, {"scenario": cfg.scenario, "mode": cfg.mode,
-                                                   "terrain": terrain.name, "duration_s": 0.0, "interrupted": True,
-                                                   "stopped_early": True, "stop_reason": reason, "seed": cfg.seed})
+            _save_empty(cfg, terrain.name, meta, out_dir, exc.signum)
             raise
         signals.defer = True
-        summary = _loop(cfg, terrain, model, world, controller, estimator, log, q0, signals, progress)
-        error = summary.pop("_error")
-        log.save(out_dir / LOG_NAME, complete=not summary["interrupted"], touchdowns=summary.pop("_events"),
-                 stop_reason=summary["stop_reason"])
-        if hasattr(controller, "solvers"):
+        state = loop(setup, signals, progress)
+        report = setup.controller.report()
+        summary = summarize(setup, state, report)
+        setup.log.save(out_dir / LOG_NAME, complete=not summary["interrupted"], touchdowns=report.touchdowns,
+                       stop_reason=summary["stop_reason"])
+        if report.solvers:
             from vsloco.controller.solvers import FAILED_NAME, INSTANCES_NAME, save_recorded
-            save_recorded(out_dir / INSTANCES_NAME, controller.solvers)
-            save_recorded(out_dir / FAILED_NAME, controller.solvers, which="failed")
+            save_recorded(out_dir / INSTANCES_NAME, report.solvers)
+            save_recorded(out_dir / FAILED_NAME, report.solvers, which="failed")
         write_summary(out_dir / SUMMARY_NAME, summary)
-    if error is not None:
-        raise error
+    if state.error is not None:
+        raise state.error
     if signals.signum:
         raise Interrupted(signals.signum)
     if summary["interrupted"]:
@@ -188,7 +221,17 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     return summary
 
 
-def _set_up(cfg: RunConfig, terrain, meta: dict):
+def _save_empty(cfg: RunConfig, terrain_name: str, meta: dict, out_dir: Path, signum: int) -> None:
+    """The empty partial log and summary of a run interrupted during set-up."""
+    reason = f"interrupted during set-up ({signal.Signals(signum).name})"
+    RunLog(standard_channels(*LOG_CHANNELS), 1, meta=meta).save(out_dir / LOG_NAME, complete=False,
+                                                                 stop_reason=reason)
+    write_summary(out_dir / SUMMARY_NAME, {"scenario": cfg.scenario, "mode": cfg.mode, "terrain": terrain_name,
+                                           "duration_s": 0.0, "interrupted": True, "stopped_early": True,
+                                           "stop_reason": reason, "seed": cfg.seed})
+
+
+def build(cfg: RunConfig, terrain, meta: dict) -> Setup:
     """Model, world, controller, estimator and the empty log of a run."""
     sp = cfg.sim
     dt = sp.physics_dt
@@ -205,35 +248,23 @@ def _set_up(cfg: RunConfig, terrain, meta: dict):
     channels.update({name: shape for name, (shape, _, _) in extra.items()})
     log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
                  info={name: (unit, desc) for name, (_, unit, desc) in extra.items()}, meta=meta)
-    return model, world, controller, estimator, log, q0
+    return Setup(cfg, terrain, model, world, controller, estimator, log, q0)
 
 
-def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, estimator: ContactEstimator,
-          log: RunLog, q0: np.ndarray, signals: _Signals, progress: bool) -> dict:
+def loop(s: Setup, signals: _Signals, progress: bool) -> LoopState:
     """The multi-rate loop (module doc) until the duration, a fall, the goal, a signal or a
-    non-finite torque; returns the summary (with the touchdown events under "_events")."""
-    sp = cfg.sim
+    non-finite torque."""
+    sp, world, st = s.cfg.sim, s.world, LoopState()
     dt = sp.physics_dt
-    est_steps = _period_steps(sp.estimator_rate_hz, dt)
-    ctrl_steps = _period_steps(sp.control_rate_hz, dt)
-    plan_steps = _period_steps(sp.planner_rate_hz, dt)
-    rng = np.random.default_rng(cfg.seed)
-    tau_max = model.tau_max
-    n_steps = int(round(cfg.duration / dt))
-    base0 = q0[:3].copy()
-    max_drift = 0.0
-    fell, fall_reason, stop_reason = False, "", ""
-    tick_ms: list[float] = []
-    interrupted, error = False, None
-    f_est = np.zeros(12)
-    cmd = None
-    tau = np.zeros(20)
-    fz_peak, fz_sum, steps_in_tick = np.zeros(4), np.zeros(4), 0
-    bar = Progress(cfg.duration, enabled=progress)
+    est_steps, ctrl_steps, plan_steps = (_period_steps(r, dt) for r in
+                                         (sp.estimator_rate_hz, sp.control_rate_hz, sp.planner_rate_hz))
+    rng = np.random.default_rng(s.cfg.seed)
+    tau_max = s.model.tau_max
+    bar = Progress(s.cfg.duration, enabled=progress)
     wall0 = time.perf_counter()
-    k = 0
     try:
-        for k in range(n_steps):
+        for st.k in range(int(round(s.cfg.duration / dt))):
+            k = st.k
             if signals.signum:
                 raise KeyboardInterrupt
             if k % est_steps == 0 or k % ctrl_steps == 0:
@@ -242,73 +273,84 @@ def _loop(cfg: RunConfig, terrain, model: RobotModel, world: World, controller, 
             if k % est_steps == 0:
                 tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
                                                 if sp.torque_noise_std > 0 else 0.0)
-                f_est = estimator.update(q_meas, v_meas, tau_meas)
+                st.f_est = s.estimator.update(q_meas, v_meas, tau_meas)
             if k % plan_steps == 0:
                 world.update_terrain(q[0], q[1])
-                controller.planner_tick(k * dt)
+                s.controller.planner_tick(k * dt)
             if k % ctrl_steps == 0:
-                t_tick = time.perf_counter()
-                cmd = controller.tick(k * dt, q_meas, v_meas, estimator.in_contact())
-                tick_ms.append(1e3 * (time.perf_counter() - t_tick))
-                R = quat_to_matrix(q[3:7])
-                rpy = rpy_from_matrix(R)
-                drift = float(np.linalg.norm(q[:3] - base0))
-                max_drift = max(max_drift, drift)
-                log.append(t=k * dt, base_pos=q[:3], base_quat=q[3:7], base_rpy=rpy, q=q[7:], qd=v[6:],
-                           q_des=cmd.q_des, qd_des=cmd.qd_des, tau_ff=cmd.tau_ff, tau=tau, kp=cmd.kp,
-                           kd=cmd.kd, f_des=cmd.f_des, f_est=f_est, f_true=world.f_true,
-                           contact=estimator.in_contact().astype(float), fz_true_peak=fz_peak,
-                           fz_true_mean=fz_sum / max(steps_in_tick, 1), **cmd.extra)
-                fz_peak, fz_sum, steps_in_tick = np.zeros(4), np.zeros(4), 0
-                fell, fall_reason = fall_check(q[2] - terrain.height_at(q[0], q[1]), rpy,
-                                               sp.fall_height, sp.fall_tilt_deg)
-                if fell:
-                    break
-                if controller.finished(k * dt):
+                if _control_tick(s, st, k * dt, q, v, q_meas, v_meas):
                     break
                 bar.update(k * dt)
+            cmd = st.cmd
             pos, vel = world.joint_state()
-            tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
+            tau = st.tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
             np.clip(tau, -tau_max, tau_max, out=tau)
             if not math.isfinite(tau.sum()):  # the last gate: clipping keeps inf finite, not NaN
                 bad = [int(j) for j in np.flatnonzero(~np.isfinite(tau))]
-                stop_reason = f"non-finite torque at t = {k * dt:.4f} s on joints {bad}"
+                st.stop_reason = f"non-finite torque at t = {k * dt:.4f} s on joints {bad}"
                 break
             world.step(tau)
-            np.maximum(fz_peak, world.f_true[2::3], out=fz_peak)
-            fz_sum += world.f_true[2::3]
-            steps_in_tick += 1
+            np.maximum(st.fz_peak, world.f_true[2::3], out=st.fz_peak)
+            st.fz_sum += world.f_true[2::3]
+            st.steps_in_tick += 1
     except KeyboardInterrupt:
-        interrupted = True
-        stop_reason = f"interrupted ({signal.Signals(signals.signum).name})" if signals.signum else "interrupted"
+        st.interrupted = True
+        st.stop_reason = f"interrupted ({signal.Signals(signals.signum).name})" if signals.signum else "interrupted"
     except Exception as exc:  # a bug mid-run: the rows so far are still saved, then it propagates
-        interrupted, error = True, exc
-        stop_reason = f"error: {type(exc).__name__}: {' '.join(str(exc).split())}"
-    wall = time.perf_counter() - wall0
-    ended_early = fell or interrupted or bool(stop_reason)
-    sim_time = (k + (0 if ended_early else 1)) * dt
-    bar.close(sim_time)
-    q, _ = world.state()
+        st.interrupted, st.error = True, exc
+        st.stop_reason = f"error: {type(exc).__name__}: {' '.join(str(exc).split())}"
+    st.wall = time.perf_counter() - wall0
+    bar.close(_sim_time(s, st))
+    return st
+
+
+def _control_tick(s: Setup, st: LoopState, t: float, q, v, q_meas, v_meas) -> bool:
+    """One controller tick and its log row; True when the run stops here (a fall, or done)."""
+    t_tick = time.perf_counter()
+    cmd = st.cmd = s.controller.tick(t, q_meas, v_meas, s.estimator.in_contact())
+    st.tick_ms.append(1e3 * (time.perf_counter() - t_tick))
+    R = quat_to_matrix(q[3:7])
+    rpy = rpy_from_matrix(R)
+    st.max_drift = max(st.max_drift, float(np.linalg.norm(q[:3] - s.q0[:3])))
+    s.log.append(t=t, base_pos=q[:3], base_quat=q[3:7], base_rpy=rpy, q=q[7:], qd=v[6:],
+                 q_des=cmd.q_des, qd_des=cmd.qd_des, tau_ff=cmd.tau_ff, tau=st.tau, kp=cmd.kp,
+                 kd=cmd.kd, f_des=cmd.f_des, f_est=st.f_est, f_true=s.world.f_true,
+                 contact=s.estimator.in_contact().astype(float), fz_true_peak=st.fz_peak,
+                 fz_true_mean=st.fz_sum / max(st.steps_in_tick, 1), **cmd.extra)
+    st.fz_peak, st.fz_sum, st.steps_in_tick = np.zeros(4), np.zeros(4), 0
+    sp = s.cfg.sim
+    st.fell, st.fall_reason = fall_check(q[2] - s.terrain.height_at(q[0], q[1]), rpy,
+                                         sp.fall_height, sp.fall_tilt_deg)
+    return st.fell or s.controller.finished(t)
+
+
+def _sim_time(s: Setup, st: LoopState) -> float:
+    """s. Simulated time: the steps taken (the last one too when the run went to its end)."""
+    ended_early = st.fell or st.interrupted or bool(st.stop_reason)
+    return (st.k + (0 if ended_early else 1)) * s.cfg.sim.physics_dt
+
+
+def summarize(s: Setup, st: LoopState, report: Report) -> dict:
+    """summary.json of a run: the loop's outcome, the controller's report, and for a walk its
+    metrics (`vsloco.sim.metrics`) and in mode variable the passivity audit."""
+    cfg, log = s.cfg, s.log
+    sim_time = _sim_time(s, st)
+    q, _ = s.world.state()
     summary = {
-        "scenario": cfg.scenario, "mode": cfg.mode, "terrain": terrain.name,
-        "duration_s": sim_time, "sim_dt": dt, "fell": fell, "fall_reason": fall_reason,
-        "base_final_xyz": q[:3], "base_max_drift_m": max_drift,
-        "realtime_factor": sim_time / wall if wall > 0 else None,
-        "control_tick_median_ms": float(np.median(tick_ms)) if tick_ms else None,
-        "solver_failures": controller.total_solver_failures,
-        "solver_failures_by_name": getattr(controller, "solver_failures", {}),
-        "mpc_retries": getattr(controller, "mpc_retries", 0),
-        "mpc_reanchors": getattr(controller, "mpc_reanchors", 0),
-        "mpc_polygon_growth_max_m": getattr(controller, "mpc_growth_max", 0.0), "interrupted": interrupted,
-        "stopped_early": ended_early, "stop_reason": stop_reason or fall_reason, "seed": cfg.seed,
+        "scenario": cfg.scenario, "mode": cfg.mode, "terrain": s.terrain.name,
+        "duration_s": sim_time, "sim_dt": cfg.sim.physics_dt, "fell": st.fell, "fall_reason": st.fall_reason,
+        "base_final_xyz": q[:3], "base_max_drift_m": st.max_drift,
+        "realtime_factor": sim_time / st.wall if st.wall > 0 else None,
+        "control_tick_median_ms": float(np.median(st.tick_ms)) if st.tick_ms else None,
+        **report.summary, "interrupted": st.interrupted,
+        "stopped_early": st.fell or st.interrupted or bool(st.stop_reason),
+        "stop_reason": st.stop_reason or st.fall_reason, "seed": cfg.seed,
     }
-    events = getattr(controller, "touchdown_events", lambda: [])()
     if cfg.scenario == "walk" and len(log):  # a signal may come before the first tick
         from vsloco.sim.metrics import walk_summary
-        summary.update(walk_summary(log, events, goal_x=controller.goal_base_x, fell=fell,
-                                    pitch_joints=model.pitch))
+        summary.update(walk_summary(log, report.touchdowns, goal_x=report.goal_x, fell=st.fell,
+                                    pitch_joints=s.model.pitch))
     if cfg.mode == "variable" and "e_tank" in log.shapes and len(log):
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
-    summary["_events"], summary["_error"] = events, error
     return summary

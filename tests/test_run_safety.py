@@ -233,14 +233,15 @@ def test_every_value_the_walk_uses_is_the_saved_one(tmp_path, monkeypatch, mode)
     used = {name: solver.params for name, solver in c.solvers.items()}
     assert used["jerk_mpc"] == saved.mpc and used["ik_cascade"] == saved.ik and used["force_qp"] == saved.force_qp
     if mode == "variable":
-        assert used["stiffness_qp"] == saved.stiffness_qp == c.stiffness.p
+        assert used["stiffness_qp"] == saved.stiffness_qp == c.feedforward.stiffness.p
     else:
         assert "stiffness_qp" not in used
-    assert (c.mpc_dt, c.mpc_n, c.mpc_k) == (saved.mpc.dt, saved.mpc.horizon, saved.mpc.n_halfplanes)
-    assert c.params == saved.controller and c.planner.p == saved.planner and c.dt == saved.controller.control_dt
+    assert (c.com.dt, c.com.n, c.com.k) == (saved.mpc.dt, saved.mpc.horizon, saved.mpc.n_halfplanes)
+    assert c.params == saved.controller and c.planner.p == saved.planner and c.ik.dt == saved.controller.control_dt
     gains = saved.controller.gains
     kp_pitch = gains.kp_low if mode == "low" else gains.kp_high
-    np.testing.assert_array_equal(c.kp[c.model.pitch], np.tile(kp_pitch, 4))
+    kp = c.feedforward.base_kp if mode == "variable" else c.feedforward.kp
+    np.testing.assert_array_equal(kp[c.model.pitch], np.tile(kp_pitch, 4))
     np.testing.assert_array_equal(c.kd[c.model.pitch], np.tile(gains.kd_pitch, 4))
     assert made["world"] == {"physics_dt": saved.sim.physics_dt, "friction": saved.sim.friction,
                              "robot": saved.sim.robot, "contact": saved.sim.contact}

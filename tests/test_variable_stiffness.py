@@ -34,10 +34,10 @@ def _jc(seed=0) -> np.ndarray:
     return jc
 
 
-def _step(vs, q_err=None, qd_err=None, kc=None):
+def _step(vs, q_err=None, qd_err=None, swing_leg=-1, swing_progress=0.0):
     return vs.step(dict(p_foot_com=np.zeros(12), mass=100.0, com_acc_des=np.zeros(3), contact_mask=np.ones(4)),
                    _jc(), np.zeros(20), np.eye(26), np.full(12, 0.01) if q_err is None else q_err,
-                   np.full(12, 0.1) if qd_err is None else qd_err, np.full(4, 3e4) if kc is None else kc)
+                   np.full(12, 0.1) if qd_err is None else qd_err, swing_leg, swing_progress)
 
 
 def test_shared_params_have_one_source():

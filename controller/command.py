@@ -1,0 +1,91 @@
+"""What every controller hands to the joint impedance and to the runner.
+
+- `Command`: the 200 Hz output held by the impedance until the next tick (Eq. 8-9).
+- `Controller`: the contract the runner drives (`vsloco.sim.runner`): `planner_tick` at the
+  planner rate, `tick` at the control rate, `finished`, and `report` at the end of the run.
+- `Report`: what a controller tells the run's summary: its fields, its touchdown events and the
+  solvers whose recorded calls the run folder keeps for `vsloco verify --run`.
+- `pitch_gains`, `least_squares_forces`: the fixed joint gains and the minimum-norm force split
+  that the stand and the walk share.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from vsloco.controller.model import RobotModel
+from vsloco.controller.params import ControllerParams
+
+
+@dataclass
+class Command:
+    """What the 200 Hz controller hands to the joint impedance, held until the next tick."""
+
+    tau_ff: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    f_des: np.ndarray
+    extra: dict = field(default_factory=dict)
+    """Diagnostics by log channel name (see the controller's LOG_CHANNELS)."""
+
+
+@dataclass
+class Report:
+    """A controller's account of its run, read once by the runner after the loop."""
+
+    summary: dict
+    """summary.json fields: solver_failures, solver_failures_by_name, mpc_retries,
+    mpc_reanchors, mpc_polygon_growth_max_m."""
+    touchdowns: list[dict] = field(default_factory=list)
+    """Touchdowns as plain data (t, leg, kind, pos), saved in the log's meta."""
+    solvers: dict = field(default_factory=dict)
+    """Solvers by formulation name whose recorded calls the run folder keeps (empty: none)."""
+    goal_x: float | None = None
+    """m. Base x at which a walk counts as arrived (None: no goal)."""
+
+
+class Controller(Protocol):
+    """The contract between a controller and the multi-rate loop."""
+
+    LOG_CHANNELS: dict
+    """Extra log channels: name -> (per-row shape, unit, description)."""
+
+    def planner_tick(self, t: float) -> None:
+        """Planner rate (10 Hz): replan."""
+
+    def tick(self, t: float, q: np.ndarray, v: np.ndarray, contact: np.ndarray) -> Command:
+        """Control rate (200 Hz): the command from the measured state and contact estimate."""
+
+    def finished(self, t: float) -> bool:
+        """True once the run has nothing left to do."""
+
+    def report(self) -> Report:
+        """Summary fields, touchdown events and solvers with recorded calls."""
+
+
+def no_failures_summary() -> dict:
+    """The report's summary fields of a controller without solvers."""
+    return {"solver_failures": 0, "solver_failures_by_name": {}, "mpc_retries": 0, "mpc_reanchors": 0,
+            "mpc_polygon_growth_max_m": 0.0}
+
+
+def pitch_gains(params: ControllerParams, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint (kp, kd), 20 each, for a fixed-stiffness mode ('high' or 'low')."""
+    g = params.gains
+    kp_pitch = {"high": g.kp_high, "low": g.kp_low}.get(mode)
+    if kp_pitch is None:
+        raise ValueError(f"mode: fixed gains exist for 'high' and 'low', not {mode!r}")
+    kp_leg = np.array([g.kp_yaw[0], *kp_pitch, g.kp_yaw[1]])
+    kd_leg = np.array([g.kd_yaw[0], *g.kd_pitch, g.kd_yaw[1]])
+    return np.tile(kp_leg, 4), np.tile(kd_leg, 4)
+
+
+def least_squares_forces(model: RobotModel) -> np.ndarray:
+    """Minimum-norm foot forces balancing the base rows of the dynamics at the model's state."""
+    Jc = model.contact_jacobian()
+    h = model.nonlinear_effects()
+    return np.linalg.lstsq(Jc[:, :6].T, h[:6], rcond=None)[0]

@@ -1,0 +1,155 @@
+"""The whole-body IK's task stack (Sec. 2.1.1, Eq. 2) and its internal reference model.
+
+Level 1: CoM, base orientation, feet and shank pitch; level 2: posture. The IK integrates an
+internal reference model q_ref (as CartesIO does) and hands q_des = q_ref, qd_des = qd to the
+joint impedance; on every touchdown the walk re-syncs q_ref with the measured configuration
+(`resync`). Closed-loop task references: xd = xd_ref + K (x_ref - x) (`WalkGains`).
+
+A failed solve never reaches the joints: when only the posture level failed the level-1
+solution is used, else zero velocity (hold the reference); the failure is counted.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsloco.controller.model import RobotModel
+from vsloco.controller.params import IK_LEVEL1_ROWS
+from vsloco.controller.solvers import solved
+
+LIMIT_MARGIN = 1e-3
+"""rad. The IK's reference is kept this far inside its joint ranges: with six joints 1e-4 rad
+from their limits DAQP still failed the level-2 QP, at 1e-3 it solves it."""
+
+N_TASK1 = IK_LEVEL1_ROWS
+"""Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
+
+
+@dataclass(frozen=True)
+class WalkGains:
+    """Closed-loop gains of the IK's task references (xd = xd_ref + K (x_ref - x)), 1/s."""
+
+    knee_min_bend: float = 0.35
+    """rad. The IK keeps every knee at least this bent (on the side of its nominal bend): a
+    straight knee is a singularity where the IK's least squares turns erratic."""
+    hip_yaw_max: float = 0.8
+    """rad. |hip yaw| bound in the IK (a shift of 0.1 m sideways needs about 0.5 rad here)."""
+    ankle_yaw_max: float = 0.3
+    """rad. |ankle yaw| bound in the IK: no task needs it, its gains are soft."""
+    com: float = 20.0
+    base_orientation: float = 20.0
+    feet: float = 50.0
+    shank: float = 20.0
+    posture: float = 2.0
+    terrain_pitch_tau: float = 0.5
+    """s. Time constant with which the base pitch reference follows the slope of the footholds
+    (front feet against back feet): on a step, a level base would leave the lower legs short of
+    the ground (knees straight, feet in the air). 0 keeps the base level. Default 0.5."""
+
+
+def rot_error(R: np.ndarray) -> np.ndarray:
+    """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2."""
+    return -0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+
+
+def ik_limits(model: RobotModel, q0: np.ndarray, g: WalkGains) -> tuple[np.ndarray, np.ndarray]:
+    """Joint ranges for the IK: the model's limits, narrowed away from singular and useless
+    configurations (knee straight, large yaws). The knee's bend side comes from the nominal
+    stance, never from a per-leg sign table."""
+    lo, hi = model.q_min.copy(), model.q_max.copy()
+    for leg in range(4):
+        hy, kn, ay = leg * 5, leg * 5 + 2, leg * 5 + 4
+        lo[hy], hi[hy] = max(lo[hy], -g.hip_yaw_max), min(hi[hy], g.hip_yaw_max)
+        lo[ay], hi[ay] = max(lo[ay], -g.ankle_yaw_max), min(hi[ay], g.ankle_yaw_max)
+        if q0[7 + kn] > 0:
+            lo[kn] = max(lo[kn], g.knee_min_bend)
+        else:
+            hi[kn] = min(hi[kn], -g.knee_min_bend)
+    return lo, hi
+
+
+class IKTaskStack:
+    """The reference model q_ref and one IK step per control tick. `solver`: the IK cascade by
+    input name; `q0`: the nominal stance (posture target and knee bend sides)."""
+
+    def __init__(self, model: RobotModel, solver, q0: np.ndarray, control_dt: float,
+                 gains: WalkGains = WalkGains()) -> None:
+        self.model = model
+        self.solver = solver
+        self.dt = control_dt
+        self.gains = gains
+        self.q_nom = q0[7:].copy()
+        model.update(q0, np.zeros(26))
+        self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
+        self.q_min, self.q_max = ik_limits(model, q0, gains)
+        self.q_ref_range = (self.q_min + LIMIT_MARGIN, self.q_max - LIMIT_MARGIN)
+        self.q_ref = q0.copy()
+        self.base_pitch_ref = 0.0
+        """rad. Base pitch reference (rotation about world y; negative is nose up)."""
+        self.J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])  # posture task: the joints
+        self.failures = 0
+
+    def resync(self, q: np.ndarray) -> None:
+        """Re-sync the internal model with the measured configuration (Sec. 2.1.1)."""
+        self.q_ref = q.copy()
+
+    def base_rotation_ref(self, footholds: np.ndarray) -> np.ndarray:
+        """Base orientation reference: level in roll and yaw, pitched like the footholds (front
+        pair against back pair), low-pass filtered (WalkGains.terrain_pitch_tau)."""
+        tau = self.gains.terrain_pitch_tau
+        if tau > 0:
+            f = footholds
+            target = -np.arctan2(f[:2, 2].mean() - f[2:, 2].mean(), f[:2, 0].mean() - f[2:, 0].mean())
+            self.base_pitch_ref += min(self.dt / tau, 1.0) * (target - self.base_pitch_ref)
+        c, s = np.cos(self.base_pitch_ref), np.sin(self.base_pitch_ref)
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+    def level1(self, com_pos_ref: np.ndarray, com_vel_ref: np.ndarray, feet_ref: np.ndarray,
+               feet_vel: np.ndarray, footholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J1, xd1) of level 1 at the model's state (q_ref)."""
+        m, g = self.model, self.gains
+        _, R = m.base_pose()
+        # Shank pitch held at the nominal: a locked wheel rolls when its shank turns, so a
+        # free shank angle would move the real contact point while the model's stays put.
+        axes = [m.pitch_axis(i) for i in range(4)]
+        J_shank = np.vstack([a @ m.wheel_angular_jacobian(i) for i, a in enumerate(axes)])
+        shank_err = np.array([a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom[i].T)
+                              for i, a in enumerate(axes)])
+        J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(), J_shank])
+        xd1 = np.concatenate([
+            com_vel_ref + g.com * (com_pos_ref - m.com()),
+            g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T),
+            (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
+            g.shank * shank_err,
+        ])
+        return J1, xd1
+
+    def step(self, com: np.ndarray, com_z_ref: float, feet_ref: np.ndarray, feet_vel: np.ndarray,
+             footholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One IK step: `com` the planar CoM reference [pos, vel, acc] (2x3), `com_z_ref` its
+        height; returns (qd, the CoM position reference) and advances q_ref by dt qd."""
+        m = self.model
+        m.update(self.q_ref, np.zeros(26))
+        com_pos_ref = np.array([com[0, 0], com[1, 0], com_z_ref])
+        com_vel_ref = np.array([com[0, 1], com[1, 1], 0.0])
+        J1, xd1 = self.level1(com_pos_ref, com_vel_ref, feet_ref, feet_vel, footholds)
+        xd2 = self.gains.posture * (self.q_nom - self.q_ref[7:])
+        # A reference past a limit (after a re-sync) would make the limit rows ill-posed, and one
+        # exactly on it gives a zero-width velocity bound on which DAQP can fail (seen in the
+        # level-2 QP with six joints on their limits): clamp just inside.
+        np.clip(self.q_ref[7:], *self.q_ref_range, out=self.q_ref[7:])
+        out = self.solver(J1=J1, xd1=xd1, J2=self.J2, xd2=xd2, q_joint=self.q_ref[7:],
+                          q_min=self.q_min, q_max=self.q_max, qd_max=m.qd_max)
+        qd = self.velocity(out)
+        self.q_ref = m.integrate(self.q_ref, qd, self.dt)
+        return qd, com_pos_ref
+
+    def velocity(self, out) -> np.ndarray:
+        """The solve's joint velocity, or its fallback (module docstring)."""
+        if solved(out, "qd"):
+            return out["qd"].ravel()
+        self.failures += 1
+        if out is not None and float(out["success1"][0, 0]) > 0.5 and np.all(np.isfinite(out["qd1"])):
+            return out["qd1"].ravel()  # level 1 solved (tasks and limits): drop the posture only
+        return np.zeros(26)  # hold the reference where it is
