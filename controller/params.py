@@ -13,7 +13,8 @@ IK_LEVEL1_ROWS = 22
 """Level-1 rows of the walk's IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
 
 
-def _positive(name: str, values) -> None:
+def check_positive(name: str, values) -> None:
+    """ValueError naming `name` unless every value (one, or a tuple) is > 0."""
     for v in (values if isinstance(values, tuple) else (values,)):
         if not v > 0:
             raise ValueError(f"{name}: must be positive, got {v}")
@@ -39,7 +40,8 @@ def derive_fields(params, prefix: str, sources: Mapping[str, tuple[Any, str]],
     return dataclasses.replace(params, **{name: value for name, (value, _) in sources.items()})
 
 
-def _non_negative(name: str, values) -> None:
+def check_non_negative(name: str, values) -> None:
+    """ValueError naming `name` unless every value (one, or a tuple) is >= 0."""
     for v in (values if isinstance(values, tuple) else (values,)):
         if not v >= 0:
             raise ValueError(f"{name}: must be non-negative, got {v}")
@@ -64,11 +66,11 @@ class GainParams:
     1 kHz step diverges above that (reference README, measured). Default (20, 1)."""
 
     def __post_init__(self) -> None:
-        _non_negative("gains.kp_high", self.kp_high)
-        _non_negative("gains.kp_low", self.kp_low)
-        _non_negative("gains.kd_pitch", self.kd_pitch)
-        _non_negative("gains.kp_yaw", self.kp_yaw)
-        _non_negative("gains.kd_yaw", self.kd_yaw)
+        check_non_negative("gains.kp_high", self.kp_high)
+        check_non_negative("gains.kp_low", self.kp_low)
+        check_non_negative("gains.kd_pitch", self.kd_pitch)
+        check_non_negative("gains.kp_yaw", self.kp_yaw)
+        check_non_negative("gains.kd_yaw", self.kd_yaw)
 
 
 @dataclass(frozen=True)
@@ -81,8 +83,8 @@ class CartesianStiffnessParams:
     """N/m. Desired z-stiffness in the second half of a swing (Sec. 4.2.1). Default 1e4."""
 
     def __post_init__(self) -> None:
-        _positive("cartesian_stiffness.kz_stance", self.kz_stance)
-        _positive("cartesian_stiffness.kz_late_swing", self.kz_late_swing)
+        check_positive("cartesian_stiffness.kz_stance", self.kz_stance)
+        check_positive("cartesian_stiffness.kz_late_swing", self.kz_late_swing)
 
 
 @dataclass(frozen=True)
@@ -95,8 +97,8 @@ class EstimatorParams:
     """N. Vertical force above which a swing foot is in contact (Sec. 2.1.1, Table 2). Default 50."""
 
     def __post_init__(self) -> None:
-        _positive("estimator.cutoff_hz", self.cutoff_hz)
-        _positive("estimator.f_up", self.f_up)
+        check_positive("estimator.cutoff_hz", self.cutoff_hz)
+        check_positive("estimator.f_up", self.f_up)
 
 
 @dataclass(frozen=True)
@@ -130,7 +132,7 @@ class ControllerParams:
         return ((x, y), (x, -y), (-x, y), (-x, -y))
 
     def __post_init__(self) -> None:
-        _positive("controller.control_dt", self.control_dt)
-        _positive("controller.stance_foot_x", self.stance_foot_x)
-        _positive("controller.stance_foot_y", self.stance_foot_y)
-        _positive("controller.stand_height", self.stand_height)
+        check_positive("controller.control_dt", self.control_dt)
+        check_positive("controller.stance_foot_x", self.stance_foot_x)
+        check_positive("controller.stance_foot_y", self.stance_foot_y)
+        check_positive("controller.stand_height", self.stand_height)

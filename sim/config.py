@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from vsloco.controller.params import ControllerParams, _non_negative, _positive
+from vsloco.controller.params import ControllerParams, check_non_negative, check_positive
 from vsloco.controller.robot_description import RobotParams
 from vsloco.controller.planner import PlannerParams
 from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
@@ -59,15 +59,15 @@ class SimParams:
     the contact estimator read (the log keeps the true ones). Default 0."""
 
     def __post_init__(self) -> None:
-        _positive("sim.physics_dt", self.physics_dt)
-        _positive("sim.control_rate_hz", self.control_rate_hz)
-        _positive("sim.estimator_rate_hz", self.estimator_rate_hz)
-        _positive("sim.planner_rate_hz", self.planner_rate_hz)
-        _non_negative("sim.friction", self.friction)
-        _non_negative("sim.torque_noise_std", self.torque_noise_std)
-        _non_negative("sim.joint_position_noise_std", self.joint_position_noise_std)
-        _non_negative("sim.joint_velocity_noise_std", self.joint_velocity_noise_std)
-        _positive("sim.fall_tilt_deg", self.fall_tilt_deg)
+        check_positive("sim.physics_dt", self.physics_dt)
+        check_positive("sim.control_rate_hz", self.control_rate_hz)
+        check_positive("sim.estimator_rate_hz", self.estimator_rate_hz)
+        check_positive("sim.planner_rate_hz", self.planner_rate_hz)
+        check_non_negative("sim.friction", self.friction)
+        check_non_negative("sim.torque_noise_std", self.torque_noise_std)
+        check_non_negative("sim.joint_position_noise_std", self.joint_position_noise_std)
+        check_non_negative("sim.joint_velocity_noise_std", self.joint_velocity_noise_std)
+        check_positive("sim.fall_tilt_deg", self.fall_tilt_deg)
         for name, rate in (("control_rate_hz", self.control_rate_hz),
                            ("estimator_rate_hz", self.estimator_rate_hz),
                            ("planner_rate_hz", self.planner_rate_hz)):
@@ -127,5 +127,5 @@ class RunConfig:
             raise ValueError(f"scenario: must be one of {', '.join(SCENARIOS)}, got {self.scenario!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
-        _positive("duration", self.duration)
-        _positive("distance", self.distance)
+        check_positive("duration", self.duration)
+        check_positive("distance", self.distance)

@@ -166,7 +166,7 @@ class RunLog:
         full_meta.setdefault("versions", versions())
         entries = {name: arr[: self.rows] for name, arr in self._arrays.items()}
         entries["schema"] = np.array(json.dumps(self.schema, sort_keys=True))
-        entries["meta"] = np.array(json.dumps(_jsonable(full_meta), sort_keys=True))
+        entries["meta"] = np.array(json.dumps(jsonable(full_meta), sort_keys=True))
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **entries)
@@ -202,13 +202,14 @@ def versions() -> dict[str, str]:
 # --------------------------------------------------------------------------- summary.json
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """`value` in JSON types: numpy arrays and scalars, tuples, paths and keys converted; NaN and inf become None."""
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, np.integer):
@@ -228,7 +229,7 @@ def write_summary(path: Path | str, summary: Mapping[str, Any]) -> Path:
     ordered = {k: summary[k] for k in SUMMARY_KEYS if k in summary}
     ordered.update({k: summary[k] for k in sorted(summary) if k not in ordered})
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(ordered), indent=2) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(jsonable(ordered), indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, path)
     return path
 

@@ -28,7 +28,7 @@ from PIL import Image
 from vsloco.controller.model import RobotModel
 from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, WHEEL_RADIUS
 from vsloco.sim.terrain import Terrain, TerrainError, get_terrain
-from vsloco.studies.walk_figures import as_log
+from vsloco.studies.log_analysis import as_log
 
 WIDTH_PX, HEIGHT_PX, DPI = 640, 360, 80
 VIEW_WIDTH_M = 2.8

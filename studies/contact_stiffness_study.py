@@ -100,7 +100,7 @@ def run_contact_stiffness(base: RunConfig, out_dir: Path | str, progress: bool =
                           log: Callable[[str], None] = print, sweep: SweepOptions | None = None) -> dict:
     """The runs of `study_configs` as one sweep into out_dir/<label>/, then the table files and,
     if `figures`, contact_stiffness.png. Returns {"rows": ..., "files": [...]}."""
-    from vsloco.sim.runlog import _jsonable
+    from vsloco.sim.runlog import jsonable
 
     out_dir = Path(out_dir)
     configs = study_configs(base)
@@ -126,7 +126,7 @@ def run_contact_stiffness(base: RunConfig, out_dir: Path | str, progress: bool =
                        **{key: summary.get(key) for key in COLUMNS}, "run_dir": label}
     md, js = out_dir / "contact_stiffness.md", out_dir / "contact_stiffness.json"
     md.write_text(contact_stiffness_markdown(rows), encoding="utf-8")
-    js.write_text(json.dumps(_jsonable({"terrain": "steps", "contact_model": CONTACT_MODEL,
+    js.write_text(json.dumps(jsonable({"terrain": "steps", "contact_model": CONTACT_MODEL,
                                         "stiffnesses_N_m": STIFFNESSES_N_M, "runs": rows}), indent=2) + "\n",
                   encoding="utf-8")
     files = [md, js, result.table]

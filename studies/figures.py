@@ -19,52 +19,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from vsloco.sim.runlog import JOINTS, LEGS, load_log
-
-PITCH = (1, 2, 3)  # hip, knee, ankle pitch within a leg's five actuated joints
-Z = 2
-
-
-def _joint_index(leg: int, joint: int) -> int:
-    return leg * len(JOINTS) + joint
-
-
-def _swing_intervals(t: np.ndarray, contact_leg: np.ndarray) -> list[tuple[float, float]]:
-    """[start, end) times where a leg is in swing (contact < 0.5)."""
-    swing = np.nan_to_num(contact_leg, nan=1.0) < 0.5
-    if not swing.any():
-        return []
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], swing.astype(np.int8), [0]))))
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    return [(float(t[a]), float(t[b - 1]) + dt) for a, b in zip(edges[::2], edges[1::2])]
-
-
-def _shade_swing(ax, log: dict[str, Any], leg: int) -> None:
-    if "contact" not in log:
-        return
-    for k, (a, b) in enumerate(_swing_intervals(log["t"], log["contact"][:, leg])):
-        ax.axvspan(a, b, color="0.85", zorder=0, label="swing" if k == 0 else None)
-
-
-def _per_leg(title: str, ylabel: str, draw: Callable[[Any, int], None], shade: bool,
-             log: dict[str, Any]) -> Figure:
-    fig = Figure(figsize=(10, 7), layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True).ravel()
-    for leg, ax in enumerate(axes):
-        if shade:
-            _shade_swing(ax, log, leg)
-        draw(ax, leg)
-        ax.set_title(LEGS[leg])
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-    for ax in axes[2:]:
-        ax.set_xlabel("t [s]")
-    axes[0].legend(loc="best", fontsize="small")
-    fig.suptitle(title)
-    return fig
+from vsloco.sim.runlog import JOINTS, load_log
+from vsloco.studies import stiffness_figures, walk_figures
+from vsloco.studies.log_analysis import PITCH, WALK_CHANNELS, Z, joint_index
+from vsloco.studies.plotting import per_leg, save
 
 
 def _base(log: dict[str, Any]) -> Figure:
@@ -90,8 +50,8 @@ def _tracking(log: dict[str, Any]) -> Figure:
 
     def draw(ax, leg):
         for j in PITCH:
-            ax.plot(t, err[:, _joint_index(leg, j)], label=JOINTS[j])
-    return _per_leg("Pitch-joint tracking error q_des - q", "error [rad]", draw, True, log)
+            ax.plot(t, err[:, joint_index(leg, j)], label=JOINTS[j])
+    return per_leg("Pitch-joint tracking error q_des - q", "error [rad]", draw, True, log)
 
 
 _FORCE_STYLES = (("f_des", "desired", "-"), ("f_est", "estimated", "--"),
@@ -105,7 +65,7 @@ def _forces(log: dict[str, Any]) -> Figure:
         for name, label, style in _FORCE_STYLES:
             if name in log:
                 ax.plot(t, log[name][:, leg * 3 + Z], style, label=label)
-    return _per_leg("Vertical contact forces (swing shaded)", "f_z [N]", draw, True, log)
+    return per_leg("Vertical contact forces (swing shaded)", "f_z [N]", draw, True, log)
 
 
 def _joint_draw(log: dict[str, Any], channel: str, joints: tuple[int, ...]) -> Callable:
@@ -113,18 +73,18 @@ def _joint_draw(log: dict[str, Any], channel: str, joints: tuple[int, ...]) -> C
 
     def draw(ax, leg):
         for j in joints:
-            ax.plot(t, data[:, _joint_index(leg, j)], label=JOINTS[j])
+            ax.plot(t, data[:, joint_index(leg, j)], label=JOINTS[j])
     return draw
 
 
 def _tau_ff(log: dict[str, Any]) -> Figure:
     draw = _joint_draw(log, "tau_ff", tuple(range(len(JOINTS))))
-    return _per_leg("Feedforward torques", "tau_ff [Nm]", draw, True, log)
+    return per_leg("Feedforward torques", "tau_ff [Nm]", draw, True, log)
 
 
 def _stiffness(log: dict[str, Any]) -> Figure:
     draw = _joint_draw(log, "kp", PITCH)
-    return _per_leg("Pitch-joint stiffness", "k_p [Nm/rad]", draw, True, log)
+    return per_leg("Pitch-joint stiffness", "k_p [Nm/rad]", draw, True, log)
 
 
 def _tank(log: dict[str, Any]) -> Figure:
@@ -132,7 +92,7 @@ def _tank(log: dict[str, Any]) -> Figure:
 
     def draw(ax, leg):
         ax.plot(t, e[:, leg], label="E_tank")
-    return _per_leg("Tank energy", "E [J]", draw, True, log)
+    return per_leg("Tank energy", "E [J]", draw, True, log)
 
 
 # name -> (channel groups: every group needs one of its channels, figure builder)
@@ -164,17 +124,11 @@ def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
     for name, (needs, build) in FIGURES.items():
         if not all(any(ch in log for ch in group) for group in needs):
             continue
-        fig = build(log)
-        path = out_dir / f"{name}.png"
-        FigureCanvasAgg(fig)  # no pyplot: the figure is freed with `fig`
-        fig.savefig(path, dpi=dpi)
-        written.append(path)
-    from vsloco.studies import walk_figures  # imports this module: import it late
-    if all(ch in log for ch in walk_figures.WALK_CHANNELS):
+        written.append(save(build(log), out_dir / f"{name}.png", dpi))
+    if all(ch in log for ch in WALK_CHANNELS):
         written += walk_figures.make_walk_figures(log, out_dir, dpi=dpi)
-        from vsloco.studies.stiffness_figures import make_stiffness_figures
-        written += make_stiffness_figures(log, out_dir, dpi=dpi)  # a variable-stiffness walk only
+        written += stiffness_figures.make_stiffness_figures(log, out_dir, dpi=dpi)  # variable mode only
         if animation and all(ch in log for ch in ("base_quat", "q")):
-            from vsloco.studies.animation import make_gif
+            from vsloco.studies.animation import make_gif  # pinocchio: only when drawn
             written.append(make_gif(log, out_dir / GIF_NAME))
     return written

@@ -53,8 +53,8 @@ def study_configs(base: RunConfig) -> dict[str, RunConfig]:
 def landing_medians(log) -> dict[str, float | None]:
     """Median touchdown force (N) and median descent speed before touchdown (m/s, positive
     down) over the landings of a walk log: touchdowns except the first contacts of step-up
-    reflexes (`walk_figures.landing_speeds`)."""
-    from vsloco.studies.walk_figures import landing_speeds
+    reflexes (`log_analysis.landing_speeds`)."""
+    from vsloco.studies.log_analysis import landing_speeds
     landings = [e for e in landing_speeds(log) if e["kind"] != "step-up"]
     if not landings:
         return {"median_landing_force_N": None, "median_landing_descent_m_s": None}
@@ -92,7 +92,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
                    log: Callable[[str], None] = print, sweep: SweepOptions | None = None) -> dict:
     """The runs of `study_configs` as one sweep, each in out_dir/<label>/, then late_swing.md /
     .json and, if `figures`, swing_landing_comparison.png. Returns {"rows": ..., "files": [...]}."""
-    from vsloco.sim.runlog import LOG_NAME, _jsonable
+    from vsloco.sim.runlog import LOG_NAME, jsonable
 
     out_dir = Path(out_dir)
     configs = study_configs(base)
@@ -112,7 +112,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
                 f"median landing {force:.0f} N at {speed:.3f} m/s | tracking RMS "
                 f"{summary.get('joint_tracking_rms_rad') or 0:.4f} rad | {row.get('wall_s') or 0:.0f} s wall")
 
-    import vsloco.studies.walk_figures  # noqa: F401  (the post hook's; forked workers start with it)
+    import vsloco.studies.log_analysis  # noqa: F401  (the post hook's; forked workers start with it)
     options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
     result = run_sweep([SweepRun(label, cfg) for label, cfg in configs.items()], out_dir, options,
                        post=landing_post, describe=describe, log=log)
@@ -125,12 +125,12 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
                        "run_dir": label, "status": result.rows[label]["status"]}
     md, js = out_dir / "late_swing.md", out_dir / "late_swing.json"
     md.write_text(late_swing_markdown(rows, base.terrain), encoding="utf-8")
-    js.write_text(json.dumps(_jsonable({"terrain": base.terrain, "runs": rows}), indent=2) + "\n",
+    js.write_text(json.dumps(jsonable({"terrain": base.terrain, "runs": rows}), indent=2) + "\n",
                   encoding="utf-8")
     files = [md, js]
     logs = {label: out_dir / label / LOG_NAME for label in rows if (out_dir / label / LOG_NAME).exists()}
     if figures and logs:
-        from vsloco.studies.walk_figures import landing_comparison_figure
+        from vsloco.studies.comparison_figures import landing_comparison_figure
         files.append(landing_comparison_figure(logs, out_dir))
     files.append(result.table)
     log(f"late-swing comparison: {md}")

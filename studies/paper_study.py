@@ -12,7 +12,7 @@ height gain, peak touchdown and landing forces, pitch tracking RMS, minimum tank
 passivity audit's verdict, maximum epsilon and solver failures beside what the paper reports,
 the paper's findings checked on these runs, and the comparison figures (Figures 10 and 11 on
 common axes for variable, high and low, and the swing-landing figure:
-`walk_figures.comparison_figures`). stance_kc_z_median_N_m is the median Cartesian z-stiffness
+`comparison_figures.comparison_figures`). stance_kc_z_median_N_m is the median Cartesian z-stiffness
 of the stance legs (Eq. 19-20): what the variable mode's 3e4 N/m target is compared with.
 """
 from __future__ import annotations
@@ -173,7 +173,7 @@ def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
 
 
 def write_comparison(rows: dict[str, dict], out_dir: Path, meta: dict | None = None) -> tuple[Path, Path]:
-    from vsloco.sim.runlog import _jsonable
+    from vsloco.sim.runlog import jsonable
     out_dir = Path(out_dir)
     md = out_dir / "comparison.md"
     js = out_dir / "comparison.json"
@@ -181,7 +181,7 @@ def write_comparison(rows: dict[str, dict], out_dir: Path, meta: dict | None = N
     if meta and meta.get("duration_limit_s") is not None:
         note = f"Time limit per run: {meta['duration_limit_s']:g} s of simulated time."
     md.write_text(comparison_markdown(rows, note), encoding="utf-8")
-    js.write_text(json.dumps(_jsonable({"runs": rows, "checks": paper_checks(rows), **(meta or {})}),
+    js.write_text(json.dumps(jsonable({"runs": rows, "checks": paper_checks(rows), **(meta or {})}),
                              indent=2) + "\n", encoding="utf-8")
     return md, js
 
@@ -222,7 +222,7 @@ def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True,
     files = list(write_comparison(rows, out_dir, meta)) + [result.table]
     logs = {label: out_dir / label / LOG_NAME for label in COMPARED}
     if figures and all(p.exists() for p in logs.values()):
-        from vsloco.studies.walk_figures import comparison_figures
+        from vsloco.studies.comparison_figures import comparison_figures
         files += comparison_figures(logs, out_dir)
     log(f"comparison: {out_dir / 'comparison.md'}")
     return {"rows": rows, "files": files}

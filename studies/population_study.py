@@ -175,7 +175,7 @@ def landing_post(run_dir: Path) -> dict[str, Any]:
     """Per-landing peak forces of the run's log (N; touchdowns except step-up first contacts),
     computed on the worker: the sweep keeps them in summary.json as landing_forces_N."""
     from vsloco.sim.runlog import LOG_NAME, load_log
-    from vsloco.studies.walk_figures import landing_speeds
+    from vsloco.studies.log_analysis import landing_speeds
     path = Path(run_dir) / LOG_NAME
     if not path.exists():
         return {"landing_forces_N": []}
@@ -392,7 +392,7 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     """The population sweep into out_dir/<mode>-t<k>/, then population.md / .json and, if
     `figures`, the three figures. `n` terrains per mode (default DEFAULT_N, or QUICK_N with
     `quick`, which also limits each run to QUICK_DURATION_S). Returns {"stats", "paired", "files"}."""
-    from vsloco.sim.runlog import _jsonable
+    from vsloco.sim.runlog import jsonable
 
     out_dir = Path(out_dir)
     if n is None:
@@ -410,7 +410,7 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
         return (f"success {summary.get('success')} | {fell} | peak landing "
                 f"{summary.get('peak_landing_force_N') or 0:.0f} N | {row.get('wall_s') or 0:.0f} s wall")
 
-    import vsloco.studies.walk_figures  # noqa: F401  (the post hook's; forked workers start with it)
+    import vsloco.studies.log_analysis  # noqa: F401  (the post hook's; forked workers start with it)
     options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
     result = run_sweep(runs, out_dir, options, post=landing_post, describe=describe, log=log)
     by_mode: dict[str, list[dict]] = {label: [] for label in MODES}
@@ -424,7 +424,7 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
             "modes": mode_counts(n)}
     md, js = out_dir / "population.md", out_dir / "population.json"
     md.write_text(population_markdown(stats, paired, meta), encoding="utf-8")
-    js.write_text(json.dumps(_jsonable({**meta, "stats": stats, "paired_vs_high": paired,
+    js.write_text(json.dumps(jsonable({**meta, "stats": stats, "paired_vs_high": paired,
                                         "terrains": [t.tags() for t in sample_terrains(n, base.seed)]}),
                              indent=2) + "\n", encoding="utf-8")
     files = [result.table, md, js]

@@ -79,7 +79,7 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
                       sweep: SweepOptions | None = None) -> dict:
     """One walk per shift of the steps terrain as one sweep, each in out_dir/shift<+d.dd>/ with
     its terrain.toml, then robustness.md and robustness.json. Returns {"rows": ..., "files": [...]}."""
-    from vsloco.sim.runlog import _jsonable
+    from vsloco.sim.runlog import jsonable
 
     for offset in offsets:
         check_offset(offset, base.controller.stance_foot_x)
@@ -111,7 +111,7 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
     md, js = out_dir / "robustness.md", out_dir / "robustness.json"
     md.write_text(robustness_markdown(rows, base.mode), encoding="utf-8")
     wins = sum(bool(r.get("success")) for r in rows.values())
-    js.write_text(json.dumps(_jsonable({"mode": base.mode, "runs": rows, "succeeded": wins,
+    js.write_text(json.dumps(jsonable({"mode": base.mode, "runs": rows, "succeeded": wins,
                                         "of": len(rows)}), indent=2) + "\n", encoding="utf-8")
     log(f"succeeded {wins} of {len(rows)}: {md}")
     return {"rows": rows, "files": [md, js, result.table]}

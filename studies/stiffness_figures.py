@@ -18,8 +18,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from vsloco.sim.runlog import JOINTS, LEGS
-from vsloco.studies.figures import PITCH
-from vsloco.studies.walk_figures import _finish, _save, _shade, as_log, swing_spans
+from vsloco.studies.log_analysis import PITCH, as_log, swing_spans
+from vsloco.studies.plotting import finish, save, shade
 
 STIFFNESS_CHANNELS = ("kc_z", "kc_z_des", "kp_pitch", "tau_limit_slack", "e_tank", "swing_leg")
 """Channels that mark a log as a variable-stiffness walk log."""
@@ -36,7 +36,7 @@ def fig7_stiffness(log: Mapping[str, Any]) -> Figure:
     for leg in range(4):
         top, bottom = axes[0, leg], axes[1, leg]
         for ax in (top, bottom):
-            _shade(ax, _spans(log, leg))
+            shade(ax, _spans(log, leg))
         top.plot(t, log["kc_z_des"][:, leg], "r--", lw=1.4, label="desired")
         top.plot(t, log["kc_z"][:, leg], color="C0", lw=1.0, label="actual (Eq. 19)")
         for c, j in enumerate(PITCH):
@@ -47,7 +47,7 @@ def fig7_stiffness(log: Mapping[str, Any]) -> Figure:
             ax.set_ylabel(ylabel)
     for ax in axes[:, 0]:
         ax.legend(loc="best", fontsize="small")
-    _finish(axes, "Cartesian and joint stiffness (Figure 7; dashed boxes: swing)", fig)
+    finish(axes, "Cartesian and joint stiffness (Figure 7; dashed boxes: swing)", fig)
     return fig
 
 
@@ -56,7 +56,7 @@ def fig8_epsilon(log: Mapping[str, Any]) -> Figure:
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     for leg, ax in enumerate(axes.ravel()):
-        _shade(ax, _spans(log, leg))
+        shade(ax, _spans(log, leg))
         for c, j in enumerate(PITCH):
             e = eps[:, leg * 3 + c]
             peak = np.nanmax(e) if np.isfinite(e).any() else np.nan
@@ -66,7 +66,7 @@ def fig8_epsilon(log: Mapping[str, Any]) -> Figure:
         ax.legend(loc="best", fontsize="small")
     finite = eps[np.isfinite(eps)]
     stats = f"max {finite.max():.3g}, mean {finite.mean():.2g}" if finite.size else "no solution"
-    _finish(axes, f"Torque-limit slack epsilon, |tau| <= (1 + eps) tau_c (Figure 8): {stats}", fig)
+    finish(axes, f"Torque-limit slack epsilon, |tau| <= (1 + eps) tau_c (Figure 8): {stats}", fig)
     return fig
 
 
@@ -75,7 +75,7 @@ def fig9_tank_energy(log: Mapping[str, Any], e_max: float | None = None) -> Figu
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     for leg, ax in enumerate(axes.ravel()):
-        _shade(ax, _spans(log, leg))
+        shade(ax, _spans(log, leg))
         ax.plot(t, e[:, leg], color="C0", lw=1.1, label="E_tank")
         if e_max is not None:
             ax.axhline(e_max, color="r", ls="--", lw=0.9, label=f"E_max = {e_max:g} J")
@@ -85,7 +85,7 @@ def fig9_tank_energy(log: Mapping[str, Any], e_max: float | None = None) -> Figu
         ax.legend(loc="best", fontsize="small")
     title = "Tank energy (Figure 9; dashed boxes: swing)"
     audit = _audit_line(log, e_max)
-    _finish(axes, f"{title}{audit}", fig)
+    finish(axes, f"{title}{audit}", fig)
     return fig
 
 
@@ -113,6 +113,6 @@ def make_stiffness_figures(log: Any, out_dir: Path | str, dpi: int = 100) -> lis
         return []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return [_save(fig7_stiffness(log), out_dir / "stiffness_fig7.png", dpi),
-            _save(fig8_epsilon(log), out_dir / "epsilon_fig8.png", dpi),
-            _save(fig9_tank_energy(log, _e_max(log)), out_dir / "tank_energy_fig9.png", dpi)]
+    return [save(fig7_stiffness(log), out_dir / "stiffness_fig7.png", dpi),
+            save(fig8_epsilon(log), out_dir / "epsilon_fig8.png", dpi),
+            save(fig9_tank_energy(log, _e_max(log)), out_dir / "tank_energy_fig9.png", dpi)]

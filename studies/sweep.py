@@ -432,8 +432,8 @@ def varying_keys(configs: Sequence[Any]) -> dict[str, list[Any]]:
 
 
 def _cell(value: Any) -> Any:
-    from vsloco.sim.runlog import _jsonable
-    value = _jsonable(value)
+    from vsloco.sim.runlog import jsonable
+    value = jsonable(value)
     if value is None:
         return ""
     if isinstance(value, (list, dict)):

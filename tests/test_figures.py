@@ -6,7 +6,8 @@ from PIL import Image
 
 from test_runlog import write_synthetic_log
 from vsloco.sim.runlog import RunLog
-from vsloco.studies.figures import _swing_intervals, make_figures
+from vsloco.studies.figures import make_figures
+from vsloco.studies.log_analysis import swing_intervals
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -49,6 +50,6 @@ def test_empty_log_gives_no_figures(tmp_path):
 def test_swing_intervals():
     t = np.arange(10) * 0.1
     contact = np.array([1, 0, 0, 1, 1, 0, 1, 1, 1, 0], dtype=float)
-    spans = _swing_intervals(t, contact)
+    spans = swing_intervals(t, contact)
     np.testing.assert_allclose(spans, [(0.1, 0.3), (0.5, 0.6), (0.9, 1.0)])
-    assert _swing_intervals(t, np.ones(10)) == []
+    assert swing_intervals(t, np.ones(10)) == []

@@ -11,7 +11,9 @@ from vsloco.controller.stance import nominal_stance
 from vsloco.sim.runlog import BASIC_CHANNELS, RunLog, load_log, standard_channels
 from vsloco.studies.animation import frame_rows, make_gif
 from vsloco.studies.figures import GIF_NAME, make_figures
-from vsloco.studies.walk_figures import comparison_figures, log_touchdowns, make_walk_figures
+from vsloco.studies.comparison_figures import comparison_figures
+from vsloco.studies.log_analysis import log_touchdowns
+from vsloco.studies.walk_figures import make_walk_figures
 
 DT = 0.005
 FEET_XY = ((0.4, 0.2224), (0.4, -0.2224), (-0.4, 0.2224), (-0.4, -0.2224))
@@ -130,7 +132,7 @@ def test_make_figures_dispatches_walk_logs(tmp_path, stance):
 
 
 def test_swing_profiles_and_landing_speeds_measure_the_swing_foot(stance):
-    from vsloco.studies.walk_figures import as_log, landing_speeds, swing_profiles
+    from vsloco.studies.log_analysis import as_log, landing_speeds, swing_profiles
     # the synthetic crawl's feet stay on the ground while their references rise 8 cm in 0.4 s
     times, z_err, vz_err = swing_profiles(as_log(walk_log(stance)))
     assert z_err.shape == vz_err.shape == (3, len(times))    # the 4th swing is cut by the log's end
