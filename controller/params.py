@@ -112,10 +112,8 @@ class ControllerParams:
     """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005."""
     stand_height: float = 0.74
     """m. Nominal pelvis height of the bent-knee stance (our choice: the straight-leg height is
-    0.934 m). On the steps a back foot still on the ground, 0.6 m behind the CoM while the front
-    feet stand 10 cm higher, reached its knee limit at 0.78 m and lost the ground: before the
-    planner's support guard, of the steps shifted by -0.05, 0, +0.05 and +0.10 m the crawl
-    climbed 2 at 0.78 m and 3 at 0.74 m. Default 0.74."""
+    0.934 m): on the steps a back foot still on the ground, 0.6 m behind the CoM while the front
+    feet stand 10 cm higher, needs the knee's range that a higher stance uses up. Default 0.74."""
 
     stance_foot_x: float = 0.45
     """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 20 cm

@@ -33,6 +33,10 @@ from .qp_build import QpDeclaration
 
 NAME = "force_qp"
 
+INPUT_NAMES = ("p_foot_com", "mass", "com_acc_des", "jc_act", "contact_mask")
+OUTPUT_NAMES = ("f_contact", "cost", "cost_wrench", "cost_torque_reg", "cost_f_reg", "wrench_residual",
+                "lam_x", "lam_g", "stationarity", "primal_infeasibility", "complementarity", "success")
+
 
 def _positive_int(name: str, value) -> None:
     if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -135,9 +139,8 @@ def _problem(params: Params, f: ca.SX, sym: dict[str, ca.SX]):
     return blk, outputs
 
 
-def declare(params: Params | None = None) -> QpDeclaration:
+def declare(params: Params) -> QpDeclaration:
     """The contact-force QP of Eq. 6/6a as a declaration (no solver)."""
-    params = params or Params()
     f = ca.SX.sym("f_contact", 3 * params.n_feet)
     sym = force_symbols(params)
     blk, _ = _problem(params, f, sym)
@@ -145,51 +148,21 @@ def declare(params: Params | None = None) -> QpDeclaration:
                          ubg=blk["ubg"], lbx=blk["lbx"], ubx=blk["ubx"], terms=blk["terms"])
 
 
-def qp_function(name: str, decl: QpDeclaration, parts: dict[str, int], outputs: dict[str, ca.SX],
-                kkt_tol: float, solver: str, solver_options: dict | None) -> ca.Function:
-    """One casadi.Function for a declared QP: inputs are the declaration's parameters; outputs
-    the decision pieces ``parts`` (name -> length, in the order of ``decl.x``; projected on the
-    simple bounds), ``cost`` (the objective evaluated at that point), the
-    cost terms, ``outputs`` (SX in x and the parameters), ``lam_x``, ``lam_g``, the KKT
-    residuals ``stationarity``, ``primal_infeasibility``, ``complementarity`` and ``success``
-    (1 when all three are below ``kkt_tol``), all computed inside the Function so generated
-    code reports them too."""
-    p_mx = [ca.MX.sym(k, s.sparsity()) for k, s in decl.p.items()]
-    res = qp_build.solve_declared(decl, name, p_mx, solver, solver_options)
-    # DAQP can leave a variable at an active bound off it by ~1e-13; projecting on the simple
-    # bounds makes a swing foot's force exactly zero (its bounds are [0, 0]).
-    bounds = ca.Function(name + "_bounds", decl.p_list(), [decl.lbx, decl.ubx])
-    lbx, ubx = bounds(*p_mx)
-    x = ca.fmin(ca.fmax(res.x, lbx), ubx)
-    post_names = list(decl.terms) + list(outputs)
-    post = ca.Function(name + "_post", [decl.x] + decl.p_list(),
-                       [decl.f] + list(decl.terms.values()) + list(outputs.values()))
-    post_out = post(x, *p_mx)
-    out, k = {}, 0
-    for part, size in parts.items():
-        out[part] = x[k:k + size]
-        k += size
-    out["cost"] = post_out[0]  # the objective at x (no cancellation against its constant part)
-    out.update(zip(post_names, post_out[1:]))
-    out.update(lam_x=res.lam_x, lam_g=res.lam_g, stationarity=res.stationarity,
-               primal_infeasibility=res.primal_infeasibility, complementarity=res.complementarity,
-               success=qp_build.success_flag(res, kkt_tol))
-    names = list(out)
-    return ca.Function(name, p_mx, [out[n] for n in names], decl.p_names(), names)
-
-
-def build(params: Params | None = None, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
-    """casadi.Function ``force_qp``: inputs p_foot_com, mass, com_acc_des, jc_act, contact_mask;
-    outputs f_contact, cost, cost_wrench, cost_torque_reg, cost_f_reg, wrench_residual,
-    lam_x, lam_g, stationarity, primal_infeasibility, complementarity, success."""
-    params = params or Params()
+def build(params: Params, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
+    """casadi.Function ``force_qp``: inputs INPUT_NAMES, outputs OUTPUT_NAMES
+    (`qp_build.qp_function`)."""
     decl = declare(params)
     _, outputs = _problem(params, decl.x, decl.p)
-    return qp_function(NAME, decl, {"f_contact": decl.x.numel()}, outputs, params.kkt_tol,
-                       solver, solver_options)
+    return qp_build.qp_function(NAME, decl, {"f_contact": decl.x.numel()}, outputs, params.kkt_tol,
+                                solver, solver_options, OUTPUT_NAMES)
 
 
-def random_instance(rng: np.random.Generator, params: Params | None = None) -> dict[str, np.ndarray]:
+def check_instance(params: Params, instance: dict) -> dict[str, np.ndarray]:
+    """Shape-check an input dict; returns float arrays reshaped to the Function's shapes."""
+    return qp_build.check_inputs(NAME, {k: s.shape for k, s in force_symbols(params).items()}, instance)
+
+
+def random_instance(rng: np.random.Generator, params: Params) -> dict[str, np.ndarray]:
     """A seeded random feasible instance (see instances.py)."""
     from .instances import force_qp_instance
-    return force_qp_instance(rng, params or Params())
+    return force_qp_instance(rng, params)

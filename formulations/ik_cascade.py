@@ -14,7 +14,7 @@ Eq. 2a on both levels, joints only (base velocities unbounded):
 i.e. joint position limits as velocity bounds over one control period ``dt``.
 
 Eq. 2b is imposed by parametrizing level 2 over the null space of J1 (qd = qd1* + Z z, see
-``declare``), an equivalent allowed by Issue 3 because DAQP fails on degenerate instances of
+``declare``), an equivalent form, because DAQP fails on degenerate instances of
 the equality form; qd1* is feasible for level 2 (z = 0), so level 2 is feasible whenever
 level 1 is. One casadi Function solves both levels (two conic calls in one graph). The
 verification model (studies/reference_motion.py) keeps Eq. 2b as written. Each level's QP
@@ -34,6 +34,9 @@ from vsloco.formulations.qp_build import FormulationError, QpDeclaration
 NAME = "ik_cascade"
 
 INPUT_NAMES = ("J1", "xd1", "J2", "xd2", "q_joint", "q_min", "q_max", "qd_max")
+OUTPUT_NAMES = ("qd1", "qd", "task1_error", "task2_error", "level1_drift", "cost1", "cost2", "cost",
+                "stationarity1", "primal_infeasibility1", "complementarity1", "stationarity2",
+                "primal_infeasibility2", "complementarity2", "success1", "success2", "success")
 
 
 @dataclass(frozen=True)
@@ -201,8 +204,7 @@ def build(params: Params, solver: str = "daqp", solver_options: dict | None = No
         "success2": s2,
         "success": ca.logic_and(s1, s2),
     }
-    names = list(out.keys())
-    return ca.Function(NAME, list(p_mx.values()), [out[k] for k in names], list(INPUT_NAMES), names)
+    return qp_build.function(NAME, p_mx, out, INPUT_NAMES, OUTPUT_NAMES)
 
 
 def check_instance(params: Params, instance: dict) -> dict[str, np.ndarray]:

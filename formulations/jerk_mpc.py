@@ -24,16 +24,10 @@ matrix form from constant condensed-LIP matrices (``declare(...).data``) rather 
 by differentiating the cost: the generated C is then under 1 MB and compiles in about a
 second (differentiated SX data: 4.7 MB, two minutes of gcc -O2).
 
-Weights: the paper gives no values for Eq. 1. Measured on a closed-loop crawl with 10 cm
-steps (t_a 0.5 s, t_s 1.0 s, margin 2 cm; zmp_ref jumps between support centroids):
-alpha 1e-1 / 1e-2 / 1e-3 give peak jerk 1.0 / 1.0 / 2.2 m/s^3, peak CoM acceleration
-0.13 / 0.28 / 0.40 m/s^2 and ZMP error to its reference 9 / 6 / 4 cm RMS, the ZMP touching
-the shrunk polygon on 3 / 1 / 0 % of the steps. Defaults alpha 1e-2, beta 1, gamma 1.
-gamma (the base-centre term, "to modulate the lower body away from leg singularities", Sec.
-2.1) was 0.1 first; in the DART crawl of CENTAURO's legs (feet 0.45 m out, 15 cm steps, 36 s)
-gamma 1 roughly halves the CoM's back-and-forth sway between support triangles, and the robot
-walked 0.59 m instead of -0.11 m, its stance feet slid 5.8 instead of 27 mm/s on average and
-the peak touchdown force fell from 1709 to 565 N.
+Weights: the paper gives no values for Eq. 1. Defaults alpha 1e-2 (a larger alpha smooths
+the jerk at the cost of ZMP tracking, a smaller one lets the ZMP ride the shrunk polygon's
+edge), beta 1, gamma 1 (the base-centre term, "to modulate the lower body away from leg
+singularities", Sec. 2.1: it damps the CoM's sway between support triangles).
 """
 from __future__ import annotations
 
@@ -51,6 +45,8 @@ INPUT_NAMES = ("x0", "zmp_ref", "xb_ref", "com_height", "com_offset", "polygon_a
                "polygon_b", "margin")
 TRAJ_OUTPUTS = ("com_pos", "com_vel", "com_acc", "jerk", "zmp", "base_pos")
 TERM_NAMES = ("jerk_cost", "zmp_cost", "base_cost")
+OUTPUT_NAMES = TRAJ_OUTPUTS + TERM_NAMES + ("polygon_slack", "cost", "lam_g", "stationarity",
+                                            "primal_infeasibility", "complementarity", "success")
 
 
 @dataclass(frozen=True)
@@ -68,8 +64,8 @@ class Params:
     n_legs: int = 4
     """-, legs swung one at a time in a crawl cycle; default 4 (quadruped, Sec. 2.1)."""
     horizon: int = 60
-    """steps, MPC horizon N; default 60 = one crawl cycle 4 (t_a + t_s) / dt (Issue 3:
-    horizon covering at least one full crawl cycle)."""
+    """steps, MPC horizon N; default 60 = one crawl cycle 4 (t_a + t_s) / dt: the
+    horizon covers at least one full crawl cycle."""
     n_halfplanes: int = 4
     """-, max half-planes K per step's support polygon; default 4 (quadrilateral, Eq. 1a)."""
     alpha: float = 1e-2
@@ -236,12 +232,8 @@ def build(params: Params, solver: str = "daqp", solver_options: dict | None = No
     out["polygon_slack"] = ub - dot
     out["cost"] = res.cost
     out["lam_g"] = res.lam_g
-    out["stationarity"] = res.stationarity
-    out["primal_infeasibility"] = res.primal_infeasibility
-    out["complementarity"] = res.complementarity
-    out["success"] = qp_build.success_flag(res, params.kkt_tol)
-    out_names = list(out.keys())
-    return ca.Function(NAME, p_mx, [out[k] for k in out_names], list(INPUT_NAMES), out_names)
+    out.update(qp_build.kkt_outputs(res, params.kkt_tol))
+    return qp_build.function(NAME, decl.p, out, INPUT_NAMES, OUTPUT_NAMES)
 
 
 def check_instance(params: Params, instance: dict) -> dict[str, np.ndarray]:

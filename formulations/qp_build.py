@@ -7,7 +7,12 @@ casadi ``conic`` of the chosen plugin around it, and forms KKT residuals of the 
 primal/dual pair so that a Function can report an honest ``success`` flag (casadi's
 ``conic`` exposes its return status only through ``stats()``, which generated code lacks).
 
-Used by ``jerk_mpc`` and ``ik_cascade``. casadi + numpy only.
+The formulation contract (``CONTRACT``): every formulation module has ``NAME``, a frozen
+``Params``, ``declare(params)`` (the problem, no solver), ``build(params, solver,
+solver_options)`` (the casadi Function), ``INPUT_NAMES`` and ``OUTPUT_NAMES`` (the Function's
+inputs and outputs, in order), ``check_instance(params, instance)`` and ``random_instance(rng,
+params)``. Every Function is assembled by ``function``, which holds it to its declared names;
+``qp_function`` is the whole output assembly of a single declared QP. casadi + numpy only.
 """
 from __future__ import annotations
 
@@ -23,8 +28,18 @@ CODEGEN_SOLVERS = ("daqp", "osqp", "qrqp")
 _BIG = 1e20
 
 
+CONTRACT = ("NAME", "Params", "declare", "build", "INPUT_NAMES", "OUTPUT_NAMES", "check_instance",
+            "random_instance")
+"""What every formulation module defines (module docstring)."""
+
+
 class FormulationError(ValueError):
     """Bad input to a formulation (unknown solver, wrong shape); maps to CLI exit 2."""
+
+
+def contract_gaps(module) -> list[str]:
+    """The names of ``CONTRACT`` that `module` lacks (empty: it keeps the contract)."""
+    return [name for name in CONTRACT if not hasattr(module, name)]
 
 
 @dataclass
@@ -182,6 +197,53 @@ def success_flag(res: QpSolve, tol: float) -> ca.MX:
     """1 when the returned point satisfies the KKT conditions to ``tol`` (scaled), else 0."""
     return ca.logic_and(ca.logic_and(res.stationarity <= tol, res.primal_infeasibility <= tol),
                         res.complementarity <= tol)
+
+
+def kkt_outputs(res: QpSolve, tol: float, suffix: str = "") -> dict[str, ca.MX]:
+    """The KKT residuals of a solve and its ``success`` flag, as outputs named with `suffix`."""
+    return {f"stationarity{suffix}": res.stationarity,
+            f"primal_infeasibility{suffix}": res.primal_infeasibility,
+            f"complementarity{suffix}": res.complementarity, f"success{suffix}": success_flag(res, tol)}
+
+
+def function(name: str, inputs: dict, outputs: dict, input_names, output_names) -> ca.Function:
+    """The formulation's casadi Function from its input symbols and output expressions by name;
+    FormulationError unless they are exactly ``input_names`` and ``output_names``, in order."""
+    for what, given, declared in (("inputs", inputs, input_names), ("outputs", outputs, output_names)):
+        if tuple(given) != tuple(declared):
+            raise FormulationError(f"{name}: {what} {list(given)} differ from the declared {list(declared)}")
+    return ca.Function(name, list(inputs.values()), [outputs[k] for k in output_names], list(input_names),
+                       list(output_names))
+
+
+def qp_function(name: str, decl: QpDeclaration, parts: dict[str, int], outputs: dict[str, ca.SX],
+                kkt_tol: float, solver: str, solver_options: dict | None, output_names) -> ca.Function:
+    """One casadi.Function for a declared QP: inputs are the declaration's parameters; outputs
+    the decision pieces ``parts`` (name -> length, in the order of ``decl.x``; projected on the
+    simple bounds), ``cost`` (the objective evaluated at that point), the cost terms,
+    ``outputs`` (SX in x and the parameters), ``lam_x``, ``lam_g``, the KKT residuals
+    ``stationarity``, ``primal_infeasibility``, ``complementarity`` and ``success`` (1 when all
+    three are below ``kkt_tol``), all computed inside the Function so generated code reports
+    them too."""
+    p_mx = {k: ca.MX.sym(k, s.sparsity()) for k, s in decl.p.items()}
+    res = solve_declared(decl, name, list(p_mx.values()), solver, solver_options)
+    # DAQP can leave a variable at an active bound off it by ~1e-13; projecting on the simple
+    # bounds makes a swing foot's force exactly zero (its bounds are [0, 0]).
+    bounds = ca.Function(name + "_bounds", decl.p_list(), [decl.lbx, decl.ubx])
+    lbx, ubx = bounds(*p_mx.values())
+    x = ca.fmin(ca.fmax(res.x, lbx), ubx)
+    post_names = list(decl.terms) + list(outputs)
+    post = ca.Function(name + "_post", [decl.x] + decl.p_list(),
+                       [decl.f] + list(decl.terms.values()) + list(outputs.values()))
+    post_out = post(x, *p_mx.values())
+    out, k = {}, 0
+    for part, size in parts.items():
+        out[part] = x[k:k + size]
+        k += size
+    out["cost"] = post_out[0]  # the objective at x (no cancellation against its constant part)
+    out.update(zip(post_names, post_out[1:]))
+    out.update(lam_x=res.lam_x, lam_g=res.lam_g, **kkt_outputs(res, kkt_tol))
+    return function(name, p_mx, out, decl.p_names(), output_names)
 
 
 def check_inputs(name: str, shapes: dict[str, tuple[int, int]], instance: dict) -> dict[str, np.ndarray]:

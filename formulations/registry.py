@@ -1,12 +1,14 @@
-"""Registry of the formulations: name -> module (each with NAME, Params, declare, build,
-random_instance). The motion formulations (jerk_mpc, ik_cascade) are written by another
-helper to the same interface and are registered whenever their modules are present; a
-present module that fails to import raises (it is not skipped silently)."""
+"""Registry of the formulations: name -> module, each keeping the formulation contract
+(`qp_build.CONTRACT`: NAME, Params, declare, build, INPUT_NAMES, OUTPUT_NAMES, check_instance,
+random_instance). A module that fails to import, or lacks part of the contract, raises (it is
+not skipped silently)."""
 from __future__ import annotations
 
 import importlib
 import importlib.util
 from types import ModuleType
+
+from .qp_build import contract_gaps
 
 ORDER = ("jerk_mpc", "ik_cascade", "force_qp", "stiffness_qp")
 
@@ -17,7 +19,11 @@ def _load() -> dict[str, ModuleType]:
         full = f"{__package__}.{name}"
         if importlib.util.find_spec(full) is None:
             continue
-        out[name] = importlib.import_module(full)
+        module = importlib.import_module(full)
+        gaps = contract_gaps(module)
+        if gaps:
+            raise ImportError(f"{full}: lacks {', '.join(gaps)} of the formulation contract")
+        out[name] = module
     return out
 
 

@@ -51,10 +51,16 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import force_qp
+from . import force_qp, qp_build
 from .qp_build import QpDeclaration
 
 NAME = "stiffness_qp"
+
+INPUT_NAMES = force_qp.INPUT_NAMES + ("h_act", "kp_prev", "q_err", "qd_err", "a_p", "kc_des", "e_tank")
+OUTPUT_NAMES = ("f_contact", "kp_dot", "tau_limit_slack", "cost", "cost_wrench", "cost_torque_reg", "cost_f_reg",
+                "cost_cart_stiffness", "cost_null_stiffness", "cost_stiffness_rate", "cost_tau_slack", "kp_pitch",
+                "tau_pitch", "kc_z", "tank_rows", "wrench_residual", "lam_x", "lam_g", "stationarity",
+                "primal_infeasibility", "complementarity", "success")
 
 
 def _nonneg_tuple(name: str, value, n: int) -> None:
@@ -203,9 +209,9 @@ def row_groups(params: Params | None = None) -> dict[str, slice]:
             "tank_rows": slice(nf + 2 * npitch, nf + 2 * npitch + p.n_feet)}
 
 
-def declare(params: Params | None = None) -> QpDeclaration:
+def declare(params: Params) -> QpDeclaration:
     """The QP of Eq. 18 / 18a-18e as a declaration (no solver); x = [f, kp_dot, epsilon]."""
-    p = params or Params()
+    p = params
     x = ca.SX.sym("x", 3 * p.n_feet + 2 * p.n_pitch)
     sym = _symbols(p)
     prob, _ = _problem(p, x, sym)
@@ -213,16 +219,20 @@ def declare(params: Params | None = None) -> QpDeclaration:
                          ubg=prob["ubg"], lbx=prob["lbx"], ubx=prob["ubx"], terms=prob["terms"])
 
 
-def build(params: Params | None = None, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
-    """casadi.Function ``stiffness_qp``. Inputs: p_foot_com, mass, com_acc_des, jc_act,
-    contact_mask, h_act, kp_prev, q_err, qd_err, a_p, kc_des, e_tank. Outputs: f_contact,
-    kp_dot, tau_limit_slack, cost, the cost_* terms, kp_pitch, tau_pitch, kc_z, tank_rows,
-    wrench_residual, lam_x, lam_g, KKT residuals and success (see force_qp.qp_function)."""
-    p = params or Params()
+def build(params: Params, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
+    """casadi.Function ``stiffness_qp``: inputs INPUT_NAMES; outputs OUTPUT_NAMES: the decision
+    pieces f_contact, kp_dot, tau_limit_slack, cost, the cost_* terms, kp_pitch, tau_pitch, kc_z,
+    tank_rows, wrench_residual, multipliers, KKT residuals and success (`qp_build.qp_function`)."""
+    p = params
     decl = declare(p)
     _, outputs = _problem(p, decl.x, decl.p)
     parts = {"f_contact": 3 * p.n_feet, "kp_dot": p.n_pitch, "tau_limit_slack": p.n_pitch}
-    return force_qp.qp_function(NAME, decl, parts, outputs, p.kkt_tol, solver, solver_options)
+    return qp_build.qp_function(NAME, decl, parts, outputs, p.kkt_tol, solver, solver_options, OUTPUT_NAMES)
+
+
+def check_instance(params: Params, instance: dict) -> dict[str, np.ndarray]:
+    """Shape-check an input dict; returns float arrays reshaped to the Function's shapes."""
+    return qp_build.check_inputs(NAME, {k: s.shape for k, s in _symbols(params).items()}, instance)
 
 
 def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float) -> np.ndarray:
@@ -241,7 +251,7 @@ def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float) -> n
     return np.clip(e0, 0.0, e_max)
 
 
-def random_instance(rng: np.random.Generator, params: Params | None = None) -> dict[str, np.ndarray]:
+def random_instance(rng: np.random.Generator, params: Params) -> dict[str, np.ndarray]:
     """A seeded random feasible instance (see instances.py)."""
     from .instances import stiffness_qp_instance
-    return stiffness_qp_instance(rng, params or Params())
+    return stiffness_qp_instance(rng, params)

@@ -26,7 +26,7 @@ robot's whole weight (113.66 kg x 9.81 m/s^2)."""
 
 @dataclass(frozen=True)
 class SimParams:
-    """The simulated world and its multi-rate loop (issue 2, Sec. 2 rates)."""
+    """The simulated world and its multi-rate loop (rates of Sec. 2, Figure 2)."""
 
     physics_dt: float = 0.0005
     """s. Physics step; the joint impedance is evaluated at every step. Default 0.0005 (2 kHz):
@@ -45,7 +45,7 @@ class SimParams:
     fall_height: float = 0.55
     """m. A pelvis lower than this above the ground under it is a fall. Default 0.55."""
     fall_tilt_deg: float = 30.0
-    """deg. A base tilt larger than this is a fall (issue 2). Default 30."""
+    """deg. A base tilt larger than this is a fall. Default 30."""
     contact: ContactParams = field(default_factory=ContactParams)
     """Wheel-ground contact model (`vsloco.sim.contact`)."""
     robot: RobotParams = field(default_factory=RobotParams)
@@ -88,9 +88,7 @@ class RunConfig:
     mode: str = "variable"
     """Pitch-joint stiffness mode: 'variable' (Eq. 18 with tanks), 'high' or 'low' (fixed gains,
     Sec. 4.2.2); standing uses the high gains in variable mode: it has no stiffness QP. Default
-    'variable', the paper's pipeline (issue 5). Fixed high stiffness is the more robust crawl
-    here: it climbed 4 of 5 shifted versions of the steps, variable 2 of 5
-    (`vsloco study steps-offsets`)."""
+    'variable', the paper's pipeline."""
     terrain: str = "steps"
     """'flat', 'steps' or the path of a TOML file listing boxes. Default 'steps' (the paper's
     two steps, Sec. 4.2)."""

@@ -1,4 +1,4 @@
-"""Walk metrics for summary.json (issue 4, item 8): success, distance, touchdowns, impacts, tracking.
+"""Walk metrics for summary.json: success, distance, touchdowns, impacts, tracking.
 
 numpy only. Every function reads the log through `log[name]` (an array of rows), so it takes the
 runner's in-memory `RunLog` (rows written so far) as well as a dict from `runlog.load_log`.
@@ -39,9 +39,9 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 TOUCHDOWN_WINDOW_S = 0.3
-"""s. Window after a touchdown in which its impact force is looked for (issue 4)."""
+"""s. Window after a touchdown in which its impact force is looked for."""
 GOAL_TOLERANCE_M = 0.05
-"""m. The base may stop this far short of the goal x and still count as arrived (issue 4)."""
+"""m. The base may stop this far short of the goal x and still count as arrived."""
 N_LEGS = 4
 CHATTER_MARGIN_S = 0.3
 """s. A stance tick counts for `stance_force_chatter` this long after lift-off's end and before the next lift-off."""
@@ -151,7 +151,7 @@ def stance_force_chatter(log: Any, margin: float = CHATTER_MARGIN_S,
 
 def walk_summary(log: Any, touchdowns: Sequence[dict], goal_x: float, fell: bool,
                  pitch_joints: Sequence[int], window: float = TOUCHDOWN_WINDOW_S) -> dict[str, Any]:
-    """The walk's entries of summary.json (issue 4, item 8).
+    """The walk's entries of summary.json.
 
     success: the final base x is within GOAL_TOLERANCE_M of `goal_x` (or past it) and the robot
     did not fall. distance_m / base_height_gain_m: final minus initial base x / z.

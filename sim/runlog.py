@@ -89,7 +89,7 @@ STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str]] = {
 BASIC_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des",
                   "tau_ff", "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact", "phase")
 
-# summary.json: these keys first, in this order (issue 2, item 5); the rest sorted after them.
+# summary.json: these keys first, in this order; the rest sorted after them.
 SUMMARY_KEYS = ("scenario", "mode", "terrain", "duration_s", "sim_dt", "fell", "fall_reason",
                 "base_final_xyz", "base_max_drift_m", "realtime_factor", "control_tick_median_ms")
 
@@ -240,7 +240,7 @@ def write_summary(path: Path | str, summary: Mapping[str, Any]) -> Path:
 def fall_check(base_height_above_ground: float, rpy, fall_height: float,
                fall_tilt_deg: float) -> tuple[bool, str]:
     """(fell, reason): base lower than `fall_height` above the ground under it, or base z axis
-    tilted more than `fall_tilt_deg` from vertical (issue 2). `rpy` is ZYX roll, pitch, yaw;
+    tilted more than `fall_tilt_deg` from vertical. `rpy` is ZYX roll, pitch, yaw;
     the tilt is acos(cos(roll) cos(pitch)), independent of yaw. Reason is "" when standing."""
     if not base_height_above_ground >= fall_height:  # NaN counts as a fall
         return True, (f"base height {base_height_above_ground:.3f} m below "

@@ -125,9 +125,8 @@ class Interrupted(KeyboardInterrupt):
 class _Signals:
     """SIGINT and SIGTERM while a run is set up raise `Interrupted` at once; once `defer` is
     set (the loop and the save), they only record `signum` (the first one received): the loop
-    stops at its next physics step and the log is saved whatever else arrives (two Ctrl-C 20 ms
-    apart used to interrupt the save itself, and SIGTERM killed the process). Outside the main
-    thread, a no-op."""
+    stops at its next physics step and the log is saved whatever else arrives (a second Ctrl-C
+    during the save, a SIGTERM). Outside the main thread, a no-op."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 

@@ -4,7 +4,7 @@ The loader is generic over nested frozen dataclasses: it walks `dataclasses.fiel
 resolved type hints, so a sub-tree added to `RunConfig` later (formulation parameters, planner,
 MPC) is read and written with no change here.
 
-Rules (issue 2, item 7):
+Rules:
 - a key that is not a field is an error naming its dotted path;
 - values are type-checked against the field's annotation: ints are accepted for floats, lists for
   tuples (of the annotated length), but a bool is never an int or a float and an int is never a

@@ -83,7 +83,7 @@ def _ratio(a, b):
 
 
 def paper_checks(rows: dict[str, dict]) -> list[dict]:
-    """The paper's qualitative findings as checks on the measured rows (issue 5's acceptance):
+    """The paper's qualitative findings (Sec. 4.2) as checks on the measured rows:
     each {"check", "measured", "holds"}; `holds` is None when a run is missing."""
     def get(label, key):
         return rows.get(label, {}).get(key)

@@ -117,6 +117,8 @@ def verify_formulation(name: str, n_instances: int = 200, seed: int = 0, cache_d
     rng = np.random.default_rng(seed)
     instances = [module.random_instance(rng, params) for _ in range(n_instances)]
     instances += list(extra_instances or [])
+    for inst in instances:  # FormulationError (exit 2) on an instance the Function cannot take
+        module.check_instance(params, inst)
     for k, inst in enumerate(instances):
         call(**inst)
         if not call.success:

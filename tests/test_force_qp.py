@@ -32,7 +32,7 @@ def test_skew_is_the_cross_product():
 
 
 def test_hessian_strictly_convex(cases):
-    decl = force_qp.declare()
+    decl = force_qp.declare(force_qp.Params())
     data = qp_build.qp_data_function(decl, "d")
     for inst, _ in cases:
         h = np.array(data(**inst)["h"])

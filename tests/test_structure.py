@@ -109,3 +109,11 @@ def test_log_analysis_does_without_matplotlib():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "False"
+
+
+def test_no_issue_numbers_in_the_packages_code():
+    import re
+    pattern = re.compile(r"\bissues? ?#?\d", re.IGNORECASE)
+    found = [f"{path.relative_to(ROOT)}:{k}" for path in MODULES.values()
+             for k, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
+    assert not found, found

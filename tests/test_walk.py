@@ -1,4 +1,4 @@
-"""The blind crawl in closed loop (issue 4): invariants of short headless runs.
+"""The blind crawl in closed loop: invariants of short headless runs.
 
 The whole walks (56 s on flat ground, 75 s up the steps) are too long for the suite: their
 figures come from `vsloco sim` and `vsloco study`. Here: the first swing lifts, lands (a
