@@ -51,7 +51,7 @@ def plan(solver, n=6):
 
 def test_the_margin_shrinks_each_polygon_by_at_most_half_its_depth():
     args = plan(Solver(FAILED)).inputs(0.0, planner(SQUARE))
-    a, b = args["polygon_a"][:4], args["polygon_b"][:4]
+    b = args["polygon_b"][:4]
     # the square's edges are 0.2 and 0.3 m from its centre: each moves in by the 2 cm margin
     np.testing.assert_allclose(np.sort(b), [0.18, 0.18, 0.28, 0.28], rtol=1e-12)
     assert args["margin"] == 0.0  # applied here, per polygon
