@@ -15,6 +15,8 @@ A failed solve never reaches the joints: each part keeps its last good solution 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from vsloco.controller.com_plan import CoMPlan
@@ -39,9 +41,23 @@ LOG_CHANNELS = {
 """The walk's log channels; its feedforward adds its own (`feedforward`)."""
 
 
+@dataclass
+class WalkParts:
+    """The walk's named parts (module docstring) and the joint damping they share."""
+
+    planner: CrawlPlanner
+    com: CoMPlan
+    ik: IKTaskStack
+    feedforward: ForceFeedforward | VariableFeedforward
+    events: ContactEvents
+    kd: np.ndarray
+    com_xyz: np.ndarray
+    """m. The CoM in the nominal stance q0."""
+
+
 def build_parts(model: RobotModel, params: ControllerParams, planner_params: PlannerParams, q0: np.ndarray,
                 mode: str, solvers: dict, goal_x: float, mpc_params, stiffness_params=None,
-                gains: WalkGains = WalkGains()) -> dict:
+                gains: WalkGains = WalkGains()) -> WalkParts:
     """The walk's parts from the nominal stance q0 (module docstring). `solvers` by formulation
     name; `mpc_params`: the jerk MPC's Params (dt, horizon, n_halfplanes); `stiffness_params`:
     the stiffness QP's Params, needed in mode "variable" only."""
@@ -58,8 +74,7 @@ def build_parts(model: RobotModel, params: ControllerParams, planner_params: Pla
     if mode == "variable":
         feedforward = VariableFeedforward(VariableStiffness(stiffness_params, params, solvers["stiffness_qp"]),
                                           forces, kp)
-    return {"planner": planner, "com": com_plan, "ik": ik, "feedforward": feedforward,
-            "events": ContactEvents(planner), "kd": kd, "com_measured": com}
+    return WalkParts(planner, com_plan, ik, feedforward, ContactEvents(planner), kd, com)
 
 
 class WalkController:
@@ -72,13 +87,9 @@ class WalkController:
         parts = build_parts(model, params, planner_params, q0, mode, solvers, goal_x, mpc_params,
                             stiffness_params, gains)
         self.model, self.params, self.mode, self.solvers, self.goal_x = model, params, mode, solvers, goal_x
-        self.planner: CrawlPlanner = parts["planner"]
-        self.com: CoMPlan = parts["com"]
-        self.ik: IKTaskStack = parts["ik"]
-        self.feedforward: ForceFeedforward | VariableFeedforward = parts["feedforward"]
-        self.events: ContactEvents = parts["events"]
-        self.kd = parts["kd"]
-        self.com_measured = parts["com_measured"]
+        self.planner, self.com, self.ik = parts.planner, parts.com, parts.ik
+        self.feedforward, self.events, self.kd = parts.feedforward, parts.events, parts.kd
+        self.com_measured = parts.com_xyz
         """m. The CoM at the last tick's measured state (the MPC's re-anchor point)."""
         self.LOG_CHANNELS = {**LOG_CHANNELS, **self.feedforward.LOG_CHANNELS}
 
