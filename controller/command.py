@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -48,6 +48,7 @@ class Report:
     """m. Base x at which a walk counts as arrived (None: no goal)."""
 
 
+@runtime_checkable
 class Controller(Protocol):
     """The contract between a controller and the multi-rate loop."""
 

@@ -262,8 +262,8 @@ def loop(s: Setup, signals: _Signals, progress: bool) -> LoopState:
     bar = Progress(s.cfg.duration, enabled=progress)
     wall0 = time.perf_counter()
     try:
-        for st.k in range(int(round(s.cfg.duration / dt))):
-            k = st.k
+        for k in range(int(round(s.cfg.duration / dt))):
+            st.k = k
             if signals.signum:
                 raise KeyboardInterrupt
             if k % est_steps == 0 or k % ctrl_steps == 0:
