@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from vsloco.controller.params import ControllerParams, _non_negative, _positive
+from vsloco.controller.params import ControllerParams, check_non_negative, check_positive
 from vsloco.controller.robot_description import RobotParams
 from vsloco.controller.planner import PlannerParams
 from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
@@ -26,7 +26,7 @@ robot's whole weight (113.66 kg x 9.81 m/s^2)."""
 
 @dataclass(frozen=True)
 class SimParams:
-    """The simulated world and its multi-rate loop (issue 2, Sec. 2 rates)."""
+    """The simulated world and its multi-rate loop (rates of Sec. 2, Figure 2)."""
 
     physics_dt: float = 0.0005
     """s. Physics step; the joint impedance is evaluated at every step. Default 0.0005 (2 kHz):
@@ -45,7 +45,7 @@ class SimParams:
     fall_height: float = 0.55
     """m. A pelvis lower than this above the ground under it is a fall. Default 0.55."""
     fall_tilt_deg: float = 30.0
-    """deg. A base tilt larger than this is a fall (issue 2). Default 30."""
+    """deg. A base tilt larger than this is a fall. Default 30."""
     contact: ContactParams = field(default_factory=ContactParams)
     """Wheel-ground contact model (`vsloco.sim.contact`)."""
     robot: RobotParams = field(default_factory=RobotParams)
@@ -59,15 +59,15 @@ class SimParams:
     the contact estimator read (the log keeps the true ones). Default 0."""
 
     def __post_init__(self) -> None:
-        _positive("sim.physics_dt", self.physics_dt)
-        _positive("sim.control_rate_hz", self.control_rate_hz)
-        _positive("sim.estimator_rate_hz", self.estimator_rate_hz)
-        _positive("sim.planner_rate_hz", self.planner_rate_hz)
-        _non_negative("sim.friction", self.friction)
-        _non_negative("sim.torque_noise_std", self.torque_noise_std)
-        _non_negative("sim.joint_position_noise_std", self.joint_position_noise_std)
-        _non_negative("sim.joint_velocity_noise_std", self.joint_velocity_noise_std)
-        _positive("sim.fall_tilt_deg", self.fall_tilt_deg)
+        check_positive("sim.physics_dt", self.physics_dt)
+        check_positive("sim.control_rate_hz", self.control_rate_hz)
+        check_positive("sim.estimator_rate_hz", self.estimator_rate_hz)
+        check_positive("sim.planner_rate_hz", self.planner_rate_hz)
+        check_non_negative("sim.friction", self.friction)
+        check_non_negative("sim.torque_noise_std", self.torque_noise_std)
+        check_non_negative("sim.joint_position_noise_std", self.joint_position_noise_std)
+        check_non_negative("sim.joint_velocity_noise_std", self.joint_velocity_noise_std)
+        check_positive("sim.fall_tilt_deg", self.fall_tilt_deg)
         for name, rate in (("control_rate_hz", self.control_rate_hz),
                            ("estimator_rate_hz", self.estimator_rate_hz),
                            ("planner_rate_hz", self.planner_rate_hz)):
@@ -88,9 +88,7 @@ class RunConfig:
     mode: str = "variable"
     """Pitch-joint stiffness mode: 'variable' (Eq. 18 with tanks), 'high' or 'low' (fixed gains,
     Sec. 4.2.2); standing uses the high gains in variable mode: it has no stiffness QP. Default
-    'variable', the paper's pipeline (issue 5). Fixed high stiffness is the more robust crawl
-    here: it climbed 4 of 5 shifted versions of the steps, variable 2 of 5
-    (`vsloco study steps-offsets`)."""
+    'variable', the paper's pipeline."""
     terrain: str = "steps"
     """'flat', 'steps' or the path of a TOML file listing boxes. Default 'steps' (the paper's
     two steps, Sec. 4.2)."""
@@ -127,5 +125,5 @@ class RunConfig:
             raise ValueError(f"scenario: must be one of {', '.join(SCENARIOS)}, got {self.scenario!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
-        _positive("duration", self.duration)
-        _positive("distance", self.distance)
+        check_positive("duration", self.duration)
+        check_positive("distance", self.distance)

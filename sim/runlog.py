@@ -89,7 +89,7 @@ STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str]] = {
 BASIC_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des",
                   "tau_ff", "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact", "phase")
 
-# summary.json: these keys first, in this order (issue 2, item 5); the rest sorted after them.
+# summary.json: these keys first, in this order; the rest sorted after them.
 SUMMARY_KEYS = ("scenario", "mode", "terrain", "duration_s", "sim_dt", "fell", "fall_reason",
                 "base_final_xyz", "base_max_drift_m", "realtime_factor", "control_tick_median_ms")
 
@@ -166,7 +166,7 @@ class RunLog:
         full_meta.setdefault("versions", versions())
         entries = {name: arr[: self.rows] for name, arr in self._arrays.items()}
         entries["schema"] = np.array(json.dumps(self.schema, sort_keys=True))
-        entries["meta"] = np.array(json.dumps(_jsonable(full_meta), sort_keys=True))
+        entries["meta"] = np.array(json.dumps(jsonable(full_meta), sort_keys=True))
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **entries)
@@ -202,13 +202,14 @@ def versions() -> dict[str, str]:
 # --------------------------------------------------------------------------- summary.json
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """`value` in JSON types: numpy arrays and scalars, tuples, paths and keys converted; NaN and inf become None."""
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, np.integer):
@@ -228,7 +229,7 @@ def write_summary(path: Path | str, summary: Mapping[str, Any]) -> Path:
     ordered = {k: summary[k] for k in SUMMARY_KEYS if k in summary}
     ordered.update({k: summary[k] for k in sorted(summary) if k not in ordered})
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(ordered), indent=2) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(jsonable(ordered), indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, path)
     return path
 
@@ -239,7 +240,7 @@ def write_summary(path: Path | str, summary: Mapping[str, Any]) -> Path:
 def fall_check(base_height_above_ground: float, rpy, fall_height: float,
                fall_tilt_deg: float) -> tuple[bool, str]:
     """(fell, reason): base lower than `fall_height` above the ground under it, or base z axis
-    tilted more than `fall_tilt_deg` from vertical (issue 2). `rpy` is ZYX roll, pitch, yaw;
+    tilted more than `fall_tilt_deg` from vertical. `rpy` is ZYX roll, pitch, yaw;
     the tilt is acos(cos(roll) cos(pitch)), independent of yaw. Reason is "" when standing."""
     if not base_height_above_ground >= fall_height:  # NaN counts as a fall
         return True, (f"base height {base_height_above_ground:.3f} m below "
