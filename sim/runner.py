@@ -163,6 +163,12 @@ class Setup:
     log: RunLog
     q0: np.ndarray
 
+    def impedance(self, cmd: Command) -> np.ndarray:
+        """Eq. 9 on the measured joint state, saturated at the URDF efforts (a new array)."""
+        pos, vel = self.world.joint_state()
+        tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
+        return np.clip(tau, -self.model.tau_max, self.model.tau_max, out=tau)
+
 
 @dataclass
 class LoopState:
@@ -258,7 +264,7 @@ def loop(s: Setup, signals: _Signals, progress: bool) -> LoopState:
     est_steps, ctrl_steps, plan_steps = (_period_steps(r, dt) for r in
                                          (sp.estimator_rate_hz, sp.control_rate_hz, sp.planner_rate_hz))
     rng = np.random.default_rng(s.cfg.seed)
-    tau_max = s.model.tau_max
+    impedance = s.impedance
     bar = Progress(s.cfg.duration, enabled=progress)
     wall0 = time.perf_counter()
     try:
@@ -280,10 +286,7 @@ def loop(s: Setup, signals: _Signals, progress: bool) -> LoopState:
                 if _control_tick(s, st, k * dt, q, v, q_meas, v_meas):
                     break
                 bar.update(k * dt)
-            cmd = st.cmd
-            pos, vel = world.joint_state()
-            tau = st.tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
-            np.clip(tau, -tau_max, tau_max, out=tau)
+            tau = st.tau = impedance(st.cmd)
             if not math.isfinite(tau.sum()):  # the last gate: clipping keeps inf finite, not NaN
                 bad = [int(j) for j in np.flatnonzero(~np.isfinite(tau))]
                 st.stop_reason = f"non-finite torque at t = {k * dt:.4f} s on joints {bad}"

@@ -5,7 +5,8 @@
                [--config FILE] [--set KEY=VALUE ...] [--out DIR] [--seed N] [--no-progress]
                [--no-figures] [--replay]
     vsloco replay RUN_DIR [--out FILE] [--spawn]
-    vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N]
+    vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N] [--sweep | --closed-loop]
+    vsloco profile [--mode M] [--terrain T] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--json FILE]
     vsloco study paper|steps-offsets|late-swing|population|contact-stiffness [--out DIR] [--duration S]
                  [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures] [--figures]
                  [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick] [--replay]
@@ -132,7 +133,25 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--sweep", action="store_true",
                        help="instead: runs per hour of the sweep engines (local 1 and 2 jobs, local Ray) "
                             "on a batch of short flat walks (--instances: the batch size, default 6)")
+    bench.add_argument("--closed-loop", action="store_true",
+                       help="instead: real-time factor and control tick median/p99 of a short steps walk "
+                            "per mode (high, variable), beside the solver table")
     bench.set_defaults(func=cmd_bench)
+
+    prof = sub.add_parser("profile", help="run a short walk and split its loop's wall time into physics, "
+                          "impedance, contact, estimator, planner and MPC, IK, QP, model, logging")
+    prof.add_argument("--scenario", choices=SCENARIOS, default=None, help="scenario (default 'walk')")
+    prof.add_argument("--duration", type=_non_negative_float, default=8.0, metavar="S",
+                      help="simulated time in seconds (default 8)")
+    prof.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode (default 'variable')")
+    prof.add_argument("--terrain", default="steps", metavar="flat|steps|FILE.toml",
+                      help="built-in terrain name or a TOML terrain file (default steps)")
+    prof.add_argument("--config", type=Path, default=None, metavar="FILE",
+                      help="TOML file overriding the default configuration")
+    prof.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_", help=SET_HELP)
+    prof.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
+    prof.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the breakdown as JSON")
+    prof.set_defaults(func=cmd_profile, distance=None, no_touchdown_adaptation=False)
 
     study = sub.add_parser("study", help="run a named study as a sweep: 'paper' (Sec. 4.2 comparison on "
                            "the steps), 'steps-offsets' (the steps shifted along x), 'late-swing', "
@@ -178,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
         return int(exc.code or 0)
     if args.command is None:
-        return _fail("a command is required: sim, replay, generate, verify, bench or study "
+        return _fail("a command is required: sim, replay, generate, verify, bench, profile or study "
                      "(see vsloco --help)")
     try:
         return int(args.func(args))
@@ -452,11 +471,34 @@ def cmd_verify(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.json is not None and not args.json.parent.resolve().is_dir():
         return _fail(f"--json {args.json}: no folder {args.json.parent} to write it in")
+    if getattr(args, "closed_loop", False):
+        return _call("vsloco.studies.bench", "bench_closed_loop", json_path=args.json)
     if getattr(args, "sweep", False):
         return _call("vsloco.studies.sweep_bench", "bench_sweeps", json_path=args.json,
                      n_instances=args.instances)
     return _call("vsloco.studies.bench", "bench_all", json_path=args.json,
                  n_instances=args.instances)
+
+
+def cmd_profile(args: argparse.Namespace) -> int:
+    if args.json is not None and not args.json.parent.resolve().is_dir():
+        return _fail(f"--json {args.json}: no folder {args.json.parent} to write it in")
+    cfg = resolve_config(args)
+    from vsloco.sim import runner
+    from vsloco.sim.profile import format_profile, profile_run, write_profile
+    try:
+        runner.check_start_state(cfg)
+    except runner.SetupError as exc:
+        raise BadInput(f"config: {exc}") from None
+    try:
+        result = profile_run(cfg)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(format_profile(result))
+    if args.json is not None:
+        print(f"wrote {write_profile(result, args.json)}")
+    return 0
 
 
 STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness")
