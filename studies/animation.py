@@ -23,6 +23,7 @@ from matplotlib.animation import PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
+from matplotlib.ticker import MultipleLocator
 from PIL import Image
 
 from vsloco.controller.model import RobotModel
@@ -133,6 +134,10 @@ def make_gif(log: Any, out_path: Path | str, fps: float = 10.0, every: int | Non
     ax.set_facecolor("#eef3f8")
     ax.tick_params(direction="in", pad=-14, labelsize=7)
     ax.grid(True, alpha=0.3)
+    # Fixed half-metre ticks: the following camera moves every frame, and laying out the labels
+    # of the default locator's finer ticks was the largest part of a frame's time.
+    ax.xaxis.set_major_locator(MultipleLocator(0.5))
+    ax.yaxis.set_major_locator(MultipleLocator(0.5))
     if world_terrain is not None:
         for box in world_terrain.boxes:
             (x, _, z), (sx, _, sz) = box.position, box.size

@@ -109,26 +109,55 @@ FIGURES: dict[str, tuple[tuple[tuple[str, ...], ...], Callable[[dict[str, Any]],
 GIF_NAME = "walk.gif"
 
 
+def _gif_in_child(log_path: Path, gif_path: Path) -> Path:
+    from vsloco.studies.animation import make_gif
+    return make_gif(log_path, gif_path)
+
+
+def _gif_process():
+    """A one-process pool for the GIF, drawn while this process draws the PNGs; None where a
+    second process cannot help or cannot start (one CPU, no fork, a daemonic sweep worker)."""
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    if (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1) < 2:
+        return None
+    if mp.current_process().daemon or "fork" not in mp.get_all_start_methods():
+        return None
+    return ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+
+
 def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
-                 animation: bool = True) -> list[Path]:
+                 animation: bool = True, parallel: bool = True) -> list[Path]:
     """Draw every figure whose channels the log has; return the PNG (and GIF) paths written.
     A log with no rows gives no figures. A walk log (it has `swing_leg`) also gets the walk
     figures of `walk_figures.make_walk_figures` and, if `animation`, the side-view GIF
-    (`animation.make_gif`, GIF_NAME)."""
+    (`animation.make_gif`, GIF_NAME), drawn in a second process while the PNGs are drawn here
+    when `parallel` and the machine has a second CPU for it."""
     log = load_log(log_path)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if "t" not in log or len(log["t"]) == 0:
         return []
-    written = []
-    for name, (needs, build) in FIGURES.items():
-        if not all(any(ch in log for ch in group) for group in needs):
-            continue
-        written.append(save(build(log), out_dir / f"{name}.png", dpi))
-    if all(ch in log for ch in WALK_CHANNELS):
-        written += walk_figures.make_walk_figures(log, out_dir, dpi=dpi)
-        written += stiffness_figures.make_stiffness_figures(log, out_dir, dpi=dpi)  # variable mode only
-        if animation and all(ch in log for ch in ("base_quat", "q")):
+    walk = all(ch in log for ch in WALK_CHANNELS)
+    gif = walk and animation and all(ch in log for ch in ("base_quat", "q"))
+    pool = _gif_process() if gif and parallel else None
+    pending = pool.submit(_gif_in_child, Path(log_path), out_dir / GIF_NAME) if pool is not None else None
+    try:
+        written = []
+        for name, (needs, build) in FIGURES.items():
+            if not all(any(ch in log for ch in group) for group in needs):
+                continue
+            written.append(save(build(log), out_dir / f"{name}.png", dpi))
+        if walk:
+            written += walk_figures.make_walk_figures(log, out_dir, dpi=dpi)
+            written += stiffness_figures.make_stiffness_figures(log, out_dir, dpi=dpi)  # variable mode only
+        if pending is not None:
+            written.append(pending.result())
+        elif gif:
             from vsloco.studies.animation import make_gif  # pinocchio: only when drawn
             written.append(make_gif(log, out_dir / GIF_NAME))
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     return written

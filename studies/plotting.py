@@ -18,9 +18,56 @@ KIND_COLOURS = {"early": "C2", "nominal": "C0", "late": "C3", "blind": "C4", "st
 """Colour of a touchdown's mark by its kind."""
 
 
+def envelope_rows(x: np.ndarray, y: np.ndarray, lo: float, hi: float, columns: int) -> np.ndarray | None:
+    """Rows of a line (x non-decreasing) that draw it as it looks at `columns` pixels across
+    [lo, hi]: in each pixel column its first and last point and its smallest and largest y, in
+    their order, so every extreme and every step the line makes is still drawn. None when
+    nothing can be dropped (fewer points than columns, x not sorted, non-finite data)."""
+    n = len(x)
+    if n <= 4 * columns or not hi > lo or not (np.isfinite(x).all() and np.isfinite(y).all()):
+        return None
+    if (np.diff(x) < 0).any():
+        return None
+    col = np.floor((x - lo) * (columns / (hi - lo))).astype(np.int64)
+    starts = np.flatnonzero(np.diff(col)) + 1
+    starts = np.concatenate(([0], starts))
+    group = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, n)))
+    keep = (y == np.minimum.reduceat(y, starts)[group]) | (y == np.maximum.reduceat(y, starts)[group])
+    keep[starts] = True
+    keep[np.append(starts[1:] - 1, n - 1)] = True
+    rows = np.flatnonzero(keep)
+    return rows if len(rows) < n else None
+
+
+def thin_lines(fig: Figure, dpi: float) -> None:
+    """Drop the points of the figure's plain lines that no pixel can show (`envelope_rows`):
+    a long run's lines have many more points than the figure has pixels across, and drawing
+    them (and placing a legend clear of them) is most of a figure's time."""
+    for ax in fig.axes:
+        lines = [ln for ln in ax.get_lines()
+                 if ln.get_marker() in (None, "None", "", " ") and ln.get_linestyle() not in ("None", "", " ")]
+        if not lines:
+            continue
+        lo, hi = ax.get_xlim()  # autoscaled from every artist, before any line changes
+        columns = int(np.ceil(fig.get_figwidth() * dpi))  # wider than any axes, whatever the layout
+        ax.set_xlim(lo, hi)
+        ax.set_autoscalex_on(False)
+        y_lim = ax.get_ylim()
+        ax.set_ylim(*y_lim)  # the same limits as from all the points
+        for ln in lines:
+            x, y = np.asarray(ln.get_xdata(), dtype=float), np.asarray(ln.get_ydata(), dtype=float)
+            if x.shape != y.shape or x.ndim != 1:
+                continue
+            rows = envelope_rows(x, y, lo, hi, columns)
+            if rows is not None:
+                ln.set_data(x[rows], y[rows])
+
+
 def save(fig: Figure, path: Path, dpi: int) -> Path:
-    """Write `fig` as a PNG at `path` and return the path."""
+    """Write `fig` as a PNG at `path` and return the path (its lines thinned to what the
+    pixels show, `thin_lines`)."""
     FigureCanvasAgg(fig)  # no pyplot: the figure is freed with `fig`
+    thin_lines(fig, dpi)
     fig.savefig(path, dpi=dpi)
     return path
 

@@ -155,3 +155,11 @@ def test_swing_profiles_and_landing_speeds_measure_the_swing_foot(stance):
     assert landing == {"leg": 0, "kind": "early", "vz": pytest.approx(-0.2), "force": 700.0}
     times, z_err, _ = swing_profiles(log)
     assert z_err.shape == (1, len(times)) and np.all(z_err[np.isfinite(z_err)] == 0.0)
+
+
+def test_gif_drawn_in_a_second_process_is_the_serial_one(tmp_path, stance):
+    log_path = walk_log(stance, seconds=0.6, terrain="flat").save(tmp_path / "log.npz")
+    parallel = make_figures(log_path, tmp_path / "par", dpi=40, parallel=True)
+    serial = make_figures(log_path, tmp_path / "ser", dpi=40, parallel=False)
+    assert [p.name for p in parallel] == [p.name for p in serial]
+    assert (tmp_path / "par" / GIF_NAME).read_bytes() == (tmp_path / "ser" / GIF_NAME).read_bytes()
