@@ -114,11 +114,61 @@ def bench_world(n_boxes: int = 10_000) -> dict:
             "walk_most_active_boxes": most}
 
 
+CLOSED_LOOP_MODES = ("high", "variable")
+CLOSED_LOOP_SECONDS = 8.0
+"""s. Simulated time of each closed-loop walk of the benchmark (the steps walk's first step-up
+comes at about 30 s; the first 8 s hold the crawl's start and its first four swings)."""
+
+
+def bench_closed_loop_mode(mode: str, duration: float = CLOSED_LOOP_SECONDS, terrain: str = "steps") -> dict:
+    """One closed-loop walk as `vsloco sim` runs it (set-up not timed): its real-time factor and
+    the control tick's median and p99 wall time."""
+    from vsloco.sim import runner
+    from vsloco.sim.config import RunConfig
+    from vsloco.sim.resolve import resolve
+    from vsloco.sim.terrain import get_terrain
+    world_terrain = get_terrain(terrain)
+    cfg = resolve(RunConfig(scenario="walk", mode=mode, terrain=terrain, duration=duration), terrain=world_terrain)
+    setup = runner.build(cfg, world_terrain, {"scenario": "walk", "seed": cfg.seed, "terrain": terrain})
+    with runner._Signals() as signals:
+        signals.defer = True
+        state = runner.loop(setup, signals, progress=False)
+    if state.error is not None:
+        raise state.error
+    sim_s = runner._sim_time(setup, state)
+    ticks = np.asarray(state.tick_ms)
+    return {"mode": mode, "terrain": terrain, "sim_s": sim_s, "loop_s": state.wall,
+            "realtime_factor": sim_s / state.wall, "tick_median_ms": float(np.median(ticks)),
+            "tick_p99_ms": float(np.percentile(ticks, 99)), "ticks": int(ticks.size), "fell": state.fell}
+
+
+def format_closed_loop(rows: dict[str, dict]) -> str:
+    head = f"{'closed loop':<18}{'sim s':>7}{'loop s':>8}{'real-time x':>13}{'tick med/p99 ms':>18}"
+    lines = [head, "-" * len(head)]
+    for r in rows.values():
+        lines.append(f"{r['mode'] + ' (' + r['terrain'] + ')':<18}{r['sim_s']:>7.1f}{r['loop_s']:>8.2f}"
+                     f"{r['realtime_factor']:>12.2f}x{r['tick_median_ms']:>10.3f}/{r['tick_p99_ms']:.3f}")
+    return "\n".join(lines)
+
+
+def bench_closed_loop(json_path=None, modes=CLOSED_LOOP_MODES, duration: float = CLOSED_LOOP_SECONDS,
+                      log=print) -> int:
+    """`vsloco bench --closed-loop`: the closed-loop table alone (JSON: {"closed_loop": rows})."""
+    rows = {mode: bench_closed_loop_mode(mode, duration) for mode in modes}
+    log(format_closed_loop(rows))
+    if json_path is not None:
+        Path(json_path).write_text(json.dumps({"closed_loop": rows}, indent=2) + "\n")
+        log(f"wrote {json_path}")
+    return 0
+
+
 def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=None,
               formulations=None, build: bool = True, log=print) -> int:
     """Print the benchmark table; with ``json_path`` also write it as JSON (one object per
     formulation with generated_median_us, generated_p99_us, interpreted_median_us,
-    cvxpy_median_us, instances, and further keys). Returns 0."""
+    cvxpy_median_us, instances, and further keys; the whole benchmark adds "world" and
+    "closed_loop": real-time factor and control tick median/p99 of an 8 s steps walk per mode,
+    `bench_closed_loop_mode`). Returns 0."""
     if not isinstance(n_instances, (int, np.integer)) or n_instances < 2:
         raise ValueError(f"instances: must be an integer >= 2, got {n_instances!r}")
     rows = {name: bench_formulation(name, n_instances, seed, cache_dir, build)
@@ -133,6 +183,8 @@ def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=N
             f"{1e3 * world['first_step_s']:.0f} ms; walking across: "
             f"{world['walk_tick_ms']:.2f} ms per update and step, at most "
             f"{world['walk_most_active_boxes']} boxes colliding")
+        rows["closed_loop"] = {mode: bench_closed_loop_mode(mode) for mode in CLOSED_LOOP_MODES}
+        log(format_closed_loop(rows["closed_loop"]))
     if json_path is not None:
         Path(json_path).write_text(json.dumps(rows, indent=2) + "\n")
         log(f"wrote {json_path}")

@@ -40,3 +40,22 @@ def test_profile_cli_bad_json_folder_is_input_error(tmp_path, capsys):
     assert main(["profile", "--json", str(tmp_path / "nowhere" / "p.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--json" in err[0]
+
+
+def test_closed_loop_bench_reports_speed_and_ticks(tmp_path, capsys):
+    from vsloco.studies import bench
+    out = tmp_path / "closed.json"
+    assert bench.bench_closed_loop(json_path=out, modes=("high",), duration=0.2) == 0
+    row = json.loads(out.read_text())["closed_loop"]["high"]
+    assert row["ticks"] == 40 and row["sim_s"] == pytest.approx(0.2)
+    assert row["realtime_factor"] == pytest.approx(row["sim_s"] / row["loop_s"])
+    assert 0 < row["tick_median_ms"] <= row["tick_p99_ms"]
+    assert "real-time" in capsys.readouterr().out
+
+
+def test_bench_closed_loop_flag_delegates(monkeypatch, tmp_path):
+    from vsloco.studies import bench
+    calls = []
+    monkeypatch.setattr(bench, "bench_closed_loop", lambda **kw: calls.append(kw) or 0)
+    assert main(["bench", "--closed-loop", "--json", str(tmp_path / "b.json")]) == 0
+    assert calls == [{"json_path": tmp_path / "b.json"}]
