@@ -53,22 +53,41 @@ class RobotModel:
         self.tau_max = self.model.effortLimit[6:].copy()
         self.S = np.hstack([np.zeros((N_JOINTS, 6)), np.eye(N_JOINTS)])
         self.leg_names = LEG_NAMES
+        self._hip_pitch = [self.model.getJointId(f"hip_pitch_{leg + 1}") for leg in range(4)]
+        self._lower = np.tril_indices(self.model.nv, -1)
+        self._state: tuple[bytes, bytes] | None = None
+        self._cache: dict = {}
 
     # -- state ------------------------------------------------------------------------------
     def neutral(self) -> np.ndarray:
         return pin.neutral(self.model)
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Compute everything the accessors below read, once per control tick."""
+        """Compute everything the accessors below read. The estimator and the controller tick
+        update at the same measured state: a state bit-identical to the last one computed is
+        not computed again (the accessors' results are kept per state, `_cache`)."""
+        state = (np.asarray(q, dtype=float).tobytes(), np.asarray(v, dtype=float).tobytes())
+        if state == self._state:
+            return
         m, d = self.model, self.data
         pin.computeAllTerms(m, d, q, v)  # M, h (nle), Jacobians, CoM and its Jacobian
         pin.updateFramePlacements(m, d)
-        self._q, self._v = q, v
+        self._state = state
+        self._cache = {}
+
+    def forget(self) -> None:
+        """Drop the kept state: code that computes into `data` itself calls this, so the next
+        `update` computes again whatever its state."""
+        self._state, self._cache = None, {}
 
     # -- dynamics ---------------------------------------------------------------------------
     def mass_matrix(self) -> np.ndarray:
-        M = self.data.M
-        return np.triu(M) + np.triu(M, 1).T
+        M = self._cache.get("M")
+        if M is None:  # the upper triangle as computed, mirrored (and -0.0 as +0.0, as triu + triu.T gave)
+            M = self.data.M + 0.0
+            M[self._lower] = M.T[self._lower]
+            self._cache["M"] = M
+        return M.copy()
 
     def nonlinear_effects(self) -> np.ndarray:
         """h = C(q, v) v + g(q)."""
@@ -90,9 +109,13 @@ class RobotModel:
 
     def foot_jacobian(self, leg: int) -> np.ndarray:
         """3x26 Jacobian of leg `leg`'s contact-point velocity in the world frame."""
-        J6 = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)
-        d = np.array([0.0, 0.0, -WHEEL_RADIUS])  # contact point relative to the wheel centre
-        return J6[:3] - _skew(d) @ J6[3:]
+        key = ("Jfoot", leg)
+        J = self._cache.get(key)
+        if J is None:
+            J6 = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)
+            d = np.array([0.0, 0.0, -WHEEL_RADIUS])  # contact point relative to the wheel centre
+            J = self._cache[key] = J6[:3] - _skew(d) @ J6[3:]
+        return J.copy()
 
     def wheel_rotation(self, leg: int) -> np.ndarray:
         return self.data.oMf[self.foot_frames[leg]].rotation.copy()
@@ -103,8 +126,7 @@ class RobotModel:
 
     def pitch_axis(self, leg: int) -> np.ndarray:
         """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""
-        jid = self.model.getJointId(f"hip_pitch_{leg + 1}")
-        return self.data.oMi[jid].rotation[:, 2].copy()
+        return self.data.oMi[self._hip_pitch[leg]].rotation[:, 2].copy()
 
     def contact_jacobian(self) -> np.ndarray:
         """Jc, 12x26: the four feet stacked LF, RF, LB, RB."""
@@ -131,4 +153,5 @@ class RobotModel:
         return pin.integrate(self.model, q, v * dt)
 
     def com_at(self, q: np.ndarray) -> np.ndarray:
+        self.forget()  # the kinematics in `data` are now those of q
         return pin.centerOfMass(self.model, self.data, q).copy()

@@ -64,6 +64,7 @@ def skeleton(model: RobotModel, base_pos, base_quat, q_joints):
     origin to the wheel centre)."""
     q = np.concatenate([base_pos, base_quat, q_joints])
     m, d = model.model, model.data
+    model.forget()
     pin.forwardKinematics(m, d, q)
     pin.updateFramePlacements(m, d)
     legs = np.empty((4, len(JOINTS_PER_LEG) + 1, 3))

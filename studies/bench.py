@@ -130,24 +130,31 @@ def bench_closed_loop_mode(mode: str, duration: float = CLOSED_LOOP_SECONDS, ter
     world_terrain = get_terrain(terrain)
     cfg = resolve(RunConfig(scenario="walk", mode=mode, terrain=terrain, duration=duration), terrain=world_terrain)
     setup = runner.build(cfg, world_terrain, {"scenario": "walk", "seed": cfg.seed, "terrain": terrain})
+    cpu0 = time.process_time()
     with runner._Signals() as signals:
         signals.defer = True
         state = runner.loop(setup, signals, progress=False)
+    cpu = time.process_time() - cpu0
     if state.error is not None:
         raise state.error
     sim_s = runner._sim_time(setup, state)
     ticks = np.asarray(state.tick_ms)
-    return {"mode": mode, "terrain": terrain, "sim_s": sim_s, "loop_s": state.wall,
-            "realtime_factor": sim_s / state.wall, "tick_median_ms": float(np.median(ticks)),
-            "tick_p99_ms": float(np.percentile(ticks, 99)), "ticks": int(ticks.size), "fell": state.fell}
+    return {"mode": mode, "terrain": terrain, "sim_s": sim_s, "loop_s": state.wall, "loop_cpu_s": cpu,
+            "realtime_factor": sim_s / state.wall, "cpu_realtime_factor": sim_s / cpu,
+            "tick_median_ms": float(np.median(ticks)), "tick_p99_ms": float(np.percentile(ticks, 99)),
+            "ticks": int(ticks.size), "fell": state.fell}
 
 
 def format_closed_loop(rows: dict[str, dict]) -> str:
-    head = f"{'closed loop':<18}{'sim s':>7}{'loop s':>8}{'real-time x':>13}{'tick med/p99 ms':>18}"
+    """The closed-loop table; CPU time is what the loop itself used, whatever else its core ran."""
+    head = (f"{'closed loop':<18}{'sim s':>7}{'loop s':>8}{'real-time x':>13}{'tick med/p99 ms':>18}"
+            f"{'loop CPU s':>12}{'sim s / CPU s':>15}")
     lines = [head, "-" * len(head)]
     for r in rows.values():
-        lines.append(f"{r['mode'] + ' (' + r['terrain'] + ')':<18}{r['sim_s']:>7.1f}{r['loop_s']:>8.2f}"
-                     f"{r['realtime_factor']:>12.2f}x{r['tick_median_ms']:>10.3f}/{r['tick_p99_ms']:.3f}")
+        name = f"{r['mode']} ({r['terrain']})"
+        lines.append(f"{name:<18}{r['sim_s']:>7.1f}{r['loop_s']:>8.2f}{r['realtime_factor']:>12.2f}x"
+                     f"{r['tick_median_ms']:>10.3f}/{r['tick_p99_ms']:<7.3f}{r['loop_cpu_s']:>12.2f}"
+                     f"{r['cpu_realtime_factor']:>14.2f}x")
     return "\n".join(lines)
 
 
