@@ -141,8 +141,10 @@ class CompliantContact:
         self._pairs_s = np.zeros(0, dtype=int)
         self._pairs_b = np.zeros(0, dtype=int)
         self._lo_p = self._hi_p = _EMPTY
-        self._touching: np.ndarray | None = None
+        self._touching: np.ndarray | list | None = None
         self._arange = np.arange(n_spheres)
+        self._range = list(range(n_spheres))
+        self._pair_lists: tuple | None = None
 
     # -- broad phase ------------------------------------------------------------------------
     def _refresh(self, centres: np.ndarray) -> None:
@@ -163,6 +165,7 @@ class CompliantContact:
         self._pairs_b = np.concatenate(self._candidates).astype(int)
         self._lo_p, self._hi_p = self.lo[self._pairs_b], self.hi[self._pairs_b]
         self._touching = None
+        self._pair_lists = None
 
     # -- narrow phase -------------------------------------------------------------------------
     def geometry(self, centres: np.ndarray, s: np.ndarray, b: np.ndarray):
@@ -193,8 +196,94 @@ class CompliantContact:
     def forces(self, centres: np.ndarray, v_lin: np.ndarray, omega: np.ndarray):
         """(total force per sphere (n, 3), sphere index (m,), force (m, 3), point (m, 3)) of the
         m active contacts, from the spheres' centres, centre velocities and angular velocities
-        (world frame), all at the start of the step."""
+        (world frame), all at the start of the step.
+
+        A physics step has a handful of sphere-box pairs, too few for array operations to pay:
+        they are computed one by one in floats, with the same operations in the same order as
+        `forces_arrays` (so bit for bit the same forces and bristles); a sphere whose centre is
+        inside a box (a deep penetration) takes `forces_arrays`."""
         self._refresh(centres)
+        if self._pair_lists is None:
+            self._pair_lists = (self._pairs_s.tolist(), self._pairs_b.tolist(), self._lo_p.tolist(),
+                                self._hi_p.tolist())
+        ps, pb, plo, phi = self._pair_lists
+        if not ps:
+            return np.zeros((self.n_spheres, 3)), self._pairs_s, _EMPTY, _EMPTY
+        cs = centres.tolist()
+        radius = self.radius
+        geo = []
+        for i, lo, hi in zip(ps, plo, phi):
+            cx, cy, cz = cs[i]
+            px = min(max(cx, lo[0]), hi[0])
+            py = min(max(cy, lo[1]), hi[1])
+            pz = min(max(cz, lo[2]), hi[2])
+            dx, dy, dz = cx - px, cy - py, cz - pz
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if not dist > 1e-12:
+                return self.forces_arrays(centres, v_lin, omega, refreshed=True)
+            geo.append((radius - dist, dx / dist, dy / dist, dz / dist, px, py, pz, cx, cy, cz))
+        touching = [g[0] > 0 for g in geo]
+        prev = self._touching
+        bristles = self.bristle
+        if not all(touching):
+            for k, t in enumerate(touching):  # a contact that ends forgets its bristle
+                if not t and (prev is None or prev[k]):
+                    bristles[ps[k], pb[k]] = 0.0
+        self._touching = touching
+        prm = self.params
+        k_n, diss, k_t, c_t, dt, mu = (prm.stiffness, prm.dissipation, prm.tangential_stiffness,
+                                       prm.tangential_damping, self.dt, self.mu)
+        neg_k_t = -k_t
+        vl, om = v_lin.tolist(), omega.tolist()
+        which, forces, points = [], [], []
+        for k, t in enumerate(touching):
+            if not t:
+                continue
+            i, j = ps[k], pb[k]
+            x, nx, ny, nz, px, py, pz, cx, cy, cz = geo[k]
+            rx, ry, rz = px - cx, py - cy, pz - cz
+            wx, wy, wz = om[i]
+            ux, uy, uz = vl[i]
+            vx = ux + (wy * rz - wz * ry)
+            vy = uy + (wz * rx - wx * rz)
+            vz = uz + (wx * ry - wy * rx)
+            vn = vx * nx + vy * ny + vz * nz
+            fn = k_n * x * (1.0 - diss * vn)  # penetration rate is -vn
+            if fn < 0.0:
+                fn = 0.0
+            tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+            bx, by, bz = bristles[i, j].tolist()
+            bn = bx * nx + by * ny + bz * nz  # the bristle stays in the tangent plane
+            bx, by, bz = bx - bn * nx, by - bn * ny, bz - bn * nz
+            bx, by, bz = bx + tx * dt, by + ty * dt, bz + tz * dt
+            fx = neg_k_t * bx - c_t * tx
+            fy = neg_k_t * by - c_t * ty
+            fz = neg_k_t * bz - c_t * tz
+            f_sq = fx * fx + fy * fy + fz * fz
+            limit = mu * fn
+            if f_sq > limit * limit:
+                scale = limit / math.sqrt(f_sq)
+                fx, fy, fz = fx * scale, fy * scale, fz * scale
+                bx, by, bz = fx / neg_k_t, fy / neg_k_t, fz / neg_k_t
+            bristles[i, j] = (bx, by, bz)
+            which.append(i)
+            forces.append((fn * nx + fx, fn * ny + fy, fn * nz + fz))
+            points.append((px, py, pz))
+        if not which:
+            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
+        f = np.array(forces)
+        if which == self._range:
+            total = f
+        else:
+            total = np.zeros((self.n_spheres, 3))
+            np.add.at(total, which, f)
+        return total, np.array(which), f, np.array(points)
+
+    def forces_arrays(self, centres: np.ndarray, v_lin: np.ndarray, omega: np.ndarray,
+                      refreshed: bool = False):
+        """`forces` computed with array operations over all the pairs at once."""
+        if not refreshed:
+            self._refresh(centres)
         total = np.zeros((self.n_spheres, 3))
         s = self._pairs_s
         if len(s) == 0:
@@ -204,7 +293,7 @@ class CompliantContact:
         touching = x > 0
         b = self._pairs_b
         if not touching.all():
-            lost = ~touching if self._touching is None else self._touching & ~touching
+            lost = ~touching if self._touching is None else np.asarray(self._touching) & ~touching
             if lost.any():  # a contact that ends forgets its bristle
                 self.bristle[s[lost], b[lost]] = 0.0
             self._touching = touching
