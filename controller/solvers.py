@@ -24,8 +24,14 @@ class Outputs(Mapping):
         self._names = fast.output_names
         f = fast.fun
         self._shape = {name: (f.size1_out(i), f.size2_out(i)) for i, name in enumerate(f.name_out())}
+        # Dense outputs are copied straight from their buffers (the solver's own arrays).
+        self._dense = {name: fast._out[name] for i, name in enumerate(f.name_out())
+                       if f.sparsity_out(i).nnz() == f.sparsity_out(i).numel()}
 
     def __getitem__(self, name: str) -> np.ndarray:
+        raw = self._dense.get(name)
+        if raw is not None:
+            return raw.copy().reshape(self._shape[name], order="F")  # the layout the general path gives
         return np.array(self._fast.out(name), dtype=float).reshape(self._shape[name], order="F")
 
     def __iter__(self):
