@@ -209,9 +209,31 @@ class CompliantContact:
         ps, pb, plo, phi = self._pair_lists
         if not ps:
             return np.zeros((self.n_spheres, 3)), self._pairs_s, _EMPTY, _EMPTY
-        cs = centres.tolist()
-        radius = self.radius
-        geo = []
+        geo = self._pair_geometry(centres.tolist(), ps, plo, phi)
+        if geo is None:
+            return self.forces_arrays(centres, v_lin, omega, refreshed=True)
+        touching = [g[0] > 0 for g in geo]
+        prev = self._touching
+        if not all(touching):
+            for k, t in enumerate(touching):  # a contact that ends forgets its bristle
+                if not t and (prev is None or prev[k]):
+                    self.bristle[ps[k], pb[k]] = 0.0
+        self._touching = touching
+        which, forces, points = self._pair_forces(geo, touching, ps, pb, v_lin.tolist(), omega.tolist())
+        if not which:
+            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
+        f = np.array(forces)
+        if which == self._range:
+            total = f
+        else:
+            total = np.zeros((self.n_spheres, 3))
+            np.add.at(total, which, f)
+        return total, np.array(which), f, np.array(points)
+
+    def _pair_geometry(self, cs: list, ps: list, plo: list, phi: list) -> list | None:
+        """Per pair (penetration, normal, point on the box, sphere centre) as floats, in the
+        operations of `_geometry`; None when a centre is inside a box."""
+        radius, geo = self.radius, []
         for i, lo, hi in zip(ps, plo, phi):
             cx, cy, cz = cs[i]
             px = min(max(cx, lo[0]), hi[0])
@@ -220,33 +242,25 @@ class CompliantContact:
             dx, dy, dz = cx - px, cy - py, cz - pz
             dist = math.sqrt(dx * dx + dy * dy + dz * dz)
             if not dist > 1e-12:
-                return self.forces_arrays(centres, v_lin, omega, refreshed=True)
+                return None
             geo.append((radius - dist, dx / dist, dy / dist, dz / dist, px, py, pz, cx, cy, cz))
-        touching = [g[0] > 0 for g in geo]
-        prev = self._touching
-        bristles = self.bristle
-        if not all(touching):
-            for k, t in enumerate(touching):  # a contact that ends forgets its bristle
-                if not t and (prev is None or prev[k]):
-                    bristles[ps[k], pb[k]] = 0.0
-        self._touching = touching
-        prm = self.params
+        return geo
+
+    def _pair_forces(self, geo: list, touching: list, ps: list, pb: list, vl: list, om: list):
+        """(sphere, force, point) of each touching pair, in the operations of `forces_arrays`;
+        updates the bristles."""
+        prm, bristles = self.params, self.bristle
         k_n, diss, k_t, c_t, dt, mu = (prm.stiffness, prm.dissipation, prm.tangential_stiffness,
                                        prm.tangential_damping, self.dt, self.mu)
         neg_k_t = -k_t
-        vl, om = v_lin.tolist(), omega.tolist()
         which, forces, points = [], [], []
-        for k, t in enumerate(touching):
-            if not t:
-                continue
+        for k in (k for k, t in enumerate(touching) if t):
             i, j = ps[k], pb[k]
             x, nx, ny, nz, px, py, pz, cx, cy, cz = geo[k]
             rx, ry, rz = px - cx, py - cy, pz - cz
             wx, wy, wz = om[i]
             ux, uy, uz = vl[i]
-            vx = ux + (wy * rz - wz * ry)
-            vy = uy + (wz * rx - wx * rz)
-            vz = uz + (wx * ry - wy * rx)
+            vx, vy, vz = ux + (wy * rz - wz * ry), uy + (wz * rx - wx * rz), uz + (wx * ry - wy * rx)
             vn = vx * nx + vy * ny + vz * nz
             fn = k_n * x * (1.0 - diss * vn)  # penetration rate is -vn
             if fn < 0.0:
@@ -256,9 +270,7 @@ class CompliantContact:
             bn = bx * nx + by * ny + bz * nz  # the bristle stays in the tangent plane
             bx, by, bz = bx - bn * nx, by - bn * ny, bz - bn * nz
             bx, by, bz = bx + tx * dt, by + ty * dt, bz + tz * dt
-            fx = neg_k_t * bx - c_t * tx
-            fy = neg_k_t * by - c_t * ty
-            fz = neg_k_t * bz - c_t * tz
+            fx, fy, fz = neg_k_t * bx - c_t * tx, neg_k_t * by - c_t * ty, neg_k_t * bz - c_t * tz
             f_sq = fx * fx + fy * fy + fz * fz
             limit = mu * fn
             if f_sq > limit * limit:
@@ -269,15 +281,7 @@ class CompliantContact:
             which.append(i)
             forces.append((fn * nx + fx, fn * ny + fy, fn * nz + fz))
             points.append((px, py, pz))
-        if not which:
-            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
-        f = np.array(forces)
-        if which == self._range:
-            total = f
-        else:
-            total = np.zeros((self.n_spheres, 3))
-            np.add.at(total, which, f)
-        return total, np.array(which), f, np.array(points)
+        return which, forces, points
 
     def forces_arrays(self, centres: np.ndarray, v_lin: np.ndarray, omega: np.ndarray,
                       refreshed: bool = False):
