@@ -141,8 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     prof = sub.add_parser("profile", help="run a short walk and split its loop's wall time into physics, "
                           "impedance, contact, estimator, planner and MPC, IK, QP, model, logging")
     prof.add_argument("--scenario", choices=SCENARIOS, default=None, help="scenario (default 'walk')")
-    prof.add_argument("--duration", type=_non_negative_float, default=8.0, metavar="S",
-                      help="simulated time in seconds (default 8)")
+    prof.add_argument("--duration", type=_number(float, 0.01, "a number"), default=8.0, metavar="S",
+                      help="simulated time in seconds, at least 0.01 (default 8)")
     prof.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode (default 'variable')")
     prof.add_argument("--terrain", default="steps", metavar="flat|steps|FILE.toml",
                       help="built-in terrain name or a TOML terrain file (default steps)")

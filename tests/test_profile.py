@@ -59,3 +59,11 @@ def test_bench_closed_loop_flag_delegates(monkeypatch, tmp_path):
     monkeypatch.setattr(bench, "bench_closed_loop", lambda **kw: calls.append(kw) or 0)
     assert main(["bench", "--closed-loop", "--json", str(tmp_path / "b.json")]) == 0
     assert calls == [{"json_path": tmp_path / "b.json"}]
+
+
+@pytest.mark.parametrize("argv, name", [(["--duration", "0"], "--duration"), (["--terrain", "nosuch"], "nosuch"),
+                                        (["--mode", "stiff"], "--mode"), (["--set", "sim.nokey=1"], "nokey")])
+def test_profile_bad_input_is_one_line_exit_2(argv, name, capsys):
+    assert main(["profile", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and name in err[0], err
