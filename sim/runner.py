@@ -352,4 +352,7 @@ def summarize(s: Setup, st: LoopState, report: Report) -> dict:
     if cfg.mode == "variable" and "e_tank" in log.shapes and len(log):
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
+    if st.fell and len(log):
+        from vsloco.sim.falls import fall_report
+        summary["fall_report"] = fall_report(log, tau_c_leg=cfg.stiffness_qp.tau_c_leg)
     return summary

@@ -113,6 +113,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the replay")
     rep.set_defaults(func=cmd_replay)
 
+    falls = sub.add_parser("falls", help="fall reports of the fallen runs under DIR... and the table of "
+                           "causes (falls.md, falls.json)")
+    falls.add_argument("dirs", type=Path, nargs="+", metavar="DIR",
+                       help="a run folder, or a folder holding run folders (a study)")
+    falls.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="where to write falls.md and falls.json (default: the first DIR)")
+    falls.set_defaults(func=cmd_falls)
+
     gen = sub.add_parser("generate", help="generate and build the C code of every formulation")
     gen.set_defaults(func=cmd_generate)
 
@@ -380,6 +388,20 @@ def write_replays(study_dir: Path) -> list[Path]:
     """The replay of every run folder (a folder holding a log) under a study's folder."""
     from vsloco.sim.runlog import LOG_NAME
     return [_write_replay(log.parent) for log in sorted(study_dir.glob(f"**/{LOG_NAME}"))]
+
+
+def cmd_falls(args: argparse.Namespace) -> int:
+    for d in args.dirs:
+        if not d.is_dir():
+            return _fail(f"DIR: {d} is not a folder")
+    from vsloco.studies import falls_study
+    if not falls_study.run_folders(args.dirs):
+        return _fail(f"DIR: no run folder (log.npz and summary.json) under {' '.join(map(str, args.dirs))}")
+    out = args.out if args.out is not None else args.dirs[0]
+    if out.exists() and not out.is_dir():
+        return _fail(f"--out: {out} is not a folder")
+    falls_study.write_falls(args.dirs, out)
+    return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

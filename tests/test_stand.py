@@ -87,6 +87,12 @@ def test_a_fall_stops_the_run_early_and_says_so(tmp_path, monkeypatch):
     summary = runner.run(cfg, tmp_path, progress=False)
     assert summary["fell"] is True and summary["stopped_early"] is True
     assert summary["duration_s"] < 5.0 and summary["fall_reason"]
+    # the summary carries the fall report, the same as recomputed from the saved log
+    from vsloco.sim.falls import CAUSES, fall_report
+    from vsloco.sim.runlog import jsonable, load_log
+    report = summary["fall_report"]
+    assert report["cause"] in CAUSES and report["t_fall_s"] <= summary["duration_s"]
+    assert jsonable(fall_report(load_log(tmp_path / "log.npz"))) == jsonable(report)
 
 
 def test_standing_a_minute_on_compliant_contact_carries_the_weight_without_creep(tmp_path):
