@@ -179,8 +179,11 @@ class QpSolve:
 
 
 def solve_declared(decl: QpDeclaration, name: str, p_mx: list[ca.MX], solver: str,
-                   solver_options: dict | None) -> QpSolve:
-    """Insert data extraction, the conic call and the KKT check into an MX graph."""
+                   solver_options: dict | None, polish_tol: float | None = None) -> QpSolve:
+    """Insert data extraction, the conic call and the KKT check into an MX graph.
+
+    With ``polish_tol`` a solution whose KKT residuals exceed it is polished on the solver's
+    active set (`_polish`), and the polished pair is kept when its residuals meet it."""
     data = qp_data_function(decl, name + "_data")
     d = data.call(dict(zip(decl.p_names(), p_mx)))
     conic = make_conic(name + "_qp", decl.x.numel(), decl.g.numel(), solver, solver_options)
@@ -189,8 +192,52 @@ def solve_declared(decl: QpDeclaration, name: str, p_mx: list[ca.MX], solver: st
     x, lam_a, lam_x = sol["x"], sol["lam_a"], sol["lam_x"]
     stat, primal, comp = kkt_residuals(d["h"], d["c"], d["a"], d["lba"], d["uba"], d["lbx"],
                                        d["ubx"], x, lam_a, lam_x)
-    cost = sol["cost"] + d["f0"]
+    if polish_tol is not None:
+        x, lam_a, lam_x, stat, primal, comp = _polished(d, x, lam_a, lam_x, stat, primal, comp, polish_tol,
+                                                        name)
+        cost = 0.5 * ca.dot(x, ca.mtimes(d["h"], x)) + ca.dot(d["c"], x) + d["f0"]
+    else:
+        cost = sol["cost"] + d["f0"]
     return QpSolve(x, lam_a, lam_x, cost, stat, primal, comp)
+
+
+def _polish(d, x, lam_a, lam_x):
+    """The KKT point on the active set of (x, lam_a, lam_x): rows and bounds with a nonzero
+    multiplier (or equal bounds) held at the bound the multiplier's sign names, the others'
+    multipliers zero; one dense linear solve of the KKT system."""
+    h, c, a = d["h"], d["c"], d["a"]
+    n, m_a = h.size1(), a.size1()
+    cmat = ca.vertcat(a, ca.MX.eye(n))
+    lam = ca.vertcat(lam_a, lam_x)
+    lo, hi = ca.vertcat(d["lba"], d["lbx"]), ca.vertcat(d["uba"], d["ubx"])
+    act = ca.logic_or(lam != 0, lo == hi)
+    target = ca.if_else(lam > 0, hi, lo)
+    target = ca.if_else(act, target, 0)
+    m = m_a + n
+    s = ca.diag(act)
+    kkt = ca.vertcat(ca.horzcat(h, cmat.T @ s), ca.horzcat(s @ cmat, ca.diag(1 - act)))
+    sol = ca.solve(kkt, ca.vertcat(-c, target), "qr")
+    xp, lp = sol[:n], sol[n:n + m]
+    return xp, lp[:m_a], lp[m_a:]
+
+
+def _polished(d, x, lam_a, lam_x, stat, primal, comp, tol, name):
+    """(x, lam_a, lam_x, residuals): the polished pair when the solver's misses ``tol`` and
+    the polished one meets it, else the solver's. The polish runs only when the solver's pair
+    misses ``tol`` (a conditional Function: its linear solve costs more than the QP)."""
+    first = [x, lam_a, lam_x, stat, primal, comp]
+    ins = [d[k] for k in _DATA_KEYS[:7]] + first
+    sym = [ca.MX.sym(f"s{i}", v.sparsity()) for i, v in enumerate(ins)]
+    dd = dict(zip(_DATA_KEYS[:7], sym[:7]))
+    xp, lap, lxp = _polish(dd, *sym[7:10])
+    rp = kkt_residuals(dd["h"], dd["c"], dd["a"], dd["lba"], dd["uba"], dd["lbx"], dd["ubx"], xp, lap, lxp)
+    ok_p = ca.logic_and(ca.logic_and(rp[0] <= tol, rp[1] <= tol), rp[2] <= tol)
+    kept = ca.Function(name + "_unpolished", sym, sym[7:])
+    polished = ca.Function(name + "_polished", sym, [ca.if_else(ok_p, new, old)
+                                                      for new, old in zip([xp, lap, lxp, *rp], sym[7:])])
+    branch = ca.Function.conditional(name + "_polish", [kept], polished)
+    ok_first = ca.logic_and(ca.logic_and(stat <= tol, primal <= tol), comp <= tol)
+    return tuple(branch(ca.logic_not(ok_first), *ins))
 
 
 def success_flag(res: QpSolve, tol: float) -> ca.MX:
@@ -217,7 +264,8 @@ def function(name: str, inputs: dict, outputs: dict, input_names, output_names) 
 
 
 def qp_function(name: str, decl: QpDeclaration, parts: dict[str, int], outputs: dict[str, ca.SX],
-                kkt_tol: float, solver: str, solver_options: dict | None, output_names) -> ca.Function:
+                kkt_tol: float, solver: str, solver_options: dict | None, output_names,
+                polish: bool = False) -> ca.Function:
     """One casadi.Function for a declared QP: inputs are the declaration's parameters; outputs
     the decision pieces ``parts`` (name -> length, in the order of ``decl.x``; projected on the
     simple bounds), ``cost`` (the objective evaluated at that point), the cost terms,
@@ -226,7 +274,8 @@ def qp_function(name: str, decl: QpDeclaration, parts: dict[str, int], outputs: 
     three are below ``kkt_tol``), all computed inside the Function so generated code reports
     them too."""
     p_mx = {k: ca.MX.sym(k, s.sparsity()) for k, s in decl.p.items()}
-    res = solve_declared(decl, name, list(p_mx.values()), solver, solver_options)
+    res = solve_declared(decl, name, list(p_mx.values()), solver, solver_options,
+                         polish_tol=kkt_tol if polish else None)
     # DAQP can leave a variable at an active bound off it by ~1e-13; projecting on the simple
     # bounds makes a swing foot's force exactly zero (its bounds are [0, 0]).
     bounds = ca.Function(name + "_bounds", decl.p_list(), [decl.lbx, decl.ubx])

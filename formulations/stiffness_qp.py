@@ -219,6 +219,14 @@ def declare(params: Params) -> QpDeclaration:
                          ubg=prob["ubg"], lbx=prob["lbx"], ubx=prob["ubx"], terms=prob["terms"])
 
 
+DAQP_PRIMAL_TOL = 1e-7
+"""DAQP's primal tolerance for this QP. Its curvatures span 1e-8 (f_reg, on the forces that
+the wrench leaves free) to 1e6 (alpha6, the slacks); at the 1e-9 of the other QPs DAQP reported
+about a sixth of the stress set (`tests/test_stiffness_qp.py`) infeasible or cycling, all of
+them solved by clarabel. Solutions it returns at 1e-7 that miss `kkt_tol` are polished on
+their active set (`qp_build.qp_function`, ``polish``)."""
+
+
 def build(params: Params, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
     """casadi.Function ``stiffness_qp``: inputs INPUT_NAMES; outputs OUTPUT_NAMES: the decision
     pieces f_contact, kp_dot, tau_limit_slack, cost, the cost_* terms, kp_pitch, tau_pitch, kc_z,
@@ -227,7 +235,10 @@ def build(params: Params, solver: str = "daqp", solver_options: dict | None = No
     decl = declare(p)
     _, outputs = _problem(p, decl.x, decl.p)
     parts = {"f_contact": 3 * p.n_feet, "kp_dot": p.n_pitch, "tau_limit_slack": p.n_pitch}
-    return qp_build.qp_function(NAME, decl, parts, outputs, p.kkt_tol, solver, solver_options, OUTPUT_NAMES)
+    if solver == "daqp":
+        solver_options = {"daqp": {"primal_tol": DAQP_PRIMAL_TOL}, **(solver_options or {})}
+    return qp_build.qp_function(NAME, decl, parts, outputs, p.kkt_tol, solver, solver_options, OUTPUT_NAMES,
+                                polish=True)
 
 
 def check_instance(params: Params, instance: dict) -> dict[str, np.ndarray]:

@@ -95,3 +95,57 @@ def short_walk(tmp_path_factory, name: str, **config):
     out = tmp_path_factory.mktemp(name)
     summary = runner.run(RunConfig(scenario="walk", **config), out, progress=False)
     return summary, load_log(out / "log.npz"), out
+
+
+# -- the stiffness QP's stress set ---------------------------------------------------------------
+STRESS_RECORDED = Path(__file__).parent / "data" / "stiffness_qp_recorded.npz"
+"""Stiffness-QP inputs recorded in closed loop (the population study under compliant contact,
+variable mode): calls the generated solver failed (`recorded_failure` 1; large tracking errors
+near falls) and a few it solved, with the Params they were solved with."""
+
+
+def stress_params():
+    """The stiffness QP's Params of the recorded runs (mu = 0.5 from the walk's friction)."""
+    import dataclasses
+    import json
+    from vsloco.formulations import stiffness_qp
+    with np.load(STRESS_RECORDED, allow_pickle=False) as data:
+        raw = json.loads(str(data["params"]))
+    kinds = {f.name: type(f.default) for f in dataclasses.fields(stiffness_qp.Params)}
+    return stiffness_qp.Params(**{k: tuple(v) if kinds.get(k) is tuple else v for k, v in raw.items()})
+
+
+def stress_instances(n_variants: int = 12, seed: int = 14) -> list[tuple[str, dict]]:
+    """(kind, instance) of the stiffness QP's stress set: every recorded instance as it was,
+    then `n_variants` seeded variants of each of 4 recorded and 4 random instances, each
+    variant a draw of: stance target 3e4, 7e4 or 1e5 N/m (swing legs 1e4); tracking errors as
+    recorded or 0.2 to 0.6 rad on every pitch joint (which drives the torques past their
+    limits); tanks empty or full; previous stiffness as recorded, at kp_min, or at twice the
+    high gains."""
+    from vsloco.formulations import stiffness_qp
+    p = stress_params()
+    with np.load(STRESS_RECORDED, allow_pickle=False) as data:
+        keys = [k for k in data.files if k not in ("params", "recorded_failure")]
+        rec = [{k: np.array(data[k][i], float) for k in keys} for i in range(len(data["mass"]))]
+        failed = data["recorded_failure"] > 0.5
+    out = [("recorded failure" if f else "recorded", inst) for f, inst in zip(failed, rec)]
+    rng = np.random.default_rng(seed)
+    bases = [rec[i] for i in rng.choice(len(rec), 4, replace=False)]
+    bases += [stiffness_qp.random_instance(rng, p) for _ in range(4)]
+    high = np.tile([4000.0, 4000.0, 2000.0], p.n_feet)
+    for base in bases:
+        for _ in range(n_variants):
+            v = {k: np.array(x, float) for k, x in base.items()}
+            stance = np.asarray(v["contact_mask"], float).ravel() > 0.5
+            v["kc_des"] = np.where(stance, rng.choice([3e4, 7e4, 1e5]), 1e4).reshape(v["kc_des"].shape)
+            if rng.random() < 0.5:
+                q = np.asarray(v["q_err"], float)
+                v["q_err"] = np.where(q < 0, -1.0, 1.0) * rng.uniform(0.2, 0.6, q.shape)
+            v["e_tank"] = np.full_like(v["e_tank"], rng.choice([0.0, p.e_max]))
+            kp = rng.integers(3)
+            if kp == 1:
+                v["kp_prev"] = np.full_like(v["kp_prev"], p.kp_min)
+            elif kp == 2:
+                v["kp_prev"] = high.reshape(v["kp_prev"].shape)
+            out.append(("generated", v))
+    return out

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 import factories as fx
-from vsloco.formulations import qp_build, stiffness_qp
+from vsloco.formulations import codegen, qp_build, stiffness_qp
+from vsloco.formulations.runtime import FastCall
 from vsloco.formulations.stiffness_qp import Params, row_groups, tank_update
 from vsloco.studies.reference_models import StiffnessQPReference
 from vsloco.studies.verify import rel_diff
@@ -177,3 +178,96 @@ def test_agrees_with_cvxpy_reference(cases):
         r = ref(inst)
         for key in ("f_contact", "kp_dot", "tau_limit_slack", "kp_pitch", "cost"):
             assert rel_diff(out[key], r[key]) < 1e-6, key
+
+
+# -- the stress set: hard instances recorded in closed loop and generated --------------------------
+@pytest.fixture(scope="module")
+def stress():
+    """(kind, instance, clarabel's solution or None when clarabel does not solve it)."""
+    from vsloco.studies.reference_models import ReferenceError
+    ref = StiffnessQPReference(fx.stress_params())
+    out = []
+    for kind, inst in fx.stress_instances():
+        try:
+            sol = ref(inst)
+        except ReferenceError:
+            sol = None
+        out.append((kind, inst, sol))
+    return out
+
+
+def test_the_stress_set_holds_the_hard_cases_it_names(stress):
+    p = fx.stress_params()
+    solved = [(inst, sol) for _, inst, sol in stress if sol is not None]
+    assert sum(kind == "recorded failure" for kind, _, _ in stress) >= 20
+    assert len(solved) >= 0.95 * len(stress)
+    assert max(np.max(np.abs(inst["q_err"])) for inst, _ in solved) > 0.5
+    assert max(np.max(inst["kc_des"]) for inst, _ in solved) == 1e5
+    tanks = {float(inst["e_tank"].min()) for inst, _ in solved} | {float(inst["e_tank"].max()) for inst, _ in solved}
+    assert {0.0, p.e_max} <= tanks
+    # in clarabel's solutions: torque limits exceeded (slack active) and stiffness at kp_min
+    assert sum(np.max(sol["tau_limit_slack"]) > 1e-3 for _, sol in solved) > 0.2 * len(solved)
+    assert sum(np.min(sol["kp_pitch"]) < p.kp_min + 1e-3 for _, sol in solved) > 0.2 * len(solved)
+
+
+def test_generated_stiffness_qp_solves_every_stress_instance_clarabel_solves(stress):
+    """Zero failures where clarabel succeeds; each solution passes the KKT conditions recomputed
+    in numpy from the declaration, and its objective matches clarabel's."""
+    p = fx.stress_params()
+    so = codegen.build_library(stiffness_qp, p, cache_dir=fx.session_cache(), log=lambda *_: None)
+    gen = FastCall(codegen.load(so, NAME), "generated")
+    decl = stiffness_qp.declare(p)
+    data = qp_build.qp_data_function(decl, "stress_kkt")
+    failed, worst_stat, worst_kkt, worst_obj = [], 0.0, 0.0, 0.0
+    for k, (kind, inst, sol) in enumerate(stress):
+        if sol is None:
+            continue
+        gen(**inst)
+        if not gen.success:
+            failed.append((k, kind))
+            continue
+        out = {n: np.array(gen.get(n)).ravel(order="F") for n in ("f_contact", "kp_dot", "tau_limit_slack",
+                                                                      "lam_x", "lam_g", "cost")}
+        stat, primal, comp = _kkt_numpy(data, inst, out)
+        worst_stat, worst_kkt = max(worst_stat, stat), max(worst_kkt, primal, comp)
+        worst_obj = max(worst_obj, rel_diff(out["cost"], sol["cost"]))
+    assert failed == []
+    assert worst_kkt <= 1e-6
+    # the outputs are projected on the simple bounds; the slacks' curvature is 2 alpha6 = 2e6,
+    # so a 1e-12 projection of a slack moves the gradient by 2e-6
+    assert worst_stat <= 1e-5
+    assert worst_obj <= 1e-8
+
+
+def _kkt_numpy(data, inst, out):
+    d = data(**inst)
+    h, c, a = (np.array(d[k]) for k in ("h", "c", "a"))
+    lba, uba, lbx, ubx = (np.array(d[k]).ravel() for k in ("lba", "uba", "lbx", "ubx"))
+    x = np.concatenate([out["f_contact"], out["kp_dot"], out["tau_limit_slack"]])
+    stat = np.max(np.abs(h @ x + c.ravel() + a.T @ out["lam_g"] + out["lam_x"]))
+    ax = a @ x
+    primal = max(np.max(np.maximum(lba - ax, 0)), np.max(np.maximum(ax - uba, 0)),
+                 np.max(np.maximum(lbx - x, 0)), np.max(np.maximum(x - ubx, 0)))
+
+    def comp(v, lam, lo, hi):
+        up = np.minimum(np.maximum(lam, 0.0), np.minimum(np.abs(hi - v), 1e20))
+        dn = np.minimum(np.maximum(-lam, 0.0), np.minimum(np.abs(v - lo), 1e20))
+        return float(np.max(np.maximum(up, dn)))
+
+    return float(stat), float(primal), max(comp(ax, out["lam_g"], lba, uba), comp(x, out["lam_x"], lbx, ubx))
+
+
+def test_without_the_polish_and_at_daqps_tight_tolerance_the_stress_set_fails():
+    """The stress set is hard for the plain solve (what the controller ran before): DAQP at
+    primal_tol 1e-9 without the active-set polish fails on a good part of it."""
+    p = fx.stress_params()
+    decl = stiffness_qp.declare(p)
+    _, outputs = stiffness_qp._problem(p, decl.x, decl.p)
+    parts = {"f_contact": 3 * p.n_feet, "kp_dot": p.n_pitch, "tau_limit_slack": p.n_pitch}
+    plain = FastCall(qp_build.qp_function(NAME, decl, parts, outputs, p.kkt_tol, "daqp",
+                                          {"daqp": {"primal_tol": 1e-9}}, stiffness_qp.OUTPUT_NAMES))
+    polished = FastCall(stiffness_qp.build(p))
+    stress = fx.stress_instances()
+    plain_fail = sum(not plain(**inst).success for _, inst in stress)
+    polished_fail = sum(not polished(**inst).success for _, inst in stress)
+    assert plain_fail > 0.1 * len(stress) and polished_fail == 0
