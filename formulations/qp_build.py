@@ -201,10 +201,18 @@ def solve_declared(decl: QpDeclaration, name: str, p_mx: list[ca.MX], solver: st
     return QpSolve(x, lam_a, lam_x, cost, stat, primal, comp)
 
 
+_POLISH_DELTA = 1e-10
+"""Diagonal regularization of the active rows in the polish's factorization (see `_polish`)."""
+_POLISH_REFINE = 1
+"""Refinement steps of the polish's linear solve against the unregularized KKT system."""
+
+
 def _polish(d, x, lam_a, lam_x):
     """The KKT point on the active set of (x, lam_a, lam_x): rows and bounds with a nonzero
     multiplier (or equal bounds) held at the bound the multiplier's sign names, the others'
-    multipliers zero; one dense linear solve of the KKT system."""
+    multipliers zero; a dense LDL' solve of that KKT system, refined. An active-set solver's
+    answer is exact on its active set up to the accuracy of its factorizations; this restores
+    what round-off in badly scaled problems takes away."""
     h, c, a = d["h"], d["c"], d["a"]
     n, m_a = h.size1(), a.size1()
     cmat = ca.vertcat(a, ca.MX.eye(n))
@@ -216,7 +224,14 @@ def _polish(d, x, lam_a, lam_x):
     m = m_a + n
     s = ca.diag(act)
     kkt = ca.vertcat(ca.horzcat(h, cmat.T @ s), ca.horzcat(s @ cmat, ca.diag(1 - act)))
-    sol = ca.solve(kkt, ca.vertcat(-c, target), "qr")
+    # factorized with -delta on the active rows' diagonal: quasi-definite, so LDL' without
+    # pivoting is stable even when the active rows are dependent (a swing foot's friction rows
+    # and its zero-force bounds); refinement against the exact system removes the perturbation
+    reg = kkt - ca.diagcat(ca.MX(n, n), ca.diag(_POLISH_DELTA * act))
+    rhs = ca.vertcat(-c, target)
+    sol = ca.solve(reg, rhs, "ldl")
+    for _ in range(_POLISH_REFINE):
+        sol = sol + ca.solve(reg, rhs - ca.mtimes(kkt, sol), "ldl")
     xp, lp = sol[:n], sol[n:n + m]
     return xp, lp[:m_a], lp[m_a:]
 

@@ -331,7 +331,8 @@ def _sim_time(s: Setup, st: LoopState) -> float:
 
 def summarize(s: Setup, st: LoopState, report: Report) -> dict:
     """summary.json of a run: the loop's outcome, the controller's report, and for a walk its
-    metrics (`vsloco.sim.metrics`) and in mode variable the passivity audit."""
+    metrics (`vsloco.sim.metrics`), in mode variable the passivity audit, and after a fall the
+    fall report (`vsloco.sim.falls`, key ``fall_report``)."""
     cfg, log = s.cfg, s.log
     sim_time = _sim_time(s, st)
     q, _ = s.world.state()
