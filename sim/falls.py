@@ -95,9 +95,39 @@ def fall_report(log: Any, window_s: float = WINDOW_S, tau_c_leg=TAU_C_LEG) -> di
         return {}
     end = t.size - 1
     lo = int(np.searchsorted(t, t[end] - window_s - 1e-9))
-    sl = slice(lo, end + 1)
     rep: dict[str, Any] = {"t_fall_s": float(t[end]), "window_s": float(t[end] - t[lo])}
+    leg, k = _support(log, t, lo, end, rep)
+    at = k if k is not None else end
+    lead = slice(lo, max(at, lo) + 1)  # the lead-up: the window up to the support loss
+    sl = slice(lo, end + 1)
+    lead_err = _tracking(log, sl, lead, rep)
+    _stiffness_and_tanks(log, sl, at, rep)
+    lead_ratio = _torque(log, sl, lead, np.tile(np.asarray(tau_c_leg, float), 4), rep)
+    fails = _get(log, "solver_failures")
+    n_fail = 0
+    if fails is not None:
+        before = fails[lo - 1] if lo > 0 else 0.0
+        n_fail = int(round(fails[end] - before))
+        rep["solver_failures_in_window"] = n_fail
+    rpy = _get(log, "base_rpy")
+    if rpy is not None:
+        rep["base_roll_pitch_at_fall_deg"] = [float(np.degrees(v)) for v in rpy[end, :2]]
+    if n_fail > 0:
+        cause = "solver failures"
+    elif lead_ratio > TORQUE_CAUSE:
+        cause = "torque limit"
+    elif lead_err > TRACKING_CAUSE_RAD:
+        cause = "tracking loss"
+    elif leg is not None:
+        cause = "support loss"
+    else:
+        cause = "tipped"
+    rep["cause"] = cause
+    return rep
 
+
+def _support(log, t, lo: int, end: int, rep: dict) -> tuple[int | None, int | None]:
+    """First support loss, phase and swing leg at it and at the fall, into `rep`."""
     fz = _get(log, "fz_true_mean")
     if fz is None and _get(log, "f_true") is not None:
         fz = _get(log, "f_true")[:, 2::3]
@@ -114,19 +144,24 @@ def fall_report(log: Any, window_s: float = WINDOW_S, tau_c_leg=TAU_C_LEG) -> di
         rep["swing_leg_at_fall"] = _leg(int(swing[end]))
     if fz is not None:
         rep["fz_at_fall_N"] = [float(v) for v in fz[end]]
+    return leg, k
 
+
+def _tracking(log, sl: slice, lead: slice, rep: dict) -> float:
+    """Pitch-joint tracking errors into `rep`; returns the largest over the lead-up."""
     q, q_des = _get(log, "q"), _get(log, "q_des")
-    err, lead_err = None, 0.0
-    lead_end = k if k is not None else end
-    if q is not None and q_des is not None:
-        err = np.abs(q_des[sl][:, PITCH] - q[sl][:, PITCH])
-        rep["tracking_rms_rad"] = float(np.sqrt(np.mean(err ** 2)))
-        j = int(np.argmax(err.max(axis=0)))
-        rep["tracking_max_rad"] = float(err.max())
-        rep["tracking_max_leg"] = LEG_NAMES[j // 3]
-        lead_err = float(err[:max(lead_end, lo) - lo + 1].max())
-        rep["tracking_max_lead_up_rad"] = lead_err
+    if q is None or q_des is None:
+        return 0.0
+    err = np.abs(q_des[sl][:, PITCH] - q[sl][:, PITCH])
+    rep["tracking_rms_rad"] = float(np.sqrt(np.mean(err ** 2)))
+    rep["tracking_max_rad"] = float(err.max())
+    rep["tracking_max_leg"] = LEG_NAMES[int(np.argmax(err.max(axis=0))) // 3]
+    lead_err = float(np.max(np.abs(q_des[lead][:, PITCH] - q[lead][:, PITCH])))
+    rep["tracking_max_lead_up_rad"] = lead_err
+    return lead_err
 
+
+def _stiffness_and_tanks(log, sl: slice, at: int, rep: dict) -> None:
     kp = _get(log, "kp_pitch")
     if kp is None and _get(log, "kp") is not None:
         kp = _get(log, "kp")[:, PITCH]
@@ -141,40 +176,20 @@ def fall_report(log: Any, window_s: float = WINDOW_S, tau_c_leg=TAU_C_LEG) -> di
     tank = _get(log, "e_tank")
     if tank is not None:
         rep["tank_min_J"] = [float(v) for v in np.min(tank[sl], axis=0)]
+
+
+def _torque(log, sl: slice, lead: slice, tau_c: np.ndarray, rep: dict) -> float:
+    """Pitch torques against tau_c and the slacks into `rep`; returns the lead-up's largest ratio."""
+    lead_ratio = 0.0
     tau = _get(log, "tau")
-    ratio = lead_ratio = 0.0
     if tau is not None:
-        ratio = float(np.max(np.abs(tau[sl][:, PITCH]) / np.tile(np.asarray(tau_c_leg, float), 4)))
-        rep["torque_ratio_max"] = ratio
-        lead = tau[lo:max(lead_end, lo) + 1][:, PITCH]
-        lead_ratio = float(np.max(np.abs(lead) / np.tile(np.asarray(tau_c_leg, float), 4)))
+        rep["torque_ratio_max"] = float(np.max(np.abs(tau[sl][:, PITCH]) / tau_c))
+        lead_ratio = float(np.max(np.abs(tau[lead][:, PITCH]) / tau_c))
         rep["torque_ratio_max_lead_up"] = lead_ratio
     slack = _get(log, "tau_limit_slack")
     if slack is not None:
         s = slack[sl]
         finite = s[np.isfinite(s)]
-        max_slack = float(finite.max()) if finite.size else 0.0
-        rep["slack_max"] = max_slack
+        rep["slack_max"] = float(finite.max()) if finite.size else 0.0
         rep["slack_nan_ticks"] = int(np.sum(~np.all(np.isfinite(s), axis=1)))
-    fails = _get(log, "solver_failures")
-    n_fail = 0
-    if fails is not None:
-        before = fails[lo - 1] if lo > 0 else 0.0
-        n_fail = int(round(fails[end] - before))
-        rep["solver_failures_in_window"] = n_fail
-    rpy = _get(log, "base_rpy")
-    if rpy is not None:
-        rep["base_roll_pitch_at_fall_deg"] = [float(np.degrees(v)) for v in rpy[end, :2]]
-
-    if n_fail > 0:
-        cause = "solver failures"
-    elif lead_ratio > TORQUE_CAUSE:
-        cause = "torque limit"
-    elif lead_err > TRACKING_CAUSE_RAD:
-        cause = "tracking loss"
-    elif leg is not None:
-        cause = "support loss"
-    else:
-        cause = "tipped"
-    rep["cause"] = cause
-    return rep
+    return lead_ratio
