@@ -40,6 +40,10 @@ Choices where the extracted text is ambiguous, and why:
   left side minus E_i (<= 0 when satisfied); the solver sees the row divided by the norm of its
   coefficients (so ``lam_g`` of the tank rows is per unit of that scaled row).
 * The tank update (Eq. 23-24) is the plain function :func:`tank_update`, consistent with the row.
+* Solver numerics (not the problem): DAQP runs at ``DAQP_PRIMAL_TOL`` and an answer that misses
+  ``kkt_tol`` is polished on its active set (``qp_build.qp_function(..., polish=True)``); the
+  optimum is the same, the polish only removes round-off (``tests/test_stiffness_qp.py``, the
+  stress set).
 
 Feasibility: kp_dot = 0, f = 0 and a large epsilon satisfy every row whenever
 kp_prev >= kp_min and e_tank >= 0, so the QP is always feasible for valid inputs.
