@@ -287,7 +287,8 @@ def qp_function(name: str, decl: QpDeclaration, parts: dict[str, int], outputs: 
     ``outputs`` (SX in x and the parameters), ``lam_x``, ``lam_g``, the KKT residuals
     ``stationarity``, ``primal_infeasibility``, ``complementarity`` and ``success`` (1 when all
     three are below ``kkt_tol``), all computed inside the Function so generated code reports
-    them too."""
+    them too. With ``polish`` an answer that misses ``kkt_tol`` is polished on its active set
+    (`solve_declared`)."""
     p_mx = {k: ca.MX.sym(k, s.sparsity()) for k, s in decl.p.items()}
     res = solve_declared(decl, name, list(p_mx.values()), solver, solver_options,
                          polish_tol=kkt_tol if polish else None)

@@ -225,7 +225,7 @@ def declare(params: Params) -> QpDeclaration:
 
 DAQP_PRIMAL_TOL = 1e-7
 """DAQP's primal tolerance for this QP. Its curvatures span 1e-8 (f_reg, on the forces that
-the wrench leaves free) to 1e6 (alpha6, the slacks); at the 1e-9 of the other QPs DAQP reported
+the wrench leaves free) to 2e6 (2 alpha6, the slacks); at the 1e-9 of the other QPs DAQP reported
 about a sixth of the stress set (`tests/test_stiffness_qp.py`) infeasible or cycling, all of
 them solved by clarabel. Solutions it returns at 1e-7 that miss `kkt_tol` are polished on
 their active set (`qp_build.qp_function`, ``polish``)."""
