@@ -334,7 +334,8 @@ def _sim_time(s: Setup, st: LoopState) -> float:
 
 def summarize(s: Setup, st: LoopState, report: Report) -> dict:
     """summary.json of a run: the loop's outcome, the controller's report, and for a walk its
-    metrics (`vsloco.sim.metrics`) and in mode variable the passivity audit."""
+    metrics (`vsloco.sim.metrics`), in mode variable the passivity audit, and after a fall the
+    fall report (`vsloco.sim.falls`, key ``fall_report``)."""
     cfg, log = s.cfg, s.log
     sim_time = _sim_time(s, st)
     q, _ = s.world.state()
@@ -355,4 +356,7 @@ def summarize(s: Setup, st: LoopState, report: Report) -> dict:
     if cfg.mode == "variable" and "e_tank" in log.shapes and len(log):
         from vsloco.sim.passivity import audit_summary
         summary.update(audit_summary(log, e_max=cfg.stiffness_qp.e_max, dt=cfg.controller.control_dt))
+    if st.fell and len(log):
+        from vsloco.sim.falls import fall_report
+        summary["fall_report"] = fall_report(log, tau_c_leg=cfg.stiffness_qp.tau_c_leg)
     return summary
