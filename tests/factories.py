@@ -63,10 +63,15 @@ def kkt_from_data(name: str, inst: dict, out: dict) -> tuple[float, float, float
     module = registry.get(name)
     decl = module.declare(module.Params())
     data = qp_build.qp_data_function(decl, name + "_kkt")(**inst)
+    x = np.concatenate([out[k] for k in _parts(name)])
+    return kkt_of_qp_data(data, x, out["lam_x"], out["lam_g"])
+
+
+def kkt_of_qp_data(data, x: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray) -> tuple[float, float, float]:
+    """(stationarity, primal, complementarity) residuals of x and its multipliers on the QP data
+    (h, c, a, lba, uba, lbx, ubx) of `qp_build.qp_data_function`."""
     h, c, a = (np.array(data[k]) for k in ("h", "c", "a"))
     lba, uba, lbx, ubx = (np.array(data[k]).ravel() for k in ("lba", "uba", "lbx", "ubx"))
-    x = np.concatenate([out[k] for k in _parts(name)])
-    lam_x, lam_g = out["lam_x"], out["lam_g"]
     stat = np.max(np.abs(h @ x + c.ravel() + a.T @ lam_g + lam_x))
     ax = a @ x
     primal = max(np.max(np.maximum(lba - ax, 0)), np.max(np.maximum(ax - uba, 0)),

@@ -240,21 +240,8 @@ def test_generated_stiffness_qp_solves_every_stress_instance_clarabel_solves(str
 
 
 def _kkt_numpy(data, inst, out):
-    d = data(**inst)
-    h, c, a = (np.array(d[k]) for k in ("h", "c", "a"))
-    lba, uba, lbx, ubx = (np.array(d[k]).ravel() for k in ("lba", "uba", "lbx", "ubx"))
     x = np.concatenate([out["f_contact"], out["kp_dot"], out["tau_limit_slack"]])
-    stat = np.max(np.abs(h @ x + c.ravel() + a.T @ out["lam_g"] + out["lam_x"]))
-    ax = a @ x
-    primal = max(np.max(np.maximum(lba - ax, 0)), np.max(np.maximum(ax - uba, 0)),
-                 np.max(np.maximum(lbx - x, 0)), np.max(np.maximum(x - ubx, 0)))
-
-    def comp(v, lam, lo, hi):
-        up = np.minimum(np.maximum(lam, 0.0), np.minimum(np.abs(hi - v), 1e20))
-        dn = np.minimum(np.maximum(-lam, 0.0), np.minimum(np.abs(v - lo), 1e20))
-        return float(np.max(np.maximum(up, dn)))
-
-    return float(stat), float(primal), max(comp(ax, out["lam_g"], lba, uba), comp(x, out["lam_x"], lbx, ubx))
+    return fx.kkt_of_qp_data(data(**inst), x, out["lam_x"], out["lam_g"])
 
 
 def test_without_the_polish_and_at_daqps_tight_tolerance_the_stress_set_fails():
