@@ -125,7 +125,6 @@ class World:
                 sn = wheel.getShapeNode(k)
                 if sn.hasDynamicsAspect():
                     sn.getDynamicsAspect().setFrictionCoeff(mu)
-        self._add_terrain(terrain, mu)
         self.contact_params = contact if contact is not None else ContactParams()
         self.contact: CompliantContact | None = None
         if self.contact_params.model == "compliant":
@@ -133,6 +132,7 @@ class World:
                 wheel.setCollidable(False)
             self.contact = CompliantContact(self.contact_params, terrain.boxes, WHEEL_RADIUS,
                                             len(self.wheels), physics_dt, mu)
+        self._add_terrain(terrain, mu)
         self._wheel_pos = np.zeros((len(self.wheels), 3))
         self._wheel_vel = np.zeros((len(self.wheels), 3))
         self._wheel_omega = np.zeros((len(self.wheels), 3))
@@ -142,7 +142,7 @@ class World:
         self._forces = np.zeros(self.skel.getNumDofs())
 
     TERRAIN_RADIUS = (2.0, 3.0)
-    """m. A box takes part in collisions once its footprint comes within the first radius of
+    """m. Rigid contact: a box takes part in collisions once its footprint comes within the first radius of
     the base, and leaves them beyond the second (`update_terrain`, at every planner tick). The
     robot reaches less than 1 m from its base and moves a few cm per tick, so it only ever
     touches boxes that take part: the physics is that of the whole terrain. DART's costs grow
@@ -168,7 +168,11 @@ class World:
         self.ground = ground
 
     def update_terrain(self, x: float, y: float) -> None:
-        """Boxes near the base at (x, y) take part in collisions, far ones leave (TERRAIN_RADIUS)."""
+        """Boxes near the base at (x, y) take part in collisions, far ones leave (TERRAIN_RADIUS).
+        Under compliant contact no box ever does: the wheels, the robot's only collision shapes,
+        touch the terrain through `CompliantContact`, so DART has nothing to collide."""
+        if self.contact is not None:
+            return
         p = np.array([x, y])
         gap = np.maximum(np.maximum(self._box_lo - p, p - self._box_hi), 0.0)
         d2 = np.einsum("ij,ij->i", gap, gap)

@@ -90,15 +90,17 @@ def terrain_boxes(n_boxes: int, x0: float = 0.6) -> tuple:
                           (0.09, 0.09, 0.02)) for k in range(n_boxes)))
 
 
-def bench_world(n_boxes: int = 10_000) -> dict:
-    """Wall times on a terrain of `n_boxes` boxes: building the simulated world (robot and the
-    boxes near it), its first physics step, and a base moving along x from 0 to the far end at
-    10 Hz and 0.1 m/s (`World.update_terrain`, then one physics step per tick)."""
+def bench_world(n_boxes: int = 10_000, contact_model: str = "compliant") -> dict:
+    """Wall times on a terrain of `n_boxes` boxes under `contact_model`: building the simulated
+    world (robot and, under rigid contact, the boxes near it), its first physics step, and a base
+    moving along x from 0 to the far end at 10 Hz and 0.1 m/s (`World.update_terrain`, then one
+    physics step per tick)."""
+    from vsloco.sim.contact import ContactParams
     from vsloco.sim.terrain import Terrain
     from vsloco.sim.world import World
     terrain = Terrain("tiles", terrain_boxes(n_boxes))
     t0 = time.perf_counter()
-    world = World(terrain)
+    world = World(terrain, contact=ContactParams(model=contact_model))
     t1 = time.perf_counter()
     world.step(np.zeros(20))
     t2 = time.perf_counter()
@@ -109,7 +111,7 @@ def bench_world(n_boxes: int = 10_000) -> dict:
         world.update_terrain(x, 0.0)
         world.step(np.zeros(20))
         ticks, most = ticks + 1, max(most, int(world.box_active.sum()))
-    return {"boxes": n_boxes, "build_s": t1 - t0, "first_step_s": t2 - t1, "boxes_at_start": at_start,
+    return {"contact": contact_model, "boxes": n_boxes, "build_s": t1 - t0, "first_step_s": t2 - t1, "boxes_at_start": at_start,
             "walk_ticks": ticks, "walk_tick_ms": 1e3 * (time.perf_counter() - t2) / ticks,
             "walk_most_active_boxes": most}
 
@@ -184,12 +186,14 @@ def bench_all(json_path=None, n_instances: int = 100, seed: int = 1, cache_dir=N
     log("times per solve in microseconds (median/p99); generated and interp use "
         "Function.buffer, 'interp call' the plain keyword call")
     if formulations is None:  # the whole benchmark: also the world's set-up on a large terrain
-        world = rows["world"] = bench_world()
-        log(f"world with {world['boxes']} terrain boxes: built in {world['build_s']:.2f} s "
-            f"({world['boxes_at_start']} boxes near the start), first physics step "
-            f"{1e3 * world['first_step_s']:.0f} ms; walking across: "
-            f"{world['walk_tick_ms']:.2f} ms per update and step, at most "
-            f"{world['walk_most_active_boxes']} boxes colliding")
+        rows["world"] = {}
+        for model in ("compliant", "rigid"):
+            world = rows["world"][model] = bench_world(contact_model=model)
+            log(f"world with {world['boxes']} terrain boxes, {model} contact: built in "
+                f"{world['build_s']:.2f} s ({world['boxes_at_start']} boxes colliding in DART at the "
+                f"start), first physics step {1e3 * world['first_step_s']:.0f} ms; walking across: "
+                f"{world['walk_tick_ms']:.2f} ms per update and step, at most "
+                f"{world['walk_most_active_boxes']} boxes colliding in DART")
         rows["closed_loop"] = {mode: bench_closed_loop_mode(mode) for mode in CLOSED_LOOP_MODES}
         log(format_closed_loop(rows["closed_loop"]))
     if json_path is not None:

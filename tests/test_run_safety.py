@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from vsloco.sim.config import RunConfig
+from vsloco.sim.contact import ContactParams
 from vsloco.sim.runlog import CONFIG_NAME, SUMMARY_NAME, load_log
 
 runner = pytest.importorskip("vsloco.sim.runner")
@@ -156,10 +157,19 @@ def test_a_damaged_library_without_building_or_an_unusable_cache_falls_back(tmp_
 
 # -- large terrains --------------------------------------------------------------------------
 
+RIGID = ContactParams(model="rigid")
+
+
+def test_under_compliant_contact_no_terrain_box_collides_in_dart():
+    from vsloco.sim.terrain import steps
+    world = world_mod.World(steps())
+    world.update_terrain(0.0, 0.0)
+    assert not world.box_active.any() and world.ground.getBodyNode(0).getNumShapeNodes() == 0
+
 def test_terrain_boxes_are_shape_nodes_of_one_static_body():
     from vsloco.sim.terrain import steps
     terrain = steps()
-    world = world_mod.World(terrain)
+    world = world_mod.World(terrain, contact=RIGID)  # only DART's rigid contacts collide with boxes
     body = world.ground.getBodyNode(0)
     assert world.ground.getNumBodyNodes() == 1 and body.getNumShapeNodes() == len(terrain.boxes)
     assert world.box_active.all()
@@ -173,7 +183,7 @@ def test_only_boxes_near_the_base_collide():
     from vsloco.sim.terrain import Terrain
     from vsloco.studies.bench import terrain_boxes
     terrain = Terrain("tiles", terrain_boxes(2500))  # 5 m x 5 m of tiles from x = 0.6 m
-    world = world_mod.World(terrain)
+    world = world_mod.World(terrain, contact=RIGID)
     r_in, r_out = world.TERRAIN_RADIUS
 
     def distances(x):
