@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
+from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, run_sweep
 
 STIFFNESSES_N_M = (2.0e5, 5.0e5, 1.0e6)
 """N/m. Normal contact stiffnesses swept: the range of a rubber tread on a rigid hub."""
@@ -46,21 +46,13 @@ def study_configs(base: RunConfig) -> dict[str, RunConfig]:
     return out
 
 
-def _cell(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
 def contact_stiffness_markdown(rows: dict[str, dict]) -> str:
     heads = ["run", "mode", "contact stiffness [N/m]", "status", *COLUMNS]
     lines = ["# Landing forces against the contact stiffness (vsloco study contact-stiffness, steps)", "",
              "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for label, row in rows.items():
         cells = [label, row["mode"], f"{row['contact_stiffness_N_m']:.0e}", row["status"] or "-",
-                 *(_cell(row.get(key)) for key in COLUMNS)]
+                 *(markdown_cell(row.get(key)) for key in COLUMNS)]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", f"Contact model {CONTACT_MODEL} (Hunt-Crossley normal force, sim.contact). Landings: "
               "touchdowns except the first contacts of step-up reflexes; forces: ground truth averaged "
@@ -108,12 +100,10 @@ def run_contact_stiffness(base: RunConfig, out_dir: Path | str, progress: bool =
         log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}, {CONTACT_MODEL} contact at "
             f"{cfg.sim.contact.stiffness:.0e} N/m, steps terrain, up to {cfg.duration:g} s")
 
-    def describe(label: str, summary: dict | None, row: dict) -> str:
-        if summary is None:
-            return f"ERROR after {row['attempts']} attempts: {row['error']}"
+    def describe(label: str, summary: dict, row: dict) -> str:
         median = summary.get("landing_force_median_N")
-        return (f"success {summary.get('success')} | peak landing {_cell(summary.get('peak_landing_force_N'))} N"
-                f" | median landing {_cell(median)} N | {row.get('wall_s') or 0:.0f} s wall")
+        return (f"success {summary.get('success')} | peak landing {markdown_cell(summary.get('peak_landing_force_N'))} N"
+                f" | median landing {markdown_cell(median)} N | {row.get('wall_s') or 0:.0f} s wall")
 
     options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
     result = run_sweep([SweepRun(label, cfg) for label, cfg in configs.items()], out_dir, options,

@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
+from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, run_sweep
 
 KZ_LATE_SWING = (1.0e4, 2.0e4, 3.0e4)
 """N/m. Desired z-stiffness of the second half of a swing: the paper's 1e4 (Sec. 4.2.1), half-way
@@ -69,9 +69,7 @@ def late_swing_markdown(rows: dict[str, dict], terrain: str) -> str:
     for label, row in rows.items():
         cells = [label, "-" if row["kz_late_swing"] is None else f"{row['kz_late_swing']:.0f}"]
         for key in COLUMNS:
-            v = row.get(key)
-            cells.append("-" if v is None else ("yes" if v is True else "no" if v is False else
-                                                f"{v:.4g}" if isinstance(v, float) else str(v)))
+            cells.append(markdown_cell(row.get(key)))
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Landings: touchdowns except the first contacts of step-up reflexes. Descent speed: "
               "the foot's downward speed over the control period before the touchdown tick. Forces: "
@@ -103,9 +101,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
         log(f"[{k}/{len(configs)}] {label}: mode {cfg.mode}"
             + ("" if kz is None else f", kz_late_swing {kz:.0f} N/m") + f", terrain {cfg.terrain}")
 
-    def describe(label: str, summary: dict | None, row: dict) -> str:
-        if summary is None:
-            return f"ERROR after {row['attempts']} attempts: {row['error']}"
+    def describe(label: str, summary: dict, row: dict) -> str:
         force = summary.get("median_landing_force_N") or 0.0
         speed = summary.get("median_landing_descent_m_s") or 0.0
         return (f"success {summary.get('success')} | peak {summary.get('peak_touchdown_force_N') or 0:.0f} N | "

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
+from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, run_sweep
 
 RUNS: dict[str, dict[str, Any]] = {
     "variable": {"mode": "variable", "touchdown_adaptation": True},
@@ -137,16 +137,6 @@ def paper_checks(rows: dict[str, dict]) -> list[dict]:
     return out
 
 
-def _cell(value: Any) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
 def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
     heads = ["run", *COLUMNS, "paper: climbs", "paper: peak touchdown force [N]", "paper"]
     lines = ["# Sec. 4.2 comparison on the steps terrain (vsloco study paper)", ""]
@@ -155,14 +145,14 @@ def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
     lines += ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for label, row in rows.items():
         paper = row.get("paper", {})
-        cells = [label, *(_cell(row[key]) for key in COLUMNS), _cell(paper.get("climbs")),
-                 _cell(paper.get("peak_touchdown_force_N")), paper.get("text", "")]
+        cells = [label, *(markdown_cell(row[key]) for key in COLUMNS), markdown_cell(paper.get("climbs")),
+                 markdown_cell(paper.get("peak_touchdown_force_N")), paper.get("text", "")]
         lines.append("| " + " | ".join(cells) + " |")
     checks = paper_checks(rows)
     lines += ["", "## The paper's findings, checked on these runs", "",
               "| finding | measured | holds |", "|---|---|---|"]
     for c in checks:
-        lines.append(f"| {c['check']} | {_cell(c['measured'])} | {_cell(c['holds'])} |")
+        lines.append(f"| {c['check']} | {markdown_cell(c['measured'])} | {markdown_cell(c['holds'])} |")
     lines += ["", "Measured: the simulated crawl (ground-truth forces averaged over each 5 ms control "
               "period, largest within 0.3 s of a touchdown; peak_touchdown_force_est_N: the same from "
               "the controller's Eq. 10 estimate, presumably what the paper plots: CENTAURO has no foot "
@@ -228,7 +218,5 @@ def run_paper_study(base: RunConfig, out_dir: Path | str, progress: bool = True,
     return {"rows": rows, "files": files}
 
 
-def _describe(label: str, summary: dict | None, row: dict) -> str:
-    if summary is None:
-        return f"ERROR after {row['attempts']} attempts: {row['error']}"
+def _describe(label: str, summary: dict, row: dict) -> str:
     return _line(label, summary, row.get("wall_s") or 0.0).split(": ", 1)[1]

@@ -403,9 +403,7 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     log(f"population: {len(runs)} runs ({', '.join(f'{k} {v}' for k, v in mode_counts(n).items())}), "
         f"terrain family seed {base.seed}, up to {base.duration:g} s each")
 
-    def describe(label: str, summary: dict | None, row: dict) -> str:
-        if summary is None:
-            return f"ERROR after {row['attempts']} attempts: {row['error']}"
+    def describe(label: str, summary: dict, row: dict) -> str:
         fell = f"fell at {summary.get('duration_s') or 0:.1f} s" if summary.get("fell") else "no fall"
         return (f"success {summary.get('success')} | {fell} | peak landing "
                 f"{summary.get('peak_landing_force_N') or 0:.0f} N | {row.get('wall_s') or 0:.0f} s wall")

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
+from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, run_sweep
 from vsloco.sim.terrain import STEP1_HEIGHT, STEP1_X, STEP2_HEIGHT, STEP2_X, STEPS_END_X
 
 OFFSETS_M = (-0.05, 0.0, 0.05, 0.10, 0.15)
@@ -65,9 +65,7 @@ def robustness_markdown(rows: dict[str, dict], mode: str) -> str:
     for label, row in rows.items():
         cells = [f"{row['offset_m']:+.2f}"]
         for key in COLUMNS:
-            v = row.get(key)
-            cells.append("-" if v is None else ("yes" if v is True else "no" if v is False else
-                                                f"{v:.4g}" if isinstance(v, float) else str(v)))
+            cells.append(markdown_cell(row.get(key)))
         lines.append("| " + " | ".join(cells) + " |")
     wins = sum(bool(r.get("success")) for r in rows.values())
     lines += ["", f"Succeeded: {wins} of {len(rows)}.", ""]
@@ -94,9 +92,7 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
         runs.append(SweepRun(label, cfg, {"terrain.toml": shifted_steps_toml(offset)}))
         log(f"[{k}/{len(offsets)}] steps shifted by {offset:+.2f} m, mode {cfg.mode}, up to {cfg.duration:g} s")
 
-    def describe(label: str, summary: dict | None, row: dict) -> str:
-        if summary is None:
-            return f"ERROR after {row['attempts']} attempts: {row['error']}"
+    def describe(label: str, summary: dict, row: dict) -> str:
         fell = f"FELL at {summary['duration_s']:.1f} s" if summary.get("fell") else "no fall"
         return (f"success {summary.get('success')} | {fell} | distance {summary.get('distance_m') or 0:.2f} m | "
                 f"{row.get('wall_s') or 0:.0f} s wall")

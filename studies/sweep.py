@@ -431,6 +431,17 @@ def varying_keys(configs: Sequence[Any]) -> dict[str, list[Any]]:
             if len({json.dumps(d.get(k), sort_keys=True) for d in flat}) > 1}
 
 
+def markdown_cell(value: Any) -> str:
+    """A summary value as a cell of a study's markdown table: '-' for None, yes/no, 4 digits."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
 def _cell(value: Any) -> Any:
     from vsloco.sim.runlog import jsonable
     value = jsonable(value)
@@ -498,14 +509,15 @@ class _Bar:
 
 def run_sweep(runs: Sequence[SweepRun], out_dir: Path | str, options: SweepOptions = SweepOptions(),
               *, runner: RunFn | None = None, post: PostFn | None = None,
-              describe: Callable[[str, dict | None, dict], str] | None = None,
+              describe: Callable[[str, dict, dict], str] | None = None,
               log: Callable[[str], None] = print, table_name: str = RESULTS_NAME) -> SweepResult:
     """Run every run of `runs` not already complete into out_dir/<label>/, on options.engine,
     and write the results table out_dir/<table_name>.
 
     `runner` replaces `vsloco.sim.runner.run` (stand-ins in tests); `post(run_dir)` adds summary
     fields, computed on the worker. `describe(label, summary, row)` gives the line logged when a
-    run ends (default: its status and wall time).
+    run ends ok (default: its wall time); a run that ended in error is logged with its attempts
+    and reason.
 
     Table columns: label, status ('ok' or 'error'), reused (complete from an earlier sweep),
     attempts, wall_s (the run's wall time, figures excluded), error (one-line reason), run_dir,
@@ -602,9 +614,12 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path | str, options: SweepOptio
                     summaries[label] = json.loads((run_dir / SUMMARY_NAME).read_text(encoding="utf-8"))
                     row.update(status="ok", wall_s=payload["wall_s"])
                     _flatten("", summaries[label], row)
-                line = (describe(label, summaries[label], row) if describe is not None else
-                        f"{row['status']}" + (f" ({row['error']})" if row["error"] else "")
-                        + (f" | {row['wall_s']:.0f} s wall" if row["wall_s"] is not None else ""))
+                if row["status"] != "ok":
+                    line = f"ERROR after {row['attempts']} attempts: {row['error']}"
+                elif describe is not None:
+                    line = describe(label, summaries[label], row)
+                else:
+                    line = "ok" + (f" | {row['wall_s']:.0f} s wall" if row["wall_s"] is not None else "")
                 bar.write(f"[{index[label] + 1}/{len(runs)}] {label}: {line}", log)
                 bar.update(finished, failed, len(engine.running))
                 write_table(rows.values(), table)  # a killed sweep leaves the table of what ended
