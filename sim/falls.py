@@ -37,29 +37,31 @@ from typing import Any
 
 import numpy as np
 
+from vsloco.controller.planner import PHASE_NAMES
+from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, PITCH_IN_LEG
+from vsloco.formulations import stiffness_qp
+from vsloco.sim.metrics import CHATTER_FORCE_N, channel
+
 WINDOW_S = 1.0
 """s. The report looks at this long before the fall."""
-SUPPORT_FORCE_N = 20.0
-"""N. A foot carrying less vertical force than this supports nothing (as `metrics.CHATTER_FORCE_N`)."""
+SUPPORT_FORCE_N = CHATTER_FORCE_N
+"""N. A foot carrying less vertical force than this supports nothing (`metrics.CHATTER_FORCE_N`)."""
 TORQUE_CAUSE = 1.5
 """-. |tau| / tau_c above which the fall is put on the torque limits."""
-TAU_C_LEG = (123.0, 123.0, 46.0)
-"""Nm. Continuous pitch torque limits per leg (hip, knee, ankle), `stiffness_qp.Params.tau_c_leg`."""
+TAU_C_LEG = stiffness_qp.Params().tau_c_leg
+"""Nm. Continuous pitch torque limits per leg (hip, knee, ankle), the default of
+`stiffness_qp.Params.tau_c_leg` (the runner passes the run's own)."""
 TRACKING_CAUSE_RAD = 0.2
 """rad. Pitch-joint tracking error above which the fall is put on tracking."""
-LEG_NAMES = ("LF", "RF", "LB", "RB")
-PHASE_NAMES = {0: "all-stance", 1: "swing", 2: "contact search", 3: "done"}
 CAUSES = ("solver failures", "torque limit", "tracking loss", "support loss", "tipped")
 """The values of `cause`, in the order they are tested."""
-PITCH = [leg * 5 + j for leg in range(4) for j in (1, 2, 3)]
+PITCH = [leg * len(JOINTS_PER_LEG) + j for leg in range(len(LEG_NAMES)) for j in PITCH_IN_LEG]
 """Actuated indices of the pitch joints, leg by leg (the controller's joint order)."""
 
 
 def _get(log: Any, name: str) -> np.ndarray | None:
-    try:
-        return np.asarray(log[name], float)
-    except KeyError:
-        return None
+    values = channel(log, name)
+    return None if values is None else values.astype(float)
 
 
 def _leg(i: int) -> str | None:
