@@ -94,7 +94,7 @@ EXTENT = 1000.0
 """m. Largest |coordinate| and edge length of a box in a terrain file."""
 MAX_BOXES = 20_000
 """Most boxes in a terrain file: every planner tick measures each box's distance to the robot
-(`World.update_terrain`; 0.2 ms for 10,000 boxes)."""
+(`World.update_terrain`, under rigid contact)."""
 MAX_FRICTION = 5.0
 """-. Largest friction coefficient of a terrain file (as `sim.friction`)."""
 
