@@ -81,10 +81,20 @@ class CartesianStiffnessParams:
     """N/m. Desired z-stiffness of a leg except in the second half of its swing (Sec. 4.2.1). Default 3e4."""
     kz_late_swing: float = 1.0e4
     """N/m. Desired z-stiffness in the second half of a swing (Sec. 4.2.1). Default 1e4."""
+    switch_period_s: float = 0.0
+    """s. Period of a fast-switching target: every leg but the swing leg wants `switch_kz` in
+    the second half of each period, so the stiffness QP keeps changing kp. A disturbance that
+    makes stiffness variation inject energy (`vsloco study tank`), not the paper's pattern.
+    0 turns it off. Default 0."""
+    switch_kz: float = 1.0e4
+    """N/m. The value the switching target alternates to from the pattern's (`switch_period_s`).
+    Default 1e4 (kz_late_swing's)."""
 
     def __post_init__(self) -> None:
         check_positive("cartesian_stiffness.kz_stance", self.kz_stance)
         check_positive("cartesian_stiffness.kz_late_swing", self.kz_late_swing)
+        check_non_negative("cartesian_stiffness.switch_period_s", self.switch_period_s)
+        check_positive("cartesian_stiffness.switch_kz", self.switch_kz)
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,23 @@ def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
     return a
 
 
+def switched_z_stiffness(kc_des: np.ndarray, swing_leg: int, t: float, period_s: float,
+                         kz_switch: float) -> np.ndarray:
+    """kc_des with the fast-switching target (`CartesianStiffnessParams.switch_period_s`, a
+    disturbance, not the paper's pattern): in the second half of every period of `period_s`
+    (s), every leg but the swing leg (-1: none) wants `kz_switch` (N/m). Off (kc_des as it
+    is) for a period of 0."""
+    if period_s <= 0:
+        return kc_des
+    half = period_s / 2
+    if int(np.floor(t / half + 1e-9)) % 2 == 0:
+        return kc_des
+    kc = np.full_like(kc_des, kz_switch)
+    if swing_leg >= 0:
+        kc[swing_leg] = kc_des[swing_leg]
+    return kc
+
+
 def shared_sources(fqp: force_qp.Params, ctrl: ControllerParams) -> dict[str, tuple]:
     """Where the stiffness QP's shared fields come from: the Eq. 6 part from `fqp`, the pitch
     damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1) and the servo period dt from
@@ -121,6 +138,11 @@ class VariableStiffness:
         self.e_tank = np.full(n, float(params.e_max))
         self.kz_stance = ctrl.cartesian_stiffness.kz_stance
         self.kz_late_swing = ctrl.cartesian_stiffness.kz_late_swing
+        self.switch = (ctrl.cartesian_stiffness.switch_period_s, ctrl.cartesian_stiffness.switch_kz)
+        self.ticks = 0
+        """Ticks stepped so far: the walk steps once per control tick from t = 0."""
+        # without the tank rows, the would-be tank keeps its deficit (stiffness_qp.tank_update)
+        self.tank_floor = 0.0 if params.tank_rows else -np.inf
         self.failures = 0
 
     def desired_z_stiffness(self, swing_leg: int, swing_progress: float) -> np.ndarray:
@@ -152,7 +174,9 @@ class VariableStiffness:
         q_err / qd_err over the pitch joints (module docstring); the planner's phase: the leg in
         swing (-1 none) and its swing progress, which set kc_des (`desired_z_stiffness`)."""
         p = self.p
-        kc_des = self.desired_z_stiffness(swing_leg, swing_progress)
+        kc_des = switched_z_stiffness(self.desired_z_stiffness(swing_leg, swing_progress), swing_leg,
+                                      self.ticks * p.dt, *self.switch)
+        self.ticks += 1
         a_p = self.a_p(jc_act)
         out = self.solver(**force_inputs, jc_act=jc_act, h_act=h_act, kp_prev=self.kp, q_err=q_err,
                           qd_err=qd_err, a_p=a_p, kc_des=kc_des, e_tank=self.e_tank)
@@ -166,7 +190,8 @@ class VariableStiffness:
             self.failures += 1
             kp, kp_dot, f = self.kp.copy(), np.zeros_like(self.kp), None
             slack = np.full_like(self.kp, np.nan)
-        self.e_tank = stiffness_qp.tank_update(self.e_tank, q_err, qd_err, kp_dot, self.kd, p.dt, p.e_max)
+        self.e_tank = stiffness_qp.tank_update(self.e_tank, q_err, qd_err, kp_dot, self.kd, p.dt, p.e_max,
+                                               self.tank_floor)
         self.kp = kp
         extra = {"kp_pitch": kp, "kp_dot": kp_dot, "kc_z": a_p @ kp, "kc_z_des": kc_des,
                  "e_tank": self.e_tank.copy(), "tau_limit_slack": slack,

@@ -105,6 +105,12 @@ class Params(force_qp.Params):
     "(N/m / (Nm/rad))^2, guard of a_i'a_i in N = I - a a'/(a'a) for an all-zero A_p row"
     tank_row_eps: float = 1e-12
     "J/(Nm/rad/s), guard of the tank-row normalization when a leg's q_err is all zero"
+    tank_rows: bool = True
+    """Impose the tank rows of Eq. 18e. Default True (the paper). False keeps the rows, with an
+    infinite upper bound, so that they never constrain while the row count, ``row_groups``,
+    ``lam_g`` and the ``tank_rows`` output (the would-be row, > 0 where the tank would be
+    overdrawn) keep their shapes; it is a different generated solver (the cache key covers
+    this field). It exists to show what the rows prevent (`vsloco study tank`)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -195,7 +201,7 @@ def _problem(p: Params, x: ca.SX, sym: dict[str, ca.SX]):
         "terms": terms,
         "g": ca.vertcat(blk["g"], tau - tau_c * eps, tau + tau_c * eps, tank_lhs / row_norm),
         "lbg": ca.vertcat(blk["lbg"], -inf_t, -tau_c, -inf_n),
-        "ubg": ca.vertcat(blk["ubg"], tau_c, inf_t, sym["e_tank"] / row_norm),
+        "ubg": ca.vertcat(blk["ubg"], tau_c, inf_t, sym["e_tank"] / row_norm if p.tank_rows else inf_n),
         "lbx": ca.vertcat(blk["lbx"], (p.kp_min - sym["kp_prev"]) / p.dt, ca.DM.zeros(npitch)),
         "ubx": ca.vertcat(blk["ubx"], inf_t, inf_t),
     }
@@ -250,20 +256,21 @@ def check_instance(params: Params, instance: dict) -> dict[str, np.ndarray]:
     return qp_build.check_inputs(NAME, {k: s.shape for k, s in _symbols(params).items()}, instance)
 
 
-def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float) -> np.ndarray:
+def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float, floor: float = 0.0) -> np.ndarray:
     """Energy tanks after one step, Eq. 23-24 (per leg), consistent with the tank rows.
 
     E0_i = E_i + dt (qd_err_i' Kd_i qd_err_i - 1/2 q_err_i' Kp_dot_i q_err_i); E_i <- min(E0_i, e_max).
     The printed Eq. 24 has "qd' Kp qd"; like Eq. 18e it is read as q_err' Kp_dot q_err (Eq. 15).
     Arrays q_err, qd_err, kp_dot, kd have one entry per modulated joint, leg by leg; e_tank one
     per leg. E0 is also floored at 0: the tank row keeps E0 >= 0 up to the solver's primal
-    tolerance, and a negative tank would make the next QP's row unsatisfiable.
+    tolerance, and a negative tank would make the next QP's row unsatisfiable. ``floor`` -inf
+    keeps the deficit instead: the would-be tank of a QP without the rows (``tank_rows`` False).
     """
     e = np.asarray(e_tank, float)
     n = e.shape[0]
     q, qd, kd_, kpd = (np.asarray(v, float).reshape(n, -1) for v in (q_err, qd_err, kd, kp_dot))
     e0 = e + dt * (np.sum(kd_ * qd ** 2, axis=1) - 0.5 * np.sum(kpd * q ** 2, axis=1))
-    return np.clip(e0, 0.0, e_max)
+    return np.clip(e0, floor, e_max)
 
 
 def random_instance(rng: np.random.Generator, params: Params) -> dict[str, np.ndarray]:

@@ -6,6 +6,7 @@ the formulations') parameter dataclasses. TOML overrides are applied at the CLI 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from vsloco.controller.params import ControllerParams, check_non_negative, check_positive
@@ -22,6 +23,34 @@ GRAVITY = 9.81
 DESIGN_LOAD_N = 1115.0
 """N. The largest normal load one wheel is checked for in the contact's stability bound: the
 robot's whole weight (113.66 kg x 9.81 m/s^2)."""
+
+
+MAX_PUSHES = 100
+"""Most timed pushes one run may carry (`SimParams.pushes`)."""
+
+
+@dataclass(frozen=True)
+class Push:
+    """A timed external force on the pelvis at its centre of mass, world frame: a disturbance
+    (the paper applies none; `vsloco study tank` uses pushes during stance)."""
+
+    t_s: float = 0.0
+    """s. Start time of the push. Default 0."""
+    duration_s: float = 0.1
+    """s. How long the force acts: on every physics step that starts in [t_s, t_s + duration_s).
+    Default 0.1."""
+    force_N: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """N. The force, world frame (x forward, y left, z up). Default (0, 0, 0)."""
+
+    def __post_init__(self) -> None:
+        check_non_negative("push.t_s", self.t_s)
+        check_positive("push.duration_s", self.duration_s)
+        if not all(math.isfinite(f) for f in self.force_N):
+            raise ValueError(f"push.force_N: must be 3 finite numbers, got {self.force_N!r}")
+
+    def active(self, t: float) -> bool:
+        """Whether the physics step starting at `t` (s) lies in the push."""
+        return self.t_s <= t < self.t_s + self.duration_s
 
 
 @dataclass(frozen=True)
@@ -58,8 +87,17 @@ class SimParams:
     """rad/s. Standard deviation of white noise on the joint velocities that the controller and
     the contact estimator read (the log keeps the true ones). Default 0."""
 
+    pushes: tuple[Push, ...] = ()
+    """Timed pushes on the pelvis (`Push`), in TOML `[[sim.pushes]]` tables with t_s,
+    duration_s and force_N. A disturbance for studies, not part of the paper's runs. Default:
+    none."""
+
     def __post_init__(self) -> None:
         check_positive("sim.physics_dt", self.physics_dt)
+        if len(self.pushes) > MAX_PUSHES:
+            raise ValueError(f"sim.pushes: at most {MAX_PUSHES} pushes, got {len(self.pushes)}")
+        if not all(isinstance(p, Push) for p in self.pushes):
+            raise ValueError("sim.pushes: every entry must be a push (t_s, duration_s, force_N)")
         check_positive("sim.control_rate_hz", self.control_rate_hz)
         check_positive("sim.estimator_rate_hz", self.estimator_rate_hz)
         check_positive("sim.planner_rate_hz", self.planner_rate_hz)

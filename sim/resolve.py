@@ -57,6 +57,8 @@ RANGES: dict[str, tuple[float, float]] = {
     "controller.gains.kd_yaw": (0.0, 1e3),
     "controller.cartesian_stiffness.kz_stance": (0.0, 1e7),
     "controller.cartesian_stiffness.kz_late_swing": (0.0, 1e7),
+    "controller.cartesian_stiffness.switch_period_s": (0.0, 3600.0),
+    "controller.cartesian_stiffness.switch_kz": (0.0, 1e7),
     "controller.stand_height": (0.5, 0.9),
     "controller.stance_foot_x": (0.0, 0.7),
     "controller.stance_foot_y": (0.1, 0.5),
@@ -73,6 +75,11 @@ a range holds every value that can give a meaningful run on this robot (stand he
 legs reach with bent knees, feet within the legs' reach, noise and gains below what saturates
 every joint at once, a log that fits in memory, solvers that compile in minutes, not hours);
 values outside are typos or unit slips."""
+
+PUSH_RANGES: dict[str, tuple[float, float]] = {"t_s": (0.0, 3600.0), "duration_s": (0.0, 3600.0),
+                                                "force_N": (-1e4, 1e4)}
+"""Range of each `sim.pushes` entry's fields (force_N: every component; 1e4 N is nine times the
+robot's weight)."""
 
 
 def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) -> RunConfig:
@@ -144,6 +151,10 @@ def _check_finite(node: Any, prefix: str) -> None:
             _check_finite(value, key + ".")
             continue
         values = value if isinstance(value, tuple) else (value,)
+        if values and all(dataclasses.is_dataclass(v) for v in values):  # sim.pushes
+            for i, v in enumerate(values):
+                _check_finite(v, f"{key}[{i}].")
+            continue
         for v in values:
             if isinstance(v, float) and not math.isfinite(v):
                 raise ValueError(f"{key}: must be a finite number, got {value!r}")
@@ -161,6 +172,11 @@ def _check_ranges(cfg: RunConfig) -> None:
         value = _get(cfg, key)
         if not all(lo <= v <= hi for v in (value if isinstance(value, tuple) else (value,))):
             raise ValueError(f"{key}: must be within [{lo:g}, {hi:g}], got {value!r}")
+    for i, push in enumerate(cfg.sim.pushes):
+        for name, (lo, hi) in PUSH_RANGES.items():
+            value = getattr(push, name)
+            if not all(lo <= v <= hi for v in (value if isinstance(value, tuple) else (value,))):
+                raise ValueError(f"sim.pushes[{i}].{name}: must be within [{lo:g}, {hi:g}], got {value!r}")
     if not 0 <= cfg.seed < 2**63:
         raise ValueError(f"seed: must be an integer in [0, 2^63), got {cfg.seed}")
 
@@ -177,6 +193,10 @@ def _check_rules(cfg: RunConfig) -> None:
     if not ctrl.estimator.cutoff_hz < sp.estimator_rate_hz / 2:
         raise ValueError(f"controller.estimator.cutoff_hz: {ctrl.estimator.cutoff_hz:g} Hz is not below half "
                          f"of sim.estimator_rate_hz = {sp.estimator_rate_hz:g} Hz")
+    period = ctrl.cartesian_stiffness.switch_period_s
+    if 0 < period < 2 * ctrl.control_dt:
+        raise ValueError(f"controller.cartesian_stiffness.switch_period_s: {period:g} s is shorter than two "
+                         f"control periods (2 x controller.control_dt = {2 * ctrl.control_dt:g} s); 0 turns it off")
     if not sp.planner_rate_hz <= sp.control_rate_hz:
         raise ValueError(f"sim.planner_rate_hz: {sp.planner_rate_hz:g} Hz is above sim.control_rate_hz "
                          f"= {sp.control_rate_hz:g} Hz")

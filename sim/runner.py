@@ -243,7 +243,7 @@ def build(cfg: RunConfig, terrain, meta: dict) -> Setup:
     model = RobotModel()
     q0 = build_initial_state(model, cfg, terrain.height_at(0.0, 0.0))
     world = World(terrain, physics_dt=dt, friction=sp.friction, robot=sp.robot,  # the model stays nominal
-                  contact=sp.contact)
+                  contact=sp.contact, pushes=sp.pushes)
     world.set_state(q0, np.zeros(26))
     controller = make_controller(cfg, model, q0, terrain)
     estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)

@@ -97,9 +97,13 @@ class World:
     """DART world: the robot on a terrain, stepped with joint torques."""
 
     def __init__(self, terrain: Terrain, *, physics_dt: float = 0.0005, friction: float = 0.8,
-                 robot: RobotParams | None = None, contact: ContactParams | None = None) -> None:
+                 robot: RobotParams | None = None, contact: ContactParams | None = None,
+                 pushes: tuple = ()) -> None:
         self.terrain = terrain
         self.dt = physics_dt
+        self.pushes = tuple(pushes)
+        """Timed forces on the pelvis CoM (`vsloco.sim.config.Push`), applied by `step`."""
+        self._steps = 0
         mu = terrain.friction if terrain.friction is not None else friction
         self.friction = mu
         self.world = dart.simulation.World()
@@ -241,6 +245,9 @@ class World:
         """One physics step with joint torques `tau` (20, project order), exactly as applied."""
         self._forces[self.joint_dofs] = tau
         self.skel.setForces(self._forces)
+        if self.pushes:
+            self._apply_pushes(self._steps * self.dt)
+        self._steps += 1
         if self.contact is not None:
             self._step_compliant(tau)
             return
@@ -250,6 +257,19 @@ class World:
         gen = self.skel.getConstraintForces()
         f, *_ = np.linalg.lstsq(Jc.T, gen, rcond=None)
         self.f_true = f
+
+    def push_force(self, t: float) -> np.ndarray:
+        """N. The sum of the pushes acting on the physics step that starts at `t` (world frame)."""
+        total = np.zeros(3)
+        for push in self.pushes:
+            if push.active(t):
+                total += push.force_N
+        return total
+
+    def _apply_pushes(self, t: float) -> None:
+        force = self.push_force(t)
+        if force.any():  # DART clears external forces after every step
+            self.pelvis.addExtForce(force, self.pelvis.getLocalCOM(), False, True)
 
     def _step_compliant(self, tau: np.ndarray) -> None:
         for i, wheel in enumerate(self.wheels):

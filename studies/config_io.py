@@ -147,8 +147,14 @@ def _build(cls: type, data: Any, prefix: str, origin: _Origin):
         dotted = _join(prefix, name)
         tp = hints[name]
         sub = _dataclass_of(tp)
+        item = _dataclass_items_of(tp)
         if sub is not None:
             kwargs[name] = _build(sub, value, dotted, origin)
+        elif item is not None:  # an array of tables, [[sim.pushes]]
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f"config: {dotted}: expected a list of tables, got {_describe(value)}"
+                                  f"{origin.of(dotted)}")
+            kwargs[name] = tuple(_build(item, v, f"{dotted}[{i}]", origin) for i, v in enumerate(value))
         else:
             kwargs[name] = _coerce(value, tp, dotted, origin)
     try:
@@ -185,6 +191,14 @@ def _dataclass_of(tp: Any) -> type | None:
         classes = [a for a in typing.get_args(tp) if _is_dataclass_type(a)]
         if len(classes) == 1:
             return classes[0]
+    return None
+
+
+def _dataclass_items_of(tp: Any) -> type | None:
+    """The dataclass of a `tuple[Params, ...]` field (an array of TOML tables), or None."""
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) is tuple and len(args) == 2 and args[1] is Ellipsis and _is_dataclass_type(args[0]):
+        return args[0]
     return None
 
 
@@ -315,7 +329,8 @@ def _plain(value: Any) -> Any:
 
 def dump_toml(data: Mapping[str, Any]) -> str:
     """TOML text for nested dicts of str, int, float, bool and lists of them
-    (scalars of a table first, then its sub-tables as [a.b] headers)."""
+    (scalars of a table first, then its sub-tables as [a.b] headers; dicts inside lists as
+    inline tables)."""
     lines: list[str] = []
     _dump_table(data, [], lines)
     return "\n".join(lines).lstrip("\n") + "\n"
@@ -375,6 +390,8 @@ def _toml_value(v: Any) -> str:
         return _toml_str(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):  # an inline table (an entry of an array of tables)
+        return "{" + ", ".join(f"{_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"dump_toml: cannot write {type(v).__name__} {v!r}")
 
 

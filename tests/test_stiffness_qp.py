@@ -122,6 +122,41 @@ def test_small_tank_budget_is_spent_not_exceeded():
     np.testing.assert_allclose(dv, e, rtol=1e-6)  # the demand uses what the tank holds
 
 
+def _kkt(params, inst, out):
+    data = qp_build.qp_data_function(stiffness_qp.declare(params), "kkt")(**inst)
+    x = np.concatenate([out[k] for k in ("f_contact", "kp_dot", "tau_limit_slack")])
+    return fx.kkt_of_qp_data(data, x, out["lam_x"], out["lam_g"])
+
+
+def test_without_the_tank_rows_the_optimum_overdraws_the_tank():
+    """tank_rows False: the rows stay (same row groups) but never constrain; the same demand
+    that the rows hold to an empty tank then draws energy the tank does not have."""
+    off = Params(tank_rows=False)
+    assert row_groups(off) == row_groups(P)
+    assert codegen.cache_key(stiffness_qp, off) != codegen.cache_key(stiffness_qp, P)
+    inst = _stiffen_with_tank(0.0)
+    free, held = _solve(inst, off), _solve(inst)
+    for params, out in ((off, free), (P, held)):
+        assert out["success"][0] == 1.0
+        assert max(_kkt(params, inst, out)) < 1e-6
+    assert np.all(free["tank_rows"] > 1e-3)                          # the would-be row is overdrawn ...
+    assert np.all(_storage_increase(inst, free) > 1e-3)              # ... by the stiffness change
+    np.testing.assert_allclose(free["lam_g"][row_groups(off)["tank_rows"]], 0.0, atol=1e-9)
+    assert np.all(held["tank_rows"] <= 1e-9)                         # with the rows: Eq. 18e holds
+    # without the rows the optimum is the one of a tank too large to bind
+    big = _solve({**inst, "e_tank": np.full(4, 1e6)})
+    np.testing.assert_allclose(free["kp_dot"], big["kp_dot"], rtol=1e-6, atol=1e-6)
+
+
+def test_tank_update_keeps_the_deficit_only_when_asked():
+    q, kpd = np.full(12, 0.1), np.full(12, 100.0)
+    drawn = 3 * 0.5 * P.dt * 100.0 * 0.01
+    e = tank_update(np.full(4, 0.0), q, np.zeros(12), kpd, P.kd, P.dt, P.e_max)
+    np.testing.assert_array_equal(e, 0.0)
+    e = tank_update(np.full(4, 0.0), q, np.zeros(12), kpd, P.kd, P.dt, P.e_max, floor=-np.inf)
+    np.testing.assert_allclose(e, -drawn)
+
+
 def test_tank_update_matches_the_rows(cases):
     for inst, out in cases:
         e_next = tank_update(inst["e_tank"], inst["q_err"], inst["qd_err"], out["kp_dot"],

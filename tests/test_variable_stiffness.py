@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vsloco.controller.params import ControllerParams, GainParams
-from vsloco.controller.variable_stiffness import VariableStiffness, shared_params
+import dataclasses
+
+from vsloco.controller.params import CartesianStiffnessParams, ControllerParams, GainParams
+from vsloco.controller.variable_stiffness import VariableStiffness, shared_params, switched_z_stiffness
 from vsloco.formulations import force_qp, stiffness_qp
 
 CTRL = ControllerParams()
@@ -103,6 +105,43 @@ def test_successful_solve_applies_the_rate_and_bills_the_tank():
     assert vs.e_tank[1] == pytest.approx(QP.e_max - QP.dt * 0.5 * 2000.0 * 0.05 ** 2)
     assert vs.e_tank[[0, 2, 3]].tolist() == [QP.e_max] * 3
     np.testing.assert_array_equal(solver.calls[0]["e_tank"], np.full(4, QP.e_max))  # before the update
+
+
+def test_switching_target_alternates_the_legs_in_support():
+    kc = np.array([3e4, 3e4, 1e4, 3e4])  # RF... LB in late swing
+    np.testing.assert_array_equal(switched_z_stiffness(kc, 2, 0.13, 0.0, 5e3), kc)  # off
+    for t, want in ((0.0, kc), (0.049, kc), (0.05, [5e3, 5e3, 1e4, 5e3]), (0.099, [5e3, 5e3, 1e4, 5e3]),
+                    (0.1, kc), (0.15, [5e3, 5e3, 1e4, 5e3])):
+        np.testing.assert_array_equal(switched_z_stiffness(kc, 2, t, 0.1, 5e3), want, err_msg=f"t = {t}")
+    np.testing.assert_array_equal(switched_z_stiffness(np.full(4, 3e4), -1, 0.06, 0.1, 5e3), np.full(4, 5e3))
+
+
+def test_switching_target_reaches_the_qp_tick_by_tick():
+    ctrl = dataclasses.replace(CTRL, cartesian_stiffness=CartesianStiffnessParams(switch_period_s=0.02, switch_kz=5e3))
+    solver = FakeSolver(None)
+    vs = VariableStiffness(QP, ctrl, solver)
+    for _ in range(6):
+        _step(vs, swing_leg=0, swing_progress=0.7)
+    got = [call["kc_des"].tolist() for call in solver.calls]
+    on, off = [1e4, 3e4, 3e4, 3e4], [1e4, 5e3, 5e3, 5e3]  # 2 ticks of 5 ms per half period
+    assert got == [on, on, off, off, on, on]
+    default = FakeSolver(None)
+    plain = VariableStiffness(QP, CTRL, default)
+    for _ in range(6):
+        _step(plain, swing_leg=0, swing_progress=0.7)
+    assert all(call["kc_des"].tolist() == on for call in default.calls)
+
+
+def test_without_the_tank_rows_the_tank_keeps_its_deficit():
+    kp_dot = np.full(12, 2000.0)
+    out = {"success": np.array([1.0]), "f_contact": np.zeros(12), "kp_dot": kp_dot,
+           "kp_pitch": np.tile(CTRL.gains.kp_high, 4) + QP.dt * kp_dot, "tau_limit_slack": np.zeros(12)}
+    draw = QP.dt * 3 * 0.5 * 2000.0 * 0.05 ** 2
+    for rows, want in ((True, 0.0), (False, 0.001 - draw)):
+        vs = VariableStiffness(dataclasses.replace(QP, tank_rows=rows), CTRL, FakeSolver(out))
+        vs.e_tank = np.full(4, 0.001)
+        _step(vs, q_err=np.full(12, 0.05), qd_err=np.zeros(12))
+        np.testing.assert_allclose(vs.e_tank, want)
 
 
 # --------------------------------------------------------------------------- closed loop
