@@ -51,6 +51,8 @@ NON_FINITE = [
     ("stiffness_qp.beta=inf", "stiffness_qp.beta"),
     ("force_qp.fz_max=inf", "force_qp.fz_max"),
     ("sim.contact.stiffness=inf", "sim.contact.stiffness"),
+    ("sim.pushes=[{t_s = 0.1, duration_s = 0.1, force_N = [0.0, nan, 0.0]}]", "sim.pushes[0].force_N"),
+    ("sim.pushes=[{t_s = inf}]", "sim.pushes[0].t_s"),
 ]
 OUT_OF_RANGE = [
     ("sim.torque_noise_std=1e308", "sim.torque_noise_std"),
@@ -66,6 +68,18 @@ OUT_OF_RANGE = [
     ("seed=-1", "seed"),
     ("mpc.horizon=100000", "mpc.horizon"),
     ("mpc.n_halfplanes=50", "mpc.n_halfplanes"),
+    ("sim.pushes=[{t_s = -0.1}]", "sim.pushes[0].t_s"),
+    ("sim.pushes=[{t_s = 0.1}, {duration_s = 0.0}]", "sim.pushes[1].duration_s"),
+    ("sim.pushes=[{force_N = [0.0, 1e6, 0.0]}]", "sim.pushes[0].force_N"),
+    ("sim.pushes=[{force_N = [0.0, 1.0]}]", "sim.pushes[0].force_N"),
+    ("sim.pushes=[{start = 1.0}]", "sim.pushes[0].start"),
+    ("sim.pushes=5", "sim.pushes"),
+    ("sim.pushes=[" + ", ".join(["{t_s = 0.1}"] * 101) + "]", "sim.pushes", "at most 100"),
+    ("controller.cartesian_stiffness.switch_period_s=-0.1", "controller.cartesian_stiffness.switch_period_s"),
+    ("controller.cartesian_stiffness.switch_period_s=0.004", "controller.cartesian_stiffness.switch_period_s",
+     "controller.control_dt"),
+    ("controller.cartesian_stiffness.switch_kz=0.0", "controller.cartesian_stiffness.switch_kz"),
+    ("stiffness_qp.tank_rows=1", "stiffness_qp.tank_rows"),
 ]
 CONTRADICTIONS = [
     ("controller.gains.kp_low=[3000.0, 600.0, 300.0]", "controller.gains.kp_low", "controller.gains.kp_high"),
@@ -91,7 +105,7 @@ DERIVED = [  # keys set-up derives: refused when given another value
 ]
 
 
-@pytest.mark.parametrize("case", NON_FINITE + OUT_OF_RANGE + CONTRADICTIONS + DERIVED, ids=lambda c: c[0])
+@pytest.mark.parametrize("case", NON_FINITE + OUT_OF_RANGE + CONTRADICTIONS + DERIVED, ids=lambda c: c[0][:60])
 def test_bad_value_is_refused_before_the_run(capsys, no_runner, tmp_path, case):
     item, *names = case
     refused(capsys, STAND + ["--out", str(tmp_path / "run"), "--set", item], *names)
