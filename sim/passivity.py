@@ -25,7 +25,9 @@ all enter it), so S_i is the supply that Eq. 15 implies. Eq. 16 on the window [t
 
 which fixed gains keep >= 0 (Eq. 17); variable stiffness may make it negative, and the tank
 (Eq. 18e, 23-24) bounds that by the energy it held when the window opened:
-M_i(s, k) >= -E_i(s^-) >= -E_max, E_i(s^-) the tank before tick s's update. Reported:
+M_i(s, k) >= -E_i(s^-) >= -E_max, E_i(s^-) the tank before tick s's update. The series
+`tank_margin_J` is min over s <= k of E_i(s^-) + M_i(s, k + 1): Eq. 16 with the tank's energy
+as the reserve, >= 0 at every tick when the tank did its job. Reported:
 
 - `eq16_margin_J`: min over legs and k of M_i(0, k) (from the start of the run, <= 0);
 - `passivity_margin_J`: E_max + min over legs and windows of M_i(s, k) (the empty window, 0,
@@ -52,6 +54,14 @@ TOL_J = 1e-6
 
 def _per_leg_sum(x: np.ndarray, n_legs: int) -> np.ndarray:
     return x.reshape(len(x), n_legs, -1).sum(axis=2)
+
+
+def stiffness_power(log: Any, pitch: Sequence[int] = PITCH) -> np.ndarray:
+    """(N, legs) 1/2 q~' Kp_dot_i q~ in W: the stiffness term of Eq. 15's bracket alone (what
+    the stiffness variation injects, negative where it takes energy out), from q, q_des and kp_dot."""
+    p = np.asarray(pitch, dtype=int)
+    q_err = np.asarray(log["q_des"])[:, p] - np.asarray(log["q"])[:, p]
+    return _per_leg_sum(0.5 * np.asarray(log["kp_dot"]) * q_err ** 2, np.asarray(log["e_tank"]).shape[1])
 
 
 def passivity_power(log: Any, pitch: Sequence[int] = PITCH) -> np.ndarray:
@@ -92,6 +102,7 @@ def audit(log: Any, e_max: float, dt: float, e0: float | None = None, pitch: Seq
     return {
         "power_W": power, "injected_J": injected, "storage_J": storage, "supply_J": supply,
         "eq16_margin_J": -before, "worst_window_J": worst_window,
+        "tank_margin_J": window_bound - injected,
         **{name: int(mask.any(axis=1).sum()) for name, mask in flags.items()},
         "first_violation_s": float(t[np.argmax(bad)]) if bad.any() else None,
         "passive": not bool(bad.any()),

@@ -7,7 +7,7 @@
     vsloco replay RUN_DIR [--out FILE] [--spawn]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N] [--sweep | --closed-loop]
     vsloco profile [--mode M] [--terrain T] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--json FILE]
-    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness [--out DIR] [--duration S]
+    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness|tank [--out DIR] [--duration S]
                  [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures] [--figures]
                  [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick] [--replay]
 
@@ -163,9 +163,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     study = sub.add_parser("study", help="run a named study as a sweep: 'paper' (Sec. 4.2 comparison on "
                            "the steps), 'steps-offsets' (the steps shifted along x), 'late-swing', "
-                           "'population' (the comparison over a terrain family) or 'contact-stiffness'")
+                           "'population' (the comparison over a terrain family), 'contact-stiffness' or "
+                           "'tank' (variable mode with and without the tank rows under pushes)")
     study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets, late-swing, "
-                       "population or contact-stiffness")
+                       "population, contact-stiffness or tank")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -523,7 +524,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness")
+STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness", "tank")
 """Known studies (see `_study`), listed here so bad names fail fast."""
 
 
@@ -541,6 +542,9 @@ def _study(name: str):
     if name == "contact-stiffness":
         from vsloco.studies import contact_stiffness_study
         return contact_stiffness_study.run_contact_stiffness, contact_stiffness_study.FIXED_KEYS
+    if name == "tank":
+        from vsloco.studies import tank_study
+        return tank_study.run_tank_study, tank_study.FIXED_KEYS
     from vsloco.studies import robustness_study
     return robustness_study.run_steps_offsets, robustness_study.FIXED_KEYS
 

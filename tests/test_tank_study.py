@@ -1,0 +1,116 @@
+"""`vsloco study tank` with a stand-in runner (in the sweep's worker processes) that writes a
+small variable-mode log: a stiffness ramp at a held joint error, limited by the tank when the
+configuration has the tank rows, not limited without them."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from vsloco.formulations.stiffness_qp import tank_update
+from vsloco.sim.config import RunConfig
+from vsloco.sim.runlog import LOG_NAME, RunLog
+from vsloco.studies import tank_study
+from vsloco.studies.config_io import load_config
+
+DT, E_MAX, N = 0.005, 5.0, 400
+KD = np.tile([40.0, 40.0, 20.0], 4)
+
+
+def ramp_log(tank_rows: bool) -> RunLog:
+    """Every pitch joint of leg LF holds a 0.1 rad error while the QP asks for the stiffness rate
+    that draws 1 J per tick from the leg, from tick 100 to 300; the tank rows cap the rate at
+    what the tank holds. The other legs stay still."""
+    chans = {"t": (), "q": (20,), "q_des": (20,), "qd": (20,), "qd_des": (20,), "kd": (20,),
+             "kp_dot": (12,), "e_tank": (4,), "storage_v": (4,), "tau_limit_slack": (12,)}
+    log = RunLog(chans, N)
+    pitch = np.array([leg * 5 + j for leg in range(4) for j in (1, 2, 3)])
+    q_err = np.zeros(12)
+    q_err[:3] = 0.1
+    e = np.full(4, E_MAX)
+    for k in range(N):
+        kp_dot = np.zeros(12)
+        if 100 <= k < 300:
+            want = 1.0 / (0.5 * DT * np.sum(q_err[:3] ** 2))
+            if tank_rows:  # Eq. 18e: 1/2 dt kp_dot sum(q_err^2) <= E
+                want = min(want, e[0] / (0.5 * DT * np.sum(q_err[:3] ** 2)))
+            kp_dot[:3] = want
+        e = tank_update(e, q_err, np.zeros(12), kp_dot, KD, DT, E_MAX, 0.0 if tank_rows else -np.inf)
+        q_des = np.zeros(20)
+        q_des[pitch] = q_err
+        log.append(t=k * DT, q=np.zeros(20), q_des=q_des, qd=np.zeros(20), qd_des=np.zeros(20),
+                   kd=np.full(20, 40.0), kp_dot=kp_dot, e_tank=e, storage_v=np.zeros(4),
+                   tau_limit_slack=np.zeros(12))
+    return log
+
+
+def fake_run(cfg, out_dir, progress=True):
+    rows = cfg.stiffness_qp.tank_rows
+    ramp_log(rows).save(out_dir / LOG_NAME)
+    return {"fell": not rows, "duration_s": 1.5 if not rows else 2.0, "solver_failures": 0, "distance_m": 0.1,
+            "min_tank_energy_J": 0.0}
+
+
+def test_leg_metrics_show_the_injection_without_the_rows_and_the_bound_with_them():
+    held = tank_study.leg_metrics(ramp_log(True), E_MAX, DT)
+    free = tank_study.leg_metrics(ramp_log(False), E_MAX, DT)
+    # without the rows: 200 ticks x 1 J injected into LF, the tank 195 J short
+    assert free["LF"]["stiffness_injected_J"] == pytest.approx(200.0)
+    assert free["LF"]["worst_window_injected_J"] == pytest.approx(200.0)
+    assert free["LF"]["eq16_margin_J"] == pytest.approx(-200.0)
+    assert free["LF"]["min_tank_J"] == pytest.approx(E_MAX - 200.0)
+    assert free["LF"]["eq16_with_tank_margin_J"] == pytest.approx(E_MAX - 200.0)
+    assert free["LF"]["eq16_with_tank_failed_ticks"] == N - 105  # from the sixth joule on
+    # with them: the tank's 5 J are spent, no more, and Eq. 16 with the tank holds at every tick
+    assert held["LF"]["worst_window_injected_J"] == pytest.approx(E_MAX)
+    assert held["LF"]["eq16_margin_J"] == pytest.approx(-E_MAX)
+    assert held["LF"]["eq16_with_tank_margin_J"] >= -1e-9 and held["LF"]["eq16_with_tank_failed_ticks"] == 0
+    assert held["LF"]["min_tank_J"] == pytest.approx(0.0, abs=1e-12)
+    for leg in ("RF", "LB", "RB"):
+        assert held[leg]["stiffness_injected_J"] == free[leg]["stiffness_injected_J"] == 0.0
+        assert held[leg]["min_tank_J"] == E_MAX
+
+
+def test_tank_study_runs_both_variants_under_the_disturbances(tmp_path, monkeypatch):
+    from vsloco.sim import runner
+    monkeypatch.setattr(runner, "run", fake_run)
+    lines = []
+    out = tank_study.run_tank_study(RunConfig(duration=6.0), tmp_path, log=lines.append, progress=False)
+    rows = out["rows"]
+    assert list(rows) == ["tank", "no_tank"]
+    for label, rows_on in (("tank", True), ("no_tank", False)):
+        cfg = load_config(tmp_path / label / "config.toml")
+        assert (cfg.scenario, cfg.mode, cfg.terrain, cfg.duration) == ("walk", "variable", "flat", 6.0)
+        assert cfg.stiffness_qp.tank_rows is rows_on
+        assert [p.t_s for p in cfg.sim.pushes] == [2.0, 4.0]  # each ends a second before the run
+        assert [p.force_N[1] for p in cfg.sim.pushes] == [tank_study.PUSH_FORCE_N, -tank_study.PUSH_FORCE_N]
+        assert cfg.controller.cartesian_stiffness.switch_period_s == tank_study.SWITCH_PERIOD_S
+    assert rows["tank"]["upright"] is True and rows["no_tank"]["upright"] is False
+    assert rows["no_tank"]["fell_at_s"] == 1.5 and rows["tank"]["fell_at_s"] is None
+    assert rows["no_tank"]["worst_window_injected_J"] == pytest.approx(200.0)
+    assert rows["tank"]["eq16_with_tank_failed_ticks"] == 0 and rows["no_tank"]["eq16_with_tank_failed_ticks"] > 0
+    md = (tmp_path / "tank.md").read_text()
+    assert "| no_tank | LF | -200.00 | -195.00 | 295 | 200.00 | 200.00 | -195.00 |" in md
+    data = json.loads((tmp_path / "tank.json").read_text())
+    assert data["e_max_J"] == 5.0 and len(data["pushes"]) == 2
+    assert data["runs"]["tank"]["legs"]["LF"]["eq16_with_tank_failed_ticks"] == 0
+    assert [p.name for p in out["files"]] == ["tank.md", "tank.json", "results.csv", "tank.png"]
+    assert (tmp_path / "tank.png").stat().st_size > 1000
+
+
+def test_the_configuration_keeps_its_own_disturbances():
+    from vsloco.sim.config import Push
+    base = load_config(None, {"sim.pushes": [{"t_s": 0.5, "force_N": [10.0, 0.0, 0.0]}],
+                              "controller.cartesian_stiffness.switch_period_s": 0.5,
+                              "controller.cartesian_stiffness.switch_kz": 2e4})
+    cfg = tank_study.disturbed(base)
+    assert cfg.sim.pushes == (Push(0.5, 0.1, (10.0, 0.0, 0.0)),)
+    cs = cfg.controller.cartesian_stiffness
+    assert (cs.switch_period_s, cs.switch_kz, cfg.duration) == (0.5, 2e4, tank_study.DURATION_S)
+
+
+def test_tank_study_refuses_its_swept_keys(capsys):
+    from vsloco.studies import cli
+    assert cli.main(["study", "tank", "--set", "stiffness_qp.tank_rows=false"]) == 2
+    assert "stiffness_qp.tank_rows" in capsys.readouterr().err
