@@ -34,7 +34,9 @@ pushes of 400 N down 3.85 J, 250 N fore-aft 3.41 J, 120 N sideways 3.40 J (with 
 switching: the tank never empties); 160 N sideways 21.2 J, both variants upright; 200 N
 sideways: both variants fall (the pushes alone tip the robot); 120 N sideways with switching
 to 5e3 N/m: 36.8 J. The last one is the default: the smallest pushes tried that, with a deeper
-switch, inject clearly more than E_max, while the robot with the tank stays upright.
+switch, inject clearly more than E_max, while the robot with the tank stays upright. Its
+pushes alone inject 1.76 J, its switching alone 0.38 J: the switch back up to 3e4 N/m at the
+joint errors a push and the soft half-period leave is what injects.
 A configuration that sets `sim.pushes` keeps its pushes, one that sets a non-zero
 `switch_period_s` keeps its switching target (and `switch_kz`); a `--duration` other than
 RunConfig's default replaces `DURATION_S`.
