@@ -215,12 +215,13 @@ class _StiffnessModel:
                 + p.alpha6 * cp.sum_squares(self.eps))
         tank_power = 0.5 * cp.multiply(self.q_err_sq, self.kp_dot)
         lim = cp.multiply(p.tau_c, 1 + self.eps)
+        tank = [cp.hstack([cp.sum(tank_power[i * npl:(i + 1) * npl]) for i in range(n)])
+                - self.budget] if p.tank_rows else []                   # Eq. 18e per leg, unless off
         self.ineq = list(self.force.ineq) + [
             self.kp_lo - dt * self.kp_dot,                              # Eq. 18b
             -self.eps,                                                  # Eq. 18c
             self.tau - lim, -self.tau - lim,                            # Eq. 18d, |tau| split
-            cp.hstack([cp.sum(tank_power[i * npl:(i + 1) * npl]) for i in range(n)])
-            - self.budget,                                              # Eq. 18e per leg
+            *tank,
         ]
         self.eq = list(self.force.eq)
         self.cost = cost

@@ -143,9 +143,9 @@ def test_without_the_tank_rows_the_optimum_overdraws_the_tank():
     assert np.all(_storage_increase(inst, free) > 1e-3)              # ... by the stiffness change
     np.testing.assert_allclose(free["lam_g"][row_groups(off)["tank_rows"]], 0.0, atol=1e-9)
     assert np.all(held["tank_rows"] <= 1e-9)                         # with the rows: Eq. 18e holds
-    # without the rows the optimum is the one of a tank too large to bind
-    big = _solve({**inst, "e_tank": np.full(4, 1e6)})
-    np.testing.assert_allclose(free["kp_dot"], big["kp_dot"], rtol=1e-6, atol=1e-6)
+    # without the rows the optimum is the one of a tank too large to bind, and cvxpy's
+    for ref in (_solve({**inst, "e_tank": np.full(4, 1e6)}), StiffnessQPReference(off)(inst)):
+        assert rel_diff(free["kp_dot"], ref["kp_dot"]) < 1e-6
 
 
 def test_tank_update_keeps_the_deficit_only_when_asked():
