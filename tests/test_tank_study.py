@@ -114,3 +114,23 @@ def test_tank_study_refuses_its_swept_keys(capsys):
     from vsloco.studies import cli
     assert cli.main(["study", "tank", "--set", "stiffness_qp.tank_rows=false"]) == 2
     assert "stiffness_qp.tank_rows" in capsys.readouterr().err
+
+
+def test_a_short_real_study_keeps_eq16_with_the_tank(tmp_path):
+    """Two 2 s walks under a push and the switching target: with the rows the audit finds no
+    tick where Eq. 16 with the tank fails; both runs leave their folders and the study files."""
+    pytest.importorskip("dartpy")
+    from vsloco.studies.sweep import SweepOptions
+    base = load_config(None, {"duration": 2.0,
+                              "sim.pushes": [{"t_s": 0.5, "duration_s": 0.3, "force_N": [0.0, 150.0, 0.0]}]})
+    out = tank_study.run_tank_study(base, tmp_path, progress=False, log=lambda s: None,
+                                    sweep=SweepOptions(jobs=2, progress=False))
+    rows = out["rows"]
+    assert [rows[k]["status"] for k in ("tank", "no_tank")] == ["ok", "ok"]
+    held = rows["tank"]
+    assert held["eq16_with_tank_failed_ticks"] == 0 and held["min_tank_J"] >= -1e-9
+    assert all(m["eq16_margin_J"] >= -5.0 - 1e-6 for m in held["legs"].values())
+    assert held["worst_window_injected_J"] > 0.0  # the stiffness did change at joint errors
+    for label in rows:
+        assert (tmp_path / label / LOG_NAME).exists() and (tmp_path / label / "summary.json").exists()
+    assert (tmp_path / "tank.png").exists()
