@@ -6,8 +6,10 @@ rows never bind, and the would-be tank keeps being tracked with its deficit). Ea
 sweep run in its own folder. From each log, per leg, the passivity audit
 (`vsloco.sim.passivity`) gives:
 
-- Eq. 16's margin: the smallest M_i(s, k) over all windows [t_s, t_k], in J. Fixed gains keep it
-  >= 0; with the tank it is bounded below by the tank's content, >= -E_max = -5 J;
+- Eq. 16's margin: the smallest M_i(0, k) over the ticks (the audit's `eq16_margin_J`, from
+  the start of the run), and the smallest M_i(s, k) over all windows [t_s, t_k], in J. Fixed
+  gains keep both >= 0; with the tank they are bounded below by the tank's content, >= -E_max
+  = -5 J;
 - Eq. 16 with the tank as the reserve: min over ticks of E_i(s^-) + M_i(s, k), >= 0 at every
   tick when the tank did its job, and the ticks where it fails;
 - the energy injected by stiffness variation: the total of the stiffness term 1/2 q~' Kp_dot q~
@@ -107,7 +109,7 @@ def study_configs(base: RunConfig) -> dict[str, RunConfig]:
 
 
 def leg_metrics(log, e_max: float, dt: float, tol: float | None = None) -> dict[str, dict[str, Any]]:
-    """Per leg name: Eq. 16's margin over the worst window, Eq. 16 with the tank (lowest margin,
+    """Per leg name: Eq. 16's margin from the start and over the worst window, Eq. 16 with the tank (lowest margin,
     ticks it fails), the energy the stiffness variation injected (total, worst window) and the
     lowest tank, in J (module docstring), from the passivity audit of `log`."""
     from vsloco.sim.passivity import TOL_J, audit, stiffness_power
@@ -118,7 +120,8 @@ def leg_metrics(log, e_max: float, dt: float, tol: float | None = None) -> dict[
     e_tank = np.asarray(log["e_tank"], dtype=float)
     out = {}
     for i, leg in enumerate(LEG_NAMES):
-        out[leg] = {"eq16_margin_J": float(-worst[i]),
+        out[leg] = {"eq16_margin_J": float(a["eq16_margin_J"][:, i].min()),
+                    "eq16_margin_worst_window_J": float(-worst[i]),
                     "eq16_with_tank_margin_J": float(a["tank_margin_J"][:, i].min()),
                     "eq16_with_tank_failed_ticks": int((a["tank_margin_J"][:, i] < -tol).sum()),
                     "stiffness_injected_J": float(gross[i]),
@@ -138,11 +141,11 @@ def time_series(log, e_max: float, dt: float) -> dict[str, np.ndarray]:
 
 RUN_COLUMNS = ("tank_rows", "status", "upright", "fell_at_s", "solver_failures", "distance_m",
                "min_tank_J", "worst_window_injected_J", "eq16_with_tank_failed_ticks")
-LEG_COLUMNS = ("eq16_margin_J", "eq16_with_tank_margin_J", "eq16_with_tank_failed_ticks",
-               "stiffness_injected_J", "worst_window_injected_J", "min_tank_J")
-LEG_HEADS = ("Eq. 16 margin, worst window [J]", "Eq. 16 with the tank, lowest margin [J]",
-             "ticks Eq. 16 with the tank fails", "injected by stiffness variation, total [J]",
-             "net injected, worst window [J]", "min tank [J]")
+LEG_COLUMNS = ("eq16_margin_J", "eq16_margin_worst_window_J", "eq16_with_tank_margin_J",
+               "eq16_with_tank_failed_ticks", "stiffness_injected_J", "worst_window_injected_J", "min_tank_J")
+LEG_HEADS = ("Eq. 16 margin from t = 0 [J]", "Eq. 16 margin, worst window [J]",
+             "Eq. 16 with the tank, lowest margin [J]", "ticks Eq. 16 with the tank fails",
+             "injected by stiffness variation, total [J]", "net injected, worst window [J]", "min tank [J]")
 
 
 def _f(value: Any, fmt: str = ".2f") -> str:
@@ -169,11 +172,12 @@ def tank_markdown(rows: dict[str, dict], cfg: RunConfig) -> str:
         for leg, m in (row.get("legs") or {}).items():
             lines.append(f"| {label} | {leg} | " + " | ".join(_f(m[k]) for k in LEG_COLUMNS) + " |")
     lines += ["", "Eq. 16's margin: the smallest M_i(s, k) = -(net energy the stiffness variation injected "
-              "into the leg over [t_s, t_k]) over all windows; the tank bounds it below by what it held "
-              "(>= -E_max). Eq. 16 with the tank: min over ticks of E_i(s^-) + M_i(s, k), >= 0 when the "
-              "tank covers every injection. Injected total: dt sum of max(0, 1/2 q~' Kp_dot q~). Without "
-              "the tank rows the tank is the would-be tank, kept with its deficit (below 0). From the "
-              "passivity audit (vsloco.sim.passivity) of each run's log.", ""]
+              "into the leg over [t_s, t_k]), over the windows from t = 0 and over all windows; the tank "
+              "bounds it below by what it held (>= -E_max). Eq. 16 with the tank: min over ticks of "
+              "E_i(s^-) + M_i(s, k), >= 0 when the tank covers every injection. Injected total: dt sum "
+              "of max(0, 1/2 q~' Kp_dot q~). Without the tank rows the tank is the would-be tank, kept "
+              "with its deficit (below 0). From the passivity audit (vsloco.sim.passivity) of each "
+              "run's log.", ""]
     return "\n".join(lines)
 
 
@@ -210,6 +214,17 @@ def tank_figure(series: dict[str, dict[str, np.ndarray]], cfg: RunConfig, out_di
     return path
 
 
+def _over_legs(legs: dict | None) -> dict[str, Any]:
+    """A run's row entries from its legs: the lowest tank, the worst window, the leg-ticks where
+    Eq. 16 with the tank fails (None without a log)."""
+    ms = list((legs or {}).values())
+    if not ms:
+        return {"min_tank_J": None, "worst_window_injected_J": None, "eq16_with_tank_failed_ticks": None}
+    return {"min_tank_J": min(m["min_tank_J"] for m in ms),
+            "worst_window_injected_J": max(m["worst_window_injected_J"] for m in ms),
+            "eq16_with_tank_failed_ticks": sum(m["eq16_with_tank_failed_ticks"] for m in ms)}
+
+
 def run_tank_study(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
                    log: Callable[[str], None] = print, sweep: SweepOptions | None = None) -> dict:
     """The runs of `study_configs` as one sweep into out_dir/<label>/, then tank.md, tank.json
@@ -236,7 +251,7 @@ def run_tank_study(base: RunConfig, out_dir: Path | str, progress: bool = True, 
         summary = result.summaries[label] or {}
         e_max, dt = cfg.stiffness_qp.e_max, cfg.controller.control_dt
         path = out_dir / label / LOG_NAME
-        legs = None
+        legs: dict | None = None
         if summary and path.exists():
             run_log = load_log(path)
             if len(np.asarray(run_log["t"])):
@@ -248,10 +263,7 @@ def run_tank_study(base: RunConfig, out_dir: Path | str, progress: bool = True, 
             "error": result.rows[label]["error"], "upright": None if fell is None else not fell,
             "fell_at_s": summary.get("duration_s") if fell else None,
             "solver_failures": summary.get("solver_failures"), "distance_m": summary.get("distance_m"),
-            "min_tank_J": min(m["min_tank_J"] for m in legs.values()) if legs else None,
-            "worst_window_injected_J": max(m["worst_window_injected_J"] for m in legs.values()) if legs else None,
-            "eq16_with_tank_failed_ticks": sum(m["eq16_with_tank_failed_ticks"] for m in legs.values()) if legs else None,
-            "legs": legs, "run_dir": label}
+            **_over_legs(legs), "legs": legs, "run_dir": label}
     cfg0 = next(iter(configs.values()))
     md, js = out_dir / "tank.md", out_dir / "tank.json"
     md.write_text(tank_markdown(rows, cfg0), encoding="utf-8")

@@ -58,13 +58,13 @@ def test_leg_metrics_show_the_injection_without_the_rows_and_the_bound_with_them
     # without the rows: 200 ticks x 1 J injected into LF, the tank 195 J short
     assert free["LF"]["stiffness_injected_J"] == pytest.approx(200.0)
     assert free["LF"]["worst_window_injected_J"] == pytest.approx(200.0)
-    assert free["LF"]["eq16_margin_J"] == pytest.approx(-200.0)
+    assert free["LF"]["eq16_margin_J"] == free["LF"]["eq16_margin_worst_window_J"] == pytest.approx(-200.0)
     assert free["LF"]["min_tank_J"] == pytest.approx(E_MAX - 200.0)
     assert free["LF"]["eq16_with_tank_margin_J"] == pytest.approx(E_MAX - 200.0)
     assert free["LF"]["eq16_with_tank_failed_ticks"] == N - 105  # from the sixth joule on
     # with them: the tank's 5 J are spent, no more, and Eq. 16 with the tank holds at every tick
     assert held["LF"]["worst_window_injected_J"] == pytest.approx(E_MAX)
-    assert held["LF"]["eq16_margin_J"] == pytest.approx(-E_MAX)
+    assert held["LF"]["eq16_margin_J"] == held["LF"]["eq16_margin_worst_window_J"] == pytest.approx(-E_MAX)
     assert held["LF"]["eq16_with_tank_margin_J"] >= -1e-9 and held["LF"]["eq16_with_tank_failed_ticks"] == 0
     assert held["LF"]["min_tank_J"] == pytest.approx(0.0, abs=1e-12)
     for leg in ("RF", "LB", "RB"):
@@ -91,7 +91,7 @@ def test_tank_study_runs_both_variants_under_the_disturbances(tmp_path, monkeypa
     assert rows["no_tank"]["worst_window_injected_J"] == pytest.approx(200.0)
     assert rows["tank"]["eq16_with_tank_failed_ticks"] == 0 and rows["no_tank"]["eq16_with_tank_failed_ticks"] > 0
     md = (tmp_path / "tank.md").read_text()
-    assert "| no_tank | LF | -200.00 | -195.00 | 295 | 200.00 | 200.00 | -195.00 |" in md
+    assert "| no_tank | LF | -200.00 | -200.00 | -195.00 | 295 | 200.00 | 200.00 | -195.00 |" in md
     data = json.loads((tmp_path / "tank.json").read_text())
     assert data["e_max_J"] == 5.0 and len(data["pushes"]) == 2
     assert data["runs"]["tank"]["legs"]["LF"]["eq16_with_tank_failed_ticks"] == 0
@@ -129,7 +129,7 @@ def test_a_short_real_study_keeps_eq16_with_the_tank(tmp_path):
     assert [rows[k]["status"] for k in ("tank", "no_tank")] == ["ok", "ok"]
     held = rows["tank"]
     assert held["eq16_with_tank_failed_ticks"] == 0 and held["min_tank_J"] >= -1e-9
-    assert all(m["eq16_margin_J"] >= -5.0 - 1e-6 for m in held["legs"].values())
+    assert all(m["eq16_margin_worst_window_J"] >= -5.0 - 1e-6 for m in held["legs"].values())
     assert held["worst_window_injected_J"] > 0.0  # the stiffness did change at joint errors
     for label in rows:
         assert (tmp_path / label / LOG_NAME).exists() and (tmp_path / label / "summary.json").exists()
