@@ -73,18 +73,47 @@ class GainParams:
         check_non_negative("gains.kd_yaw", self.kd_yaw)
 
 
+STIFFNESS_TARGETS = ("absolute", "relative")
+"""Choices of `CartesianStiffnessParams.target`."""
+
+
 @dataclass(frozen=True)
 class CartesianStiffnessParams:
-    """Desired Cartesian z-stiffness pattern of Sec. 4.2.1 (Figure 7 A-D)."""
+    """Desired Cartesian z-stiffness pattern of Sec. 4.2.1 (Figure 7 A-D).
+
+    The paper gives the pattern in N/m for CENTAURO (3e4 in stance, 1e4 late in a swing) and
+    does not give the Cartesian stiffness its fixed high gains make. On this model's legs those
+    gains make about 6.25e4 N/m at the nominal stance, so 3e4 lies between the low and the high
+    gains, where the paper says variable tracks "roughly on the same scale" as high (Sec.
+    4.2.2.1). `target` "relative" reads the pattern as fractions of this model's high-gain
+    z-stiffness at the nominal stance (Eq. 19-20 at set-up, per leg): stance as stiff as the
+    high gains, late swing a third of that (the paper's 1e4 : 3e4)."""
 
     kz_stance: float = 3.0e4
-    """N/m. Desired z-stiffness of a leg except in the second half of its swing (Sec. 4.2.1). Default 3e4."""
+    """N/m. Desired z-stiffness of a leg except in the second half of its swing, with target
+    "absolute" (Sec. 4.2.1). Default 3e4."""
     kz_late_swing: float = 1.0e4
-    """N/m. Desired z-stiffness in the second half of a swing (Sec. 4.2.1). Default 1e4."""
+    """N/m. Desired z-stiffness in the second half of a swing, with target "absolute" (Sec. 4.2.1).
+    Default 1e4."""
+    target: str = "absolute"
+    """How the pattern is given: "absolute" (kz_stance, kz_late_swing in N/m, the paper's numbers)
+    or "relative" (kz_stance_ratio, kz_late_swing_ratio times the high gains' z-stiffness of each
+    leg at the nominal stance). Default "absolute"."""
+    kz_stance_ratio: float = 1.0
+    """-. Stance target over the high gains' nominal z-stiffness, with target "relative" (the
+    paper's claim that variable tracks like high). Default 1."""
+    kz_late_swing_ratio: float = 1.0 / 3.0
+    """-. Late-swing target over the high gains' nominal z-stiffness, with target "relative" (the
+    paper's 1e4 / 3e4). Default 1/3."""
 
     def __post_init__(self) -> None:
         check_positive("cartesian_stiffness.kz_stance", self.kz_stance)
         check_positive("cartesian_stiffness.kz_late_swing", self.kz_late_swing)
+        check_positive("cartesian_stiffness.kz_stance_ratio", self.kz_stance_ratio)
+        check_positive("cartesian_stiffness.kz_late_swing_ratio", self.kz_late_swing_ratio)
+        if self.target not in STIFFNESS_TARGETS:
+            raise ValueError(f"cartesian_stiffness.target: must be one of {', '.join(STIFFNESS_TARGETS)}, "
+                             f"got {self.target!r}")
 
 
 @dataclass(frozen=True)

@@ -77,10 +77,12 @@ def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
 
 def shared_sources(fqp: force_qp.Params, ctrl: ControllerParams) -> dict[str, tuple]:
     """Where the stiffness QP's shared fields come from: the Eq. 6 part from `fqp`, the pitch
-    damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1) and the servo period dt from
+    damping kd_leg from `ctrl.gains.kd_pitch` (Sec. 4.1), the nominal allocation kp_nominal_leg from
+    `ctrl.gains.kp_high` (Sec. 4.2.2.1) and the servo period dt from
     `ctrl.control_dt` (Table 2); {field: (value, dotted source key)}."""
     sources = {name: (getattr(fqp, name), f"force_qp.{name}") for name in SHARED_FORCE_FIELDS}
     sources["kd_leg"] = (tuple(float(k) for k in ctrl.gains.kd_pitch), "controller.gains.kd_pitch")
+    sources["kp_nominal_leg"] = (tuple(float(k) for k in ctrl.gains.kp_high), "controller.gains.kp_high")
     sources["dt"] = (float(ctrl.control_dt), "controller.control_dt")
     return sources
 
@@ -106,7 +108,8 @@ class StiffnessStep:
 class VariableStiffness:
     """Pitch stiffness and tanks across ticks; `step` is one 200 Hz solve of Eq. 18."""
 
-    def __init__(self, params: stiffness_qp.Params, ctrl: ControllerParams, solver) -> None:
+    def __init__(self, params: stiffness_qp.Params, ctrl: ControllerParams, solver,
+                 jc_act_nominal: np.ndarray | None = None) -> None:
         self.p = params
         self.solver = solver
         n, npl = params.n_feet, len(params.pitch_joints)
@@ -119,15 +122,24 @@ class VariableStiffness:
             raise ValueError(f"gains.kp_high: the initial stiffness is below kp_min = {params.kp_min}")
         self.kd = params.kd
         self.e_tank = np.full(n, float(params.e_max))
-        self.kz_stance = ctrl.cartesian_stiffness.kz_stance
-        self.kz_late_swing = ctrl.cartesian_stiffness.kz_late_swing
+        cs = ctrl.cartesian_stiffness
+        self.kz_stance, self.kz_late_swing = cs.kz_stance, cs.kz_late_swing
+        self.kc_high_nominal = None
+        """N/m per leg: the high gains' z-stiffness at the nominal stance (target "relative")."""
+        if cs.target == "relative":
+            if jc_act_nominal is None:
+                raise ValueError("cartesian_stiffness.target = 'relative' needs the nominal stance's Jacobian")
+            self.kc_high_nominal = self.a_p(jc_act_nominal) @ self.kp
+            self.kz_stance = cs.kz_stance_ratio * self.kc_high_nominal
+            self.kz_late_swing = cs.kz_late_swing_ratio * self.kc_high_nominal
         self.failures = 0
 
     def desired_z_stiffness(self, swing_leg: int, swing_progress: float) -> np.ndarray:
         """kc_des per leg (Sec. 4.2.1): low in the second half of the swing leg's swing."""
-        kc = np.full(self.p.n_feet, self.kz_stance)
+        kc = np.zeros(self.p.n_feet)
+        kc[:] = self.kz_stance        # a number (target "absolute") or one per leg ("relative")
         if swing_leg >= 0 and swing_progress >= 0.5:
-            kc[swing_leg] = self.kz_late_swing
+            kc[swing_leg] = self.kz_late_swing if np.ndim(self.kz_late_swing) == 0 else self.kz_late_swing[swing_leg]
         return kc
 
     def a_p(self, jc_act: np.ndarray) -> np.ndarray:

@@ -72,8 +72,9 @@ def build_parts(model: RobotModel, params: ControllerParams, planner_params: Pla
     forces = ForceFeedforward(solvers["force_qp"], least_squares_forces(model), kp, model.pitch)
     feedforward = forces
     if mode == "variable":
-        feedforward = VariableFeedforward(VariableStiffness(stiffness_params, params, solvers["stiffness_qp"]),
-                                          forces, kp)
+        stiffness = VariableStiffness(stiffness_params, params, solvers["stiffness_qp"],
+                                      jc_act_nominal=model.contact_jacobian()[:, 6:])  # model at q0
+        feedforward = VariableFeedforward(stiffness, forces, kp)
     return WalkParts(planner, com_plan, ik, feedforward, ContactEvents(planner), kd, com)
 
 

@@ -40,6 +40,20 @@ Choices where the extracted text is ambiguous, and why:
   left side minus E_i (<= 0 when satisfied); the solver sees the row divided by the norm of its
   coefficients (so ``lam_g`` of the tank rows is per unit of that scaled row).
 * The tank update (Eq. 23-24) is the plain function :func:`tank_update`, consistent with the row.
+* The nullspace target (``null_space_target``). "paper" is Eq. 22, kp_track = beta q_err^2. With
+  Table 2's beta = 1e5 and walking errors of a few mrad, beta q_err^2 is about 1 Nm/rad against
+  stiffnesses of 100 to 2000, so the term asks N kp = 0: each leg's kp is pulled onto its own
+  A_p row a_i, whose shape (J^+ entries squared) changes with the leg's configuration. The
+  stiffness-rate term slows the pull: per tick the nullspace error shrinks by
+  alpha4 / (alpha4 + alpha5 / dT^2), about 1/4000 with Table 2's weights, a time constant of
+  about 20 s, as long as a stretch of the walk. So the allocation drifts for the whole walk from
+  the initial gains towards the shape of a_i (ankle pitch up, hip pitch down), and on its way
+  the ankle pitch, with a third of the torque capacity, ends up carrying as much stiffness as
+  the hip. "high_gain_shape" keeps the stiffness the Cartesian task leaves free in the shape of
+  the nominal high gains ``kp_nominal_leg`` (Sec. 4.2.2.1), scaled per leg to the Cartesian
+  target: kp_track,i = N_i s_i kp_nom,i + beta q_err_i^2 with s_i = kc_des,i / (a_i' kp_nom,i),
+  so kp = s_i kp_nom,i meets both terms, the allocation is stationary wherever a_i is, and
+  Eq. 22's error term is kept on top. The weights, rows and bounds are the paper's.
 * Solver numerics (not the problem): DAQP runs at ``DAQP_PRIMAL_TOL`` and an answer that misses
   ``kkt_tol`` is polished on its active set (``qp_build.qp_function(..., polish=True)``); the
   optimum is the same, the polish only removes round-off (``tests/test_stiffness_qp.py``, the
@@ -65,6 +79,10 @@ OUTPUT_NAMES = ("f_contact", "kp_dot", "tau_limit_slack", "cost", "cost_wrench",
                 "cost_cart_stiffness", "cost_null_stiffness", "cost_stiffness_rate", "cost_tau_slack", "kp_pitch",
                 "tau_pitch", "kc_z", "tank_rows", "wrench_residual", "lam_x", "lam_g", "stationarity",
                 "primal_infeasibility", "complementarity", "success")
+
+
+NULL_SPACE_TARGETS = ("paper", "high_gain_shape")
+"""Choices of `Params.null_space_target` (module docstring)."""
 
 
 def _nonneg_tuple(name: str, value, n: int) -> None:
@@ -105,6 +123,13 @@ class Params(force_qp.Params):
     "(N/m / (Nm/rad))^2, guard of a_i'a_i in N = I - a a'/(a'a) for an all-zero A_p row"
     tank_row_eps: float = 1e-12
     "J/(Nm/rad/s), guard of the tank-row normalization when a leg's q_err is all zero"
+    null_space_target: str = "paper"
+    """nullspace target of Eq. 21-22 (module docstring): "paper" (Eq. 22, beta q_err^2) or
+    "high_gain_shape" (the nominal high gains' shape scaled to the Cartesian target, plus
+    beta q_err^2). Default "paper"."""
+    kp_nominal_leg: tuple[float, ...] = (2000.0, 2000.0, 1000.0)
+    """Nm/rad, the nominal allocation per leg of "high_gain_shape": the fixed high gains
+    (Sec. 4.2.2.1), derived from controller.gains.kp_high at set-up. Default (2000, 2000, 1000)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -119,6 +144,10 @@ class Params(force_qp.Params):
             force_qp._positive(name, getattr(self, name))
         _nonneg_tuple("tau_c_leg", self.tau_c_leg, len(pj))
         _nonneg_tuple("kd_leg", self.kd_leg, len(pj))
+        _nonneg_tuple("kp_nominal_leg", self.kp_nominal_leg, len(pj))
+        if self.null_space_target not in NULL_SPACE_TARGETS:
+            raise ValueError(f"null_space_target: must be one of {', '.join(NULL_SPACE_TARGETS)}, "
+                             f"got {self.null_space_target!r}")
 
     @property
     def n_pitch(self) -> int:
@@ -170,6 +199,14 @@ def _problem(p: Params, x: ca.SX, sym: dict[str, ca.SX]):
     null_proj = ca.diagcat(*n_blocks)
     kc_z = a_p @ kp
     kp_track = p.beta * sym["q_err"] ** 2
+    if p.null_space_target == "high_gain_shape":
+        kp_nom = ca.DM(np.asarray(p.kp_nominal_leg, float))
+        shaped = []
+        for i in range(n):
+            a_i = sym["a_p"][i, i * npl:(i + 1) * npl].T
+            scale = sym["kc_des"][i] / (ca.dot(a_i, kp_nom) + p.a_p_eps)
+            shaped.append(n_blocks[i] @ (scale * kp_nom))
+        kp_track = kp_track + ca.vertcat(*shaped)
 
     terms = dict(blk["terms"])
     terms["cost_cart_stiffness"] = p.alpha3 * ca.sumsqr(kc_z - sym["kc_des"])

@@ -57,6 +57,8 @@ RANGES: dict[str, tuple[float, float]] = {
     "controller.gains.kd_yaw": (0.0, 1e3),
     "controller.cartesian_stiffness.kz_stance": (0.0, 1e7),
     "controller.cartesian_stiffness.kz_late_swing": (0.0, 1e7),
+    "controller.cartesian_stiffness.kz_stance_ratio": (0.0, 10.0),
+    "controller.cartesian_stiffness.kz_late_swing_ratio": (0.0, 10.0),
     "controller.stand_height": (0.5, 0.9),
     "controller.stance_foot_x": (0.0, 0.7),
     "controller.stance_foot_y": (0.1, 0.5),

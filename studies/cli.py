@@ -191,6 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="population study: runs per mode (default 20)")
     study.add_argument("--quick", action="store_true",
                        help="population study: a smoke test (a few short runs)")
+    study.add_argument("--modes", default=None, metavar="LABELS",
+                       help="population study: comma-separated mode labels to run (default all: "
+                            "variable,high,low,variable_no_adaptation)")
+    study.add_argument("--reference", type=Path, default=None, metavar="DIR",
+                       help="population study: take the modes not run from this earlier population "
+                            "folder (same --n and --seed), to compare a variant with runs already made")
     study.add_argument("--replay", action="store_true",
                        help="write each run's Rerun replay into its folder (needs vsloco[replay]); "
                             "a study writes none unless asked")
@@ -585,8 +591,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.replay:
         _replay("rerun_module")
     from vsloco.studies.sweep import SweepError, SweepOptions
-    if args.name != "population" and (args.n is not None or args.quick):
-        return _fail(f"--n/--quick: only the population study takes them, not {args.name!r}")
+    if args.name != "population" and (args.n is not None or args.quick or args.modes or args.reference):
+        return _fail(f"--n/--quick/--modes/--reference: only the population study takes them, not {args.name!r}")
     runner, fixed_keys = _study(args.name)
     base = study_config(args, fixed_keys)
     if args.address is not None and args.engine != "ray":
@@ -602,7 +608,15 @@ def cmd_study(args: argparse.Namespace) -> int:
             sim_runner.check_start_state(base)
         except sim_runner.SetupError as exc:
             raise BadInput(f"config: {exc}") from None
-    extra = {"n": args.n, "quick": args.quick} if args.name == "population" else {}
+    extra = {}
+    if args.name == "population":
+        from vsloco.studies.population_study import PopulationError, check_modes
+        modes = [m.strip() for m in args.modes.split(",") if m.strip()] if args.modes else None
+        try:
+            check_modes(modes)
+        except PopulationError as exc:
+            return _fail(str(exc))
+        extra = {"n": args.n, "quick": args.quick, "modes": modes, "reference": args.reference}
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
     if _is_sweep_folder(out_dir):  # resumed on purpose: the sweep skips the runs it already holds
         pass
@@ -616,6 +630,11 @@ def cmd_study(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
         raise BadInput(str(exc)) from None
+    except ValueError as exc:
+        from vsloco.studies.population_study import PopulationError
+        if isinstance(exc, PopulationError):  # a --reference that does not fit
+            return _fail(str(exc))
+        raise
     except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return _interrupt_status(exc)

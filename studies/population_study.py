@@ -293,6 +293,9 @@ def population_markdown(stats: Mapping[str, Mapping], paired: Mapping[str, Mappi
              f"cm up or down, friction {FRICTION_RANGE[0]} to {FRICTION_RANGE[1]}, torque noise "
              f"{TORQUE_NOISE_RANGE_NM[0]:g} to {TORQUE_NOISE_RANGE_NM[1]:g} Nm; the same terrains for every "
              f"mode. Time limit per run: {meta['duration_limit_s']:g} s.", "",
+             "Variable mode: " + "; ".join(f"{k} {v}" for k, v in meta.get("variable_settings", {}).items())
+             + "." + (f" Runs of {', '.join(m for m in stats if m not in meta['modes_run'])} are taken from "
+                      f"{meta['reference']} (its own settings)." if meta.get("reference") else ""), "",
              "| mode | runs | errors | success | success rate [95% CI] | landings | median landing force [N] "
              "| p95 landing force [N] | median tracking RMS [rad] |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -386,12 +389,61 @@ def population_figures(by_mode: Mapping[str, Sequence[Mapping]], stats: Mapping[
     return files
 
 
+class PopulationError(ValueError):
+    """A --modes or --reference the study cannot use (one line)."""
+
+
+def check_modes(modes: Sequence[str] | None) -> tuple[str, ...]:
+    """The mode labels to run (all of MODES by default); PopulationError naming an unknown one."""
+    if not modes:
+        return tuple(MODES)
+    unknown = [m for m in modes if m not in MODES]
+    if unknown:
+        raise PopulationError(f"--modes {','.join(unknown)}: unknown (known: {', '.join(MODES)})")
+    return tuple(dict.fromkeys(modes))
+
+
+def reference_rows(reference: Path | str, runs: Sequence[SweepRun], n: int, family_seed: int) -> list[dict]:
+    """Rows of the runs taken from an earlier population folder `reference` (same n and terrain
+    family, checked against its population.json): each run's summary.json with its tags, status
+    "ok", or "missing" when the folder has no summary for it."""
+    reference = Path(reference)
+    meta_path = reference / "population.json"
+    if not meta_path.is_file():
+        raise PopulationError(f"--reference {reference}: no population.json (not a population study folder)")
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    if meta.get("n") != n or meta.get("family_seed") != family_seed:
+        raise PopulationError(f"--reference {reference}: n {meta.get('n')} and seed {meta.get('family_seed')}, "
+                              f"this study has n {n} and seed {family_seed}")
+    rows = []
+    for run in runs:
+        path = reference / run.label / "summary.json"
+        summary = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+        rows.append({**(summary or {}), **run.tags, "status": "ok" if summary else "missing",
+                     "from_reference": str(reference)})
+    return rows
+
+
+def variable_settings(base: RunConfig) -> dict[str, Any]:
+    """The variable mode's options that population studies compare (recorded in the report)."""
+    cs = base.controller.cartesian_stiffness
+    target = (f"relative ({cs.kz_stance_ratio:g} / {cs.kz_late_swing_ratio:.3g} of the high gains' nominal "
+              "z-stiffness)" if cs.target == "relative" else
+              f"absolute ({cs.kz_stance:g} / {cs.kz_late_swing:g} N/m)")
+    return {"cartesian_stiffness.target": target,
+            "stiffness_qp.null_space_target": base.stiffness_qp.null_space_target}
+
+
 def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
                    log: Callable[[str], None] = print, sweep: SweepOptions | None = None,
-                   n: int | None = None, quick: bool = False) -> dict:
+                   n: int | None = None, quick: bool = False, modes: Sequence[str] | None = None,
+                   reference: Path | str | None = None) -> dict:
     """The population sweep into out_dir/<mode>-t<k>/, then population.md / .json and, if
     `figures`, the three figures. `n` terrains per mode (default DEFAULT_N, or QUICK_N with
-    `quick`, which also limits each run to QUICK_DURATION_S). Returns {"stats", "paired", "files"}."""
+    `quick`, which also limits each run to QUICK_DURATION_S). `modes`: the labels of MODES to
+    run (default all); the others are taken from the earlier population folder `reference` when
+    given (`reference_rows`: a variant of one mode compared with runs already made), else left
+    out. Returns {"stats", "paired", "files"}."""
     from vsloco.sim.runlog import jsonable
 
     out_dir = Path(out_dir)
@@ -399,9 +451,15 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
         n = QUICK_N if quick else DEFAULT_N
     if quick:
         base = dataclasses.replace(base, duration=min(base.duration, QUICK_DURATION_S))
-    runs = study_runs(base, out_dir, n)
-    log(f"population: {len(runs)} runs ({', '.join(f'{k} {v}' for k, v in mode_counts(n).items())}), "
-        f"terrain family seed {base.seed}, up to {base.duration:g} s each")
+    labels = check_modes(modes)
+    every_run = study_runs(base, out_dir, n)
+    runs = [r for r in every_run if r.tags["mode_label"] in labels]
+    borrowed = (reference_rows(reference, [r for r in every_run if r.tags["mode_label"] not in labels], n, base.seed)
+                if reference is not None else [])
+    counts = {k: v for k, v in mode_counts(n).items() if k in labels}
+    log(f"population: {len(runs)} runs ({', '.join(f'{k} {v}' for k, v in counts.items())}), "
+        f"terrain family seed {base.seed}, up to {base.duration:g} s each"
+        + (f"; {len(borrowed)} runs of the other modes from {reference}" if borrowed else ""))
 
     def describe(label: str, summary: dict, row: dict) -> str:
         fell = f"fell at {summary.get('duration_s') or 0:.1f} s" if summary.get("fell") else "no fall"
@@ -416,10 +474,15 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
         summary = result.summaries[run.label] or {}
         by_mode[run.tags["mode_label"]].append({**summary, **run.tags,
                                                 "status": result.rows[run.label]["status"]})
+    for row in borrowed:
+        by_mode[row["mode_label"]].append(row)
+    by_mode = {label: rows for label, rows in by_mode.items() if rows}
     stats = {label: mode_statistics(rows) for label, rows in by_mode.items()}
     paired = paired_differences(by_mode)
     meta = {"n": n, "family_seed": base.seed, "duration_limit_s": base.duration, "quick": quick,
-            "modes": mode_counts(n)}
+            "modes": mode_counts(n), "modes_run": list(labels),
+            "reference": None if reference is None else str(reference),
+            "variable_settings": variable_settings(base)}
     md, js = out_dir / "population.md", out_dir / "population.json"
     md.write_text(population_markdown(stats, paired, meta), encoding="utf-8")
     js.write_text(json.dumps(jsonable({**meta, "stats": stats, "paired_vs_high": paired,

@@ -259,6 +259,11 @@ class StiffnessQPReference(_PerStance):
         qd_err = np.asarray(inst["qd_err"], float).ravel()
         null = np.eye(p.n_pitch) - np.linalg.pinv(a_p) @ a_p        # Eq. 21
         kp_track = p.beta * q_err ** 2                              # Eq. 22
+        if p.null_space_target == "high_gain_shape":               # the nominal shape, scaled
+            kp_nom = np.tile(np.asarray(p.kp_nominal_leg, float), n)
+            kc_nom = a_p @ kp_nom                                   # one entry per leg
+            scale = np.repeat(np.asarray(inst["kc_des"], float).ravel() / kc_nom, npl)
+            kp_track = kp_track + null @ (scale * kp_nom)
         jc = np.asarray(inst["jc_act"], float)
         pidx = p.pitch_index
         h_pitch = np.asarray(inst["h_act"], float).ravel()[pidx]

@@ -146,3 +146,39 @@ def test_quick_population_is_small_and_short(tmp_path, monkeypatch):
 def test_population_refuses_the_keys_it_sets(capsys):
     assert cli.main(["study", "population", "--set", "sim.friction=0.3"]) == 2
     assert "sim.friction" in capsys.readouterr().err
+
+
+def test_a_variant_of_one_mode_runs_alone_and_borrows_the_others_from_a_reference(tmp_path, monkeypatch, capsys):
+    from vsloco.sim import runner
+    monkeypatch.setattr(runner, "run", fake_run)
+    ref = tmp_path / "ref"
+    common = ["--n", "3", "--no-progress", "--no-figures", "--seed", "3", "--duration", "5", "--jobs", "2"]
+    assert cli.main(["study", "population", "--out", str(ref), *common]) == 0
+    ref_stats = json.loads((ref / "population.json").read_text())["stats"]
+    (tmp_path / "calls.txt").unlink()
+    out = tmp_path / "variant"
+    assert cli.main(["study", "population", "--out", str(out), "--modes", "variable", "--reference", str(ref),
+                     "--set", "controller.cartesian_stiffness.target=relative", *common]) == 0
+    calls = (tmp_path / "calls.txt").read_text().split()
+    assert len(calls) == 3                                          # the variable runs only
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [pop.run_label("variable", k) for k in range(3)]
+    assert load_config(out / pop.run_label("variable", 0) / "config.toml").controller.cartesian_stiffness.target \
+        == "relative"
+    data = json.loads((out / "population.json").read_text())
+    assert data["modes_run"] == ["variable"] and data["reference"] == str(ref)
+    assert data["stats"]["high"] == ref_stats["high"] and data["stats"]["low"] == ref_stats["low"]
+    assert "high" not in data["paired_vs_high"] and data["paired_vs_high"]["variable"]["pairs"] == 3
+    assert "relative (1 / 0.333" in (out / "population.md").read_text()
+    # without a reference the other modes are left out
+    alone = tmp_path / "alone"
+    assert cli.main(["study", "population", "--out", str(alone), "--modes", "variable", *common]) == 0
+    assert list(json.loads((alone / "population.json").read_text())["stats"]) == ["variable"]
+    # a reference of another family, and an unknown mode, are one-line errors
+    capsys.readouterr()
+    assert cli.main(["study", "population", "--out", str(tmp_path / "x"), "--modes", "variable",
+                     "--reference", str(ref), *[a if a != "3" else "4" for a in common]]) == 2
+    assert "--reference" in capsys.readouterr().err
+    assert cli.main(["study", "population", "--modes", "medium"]) == 2
+    err = capsys.readouterr().err
+    assert "--modes medium: unknown" in err and len(err.strip().splitlines()) == 1
+    assert cli.main(["study", "paper", "--modes", "variable"]) == 2

@@ -258,3 +258,67 @@ def test_without_the_polish_and_at_daqps_tight_tolerance_the_stress_set_fails():
     plain_fail = sum(not plain(**inst).success for _, inst in stress)
     polished_fail = sum(not polished(**inst).success for _, inst in stress)
     assert plain_fail > 0.1 * len(stress) and polished_fail == 0
+
+
+# -- the nullspace target (module docstring) ------------------------------------------------------
+SHAPE = Params(null_space_target="high_gain_shape")
+
+
+def _at_rest(seed, params, kp_prev):
+    """An instance with zero joint errors (torque and tank rows then do not involve kp) and
+    kp_prev given per joint."""
+    inst = fx.instances(NAME, 1, seed=seed)[0]
+    inst.update(q_err=np.zeros(P.n_pitch), qd_err=np.zeros(P.n_pitch), kp_prev=kp_prev,
+                e_tank=np.full(4, P.e_max))
+    return inst
+
+
+def _shaped_kp(inst, params, kc_des):
+    kp_nom = np.tile(np.asarray(params.kp_nominal_leg), params.n_feet)
+    scale = kc_des / (inst["a_p"] @ kp_nom)
+    return np.repeat(scale, len(params.pitch_joints)) * kp_nom
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_high_gain_shape_holds_the_scaled_high_gains_where_the_paper_form_moves_them(seed):
+    """At kp_prev = s kp_nominal with s meeting the Cartesian target, every stiffness term is
+    zero under "high_gain_shape", so kp stays; Eq. 22's target (N kp = 0) moves it."""
+    inst = fx.instances(NAME, 1, seed=seed)[0]
+    kc_des = inst["a_p"] @ np.tile(np.asarray(SHAPE.kp_nominal_leg), 4) * np.array([0.5, 0.8, 1.0, 0.3])
+    kp = _shaped_kp(inst, SHAPE, kc_des)
+    assert np.all(kp > P.kp_min)
+    inst = {**_at_rest(seed, SHAPE, kp), "kc_des": kc_des}
+    shaped = _solve(inst, SHAPE)
+    paper = _solve(inst, P)
+    assert np.max(np.abs(shaped["kp_dot"])) < 1e-6 * np.max(kp) / P.dt
+    assert np.max(np.abs(paper["kp_dot"])) > 1.0
+    np.testing.assert_allclose(shaped["kc_z"].ravel(), kc_des, rtol=1e-9)
+
+
+def test_the_paper_nullspace_error_decays_at_the_rate_the_docstring_gives():
+    """Eq. 21-22 with zero errors: per tick N kp moves by alpha4 / (alpha4 + alpha5 / dT^2) of
+    its distance to the target (0), the 20 s time constant behind the allocation's drift."""
+    inst = fx.instances(NAME, 1, seed=4)[0]
+    kp = np.tile([2000.0, 2000.0, 1000.0], 4)
+    inst = {**_at_rest(4, P, kp), "kc_des": inst["a_p"] @ kp}
+    out = _solve(inst, P)
+    null = np.eye(P.n_pitch) - np.linalg.pinv(inst["a_p"]) @ inst["a_p"]
+    rate = P.alpha4 / (P.alpha4 + P.alpha5 / P.dt ** 2)
+    np.testing.assert_allclose(null @ out["kp_pitch"].ravel(), (1.0 - rate) * (null @ kp), rtol=1e-7)
+    assert 19.0 < P.dt / rate < 21.0       # the time constant, s
+
+
+def test_the_high_gain_shape_agrees_with_the_cvxpy_reference():
+    ref = StiffnessQPReference(SHAPE)
+    fun = stiffness_qp.build(SHAPE)
+    for inst in fx.instances(NAME, 6, seed=11):
+        out, r = fx.solve(fun, inst), ref(inst)
+        for key in ("f_contact", "kp_dot", "tau_limit_slack", "kp_pitch", "cost"):
+            assert rel_diff(out[key], r[key]) < 1e-6, key
+
+
+def test_null_space_target_is_validated():
+    with pytest.raises(ValueError, match="^null_space_target:"):
+        Params(null_space_target="shape")
+    with pytest.raises(ValueError, match="^kp_nominal_leg:"):
+        Params(kp_nominal_leg=(1.0, 0.0, 1.0))

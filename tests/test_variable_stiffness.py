@@ -60,6 +60,23 @@ def test_initial_state_and_desired_stiffness_pattern():
     np.testing.assert_array_equal(vs.desired_z_stiffness(1, 1.4), [3e4, 1e4, 3e4, 3e4])  # contact search
 
 
+def test_relative_target_is_the_high_gains_nominal_z_stiffness_times_the_ratios():
+    from vsloco.controller.params import CartesianStiffnessParams
+    ctrl = ControllerParams(cartesian_stiffness=CartesianStiffnessParams(target="relative", kz_stance_ratio=0.9,
+                                                                          kz_late_swing_ratio=0.25))
+    vs = VariableStiffness(QP, ctrl, FakeSolver(None), jc_act_nominal=_jc(3))
+    kc_high = vs.a_p(_jc(3)) @ np.tile(np.asarray(CTRL.gains.kp_high), 4)
+    np.testing.assert_allclose(vs.kc_high_nominal, kc_high, rtol=1e-12)
+    kc = vs.desired_z_stiffness(swing_leg=2, swing_progress=0.7)
+    np.testing.assert_allclose(kc, [0.9 * kc_high[0], 0.9 * kc_high[1], 0.25 * kc_high[2], 0.9 * kc_high[3]],
+                               rtol=1e-12)
+    np.testing.assert_allclose(vs.desired_z_stiffness(swing_leg=2, swing_progress=0.3), 0.9 * kc_high, rtol=1e-12)
+    with pytest.raises(ValueError, match="relative"):
+        VariableStiffness(QP, ctrl, FakeSolver(None))
+    with pytest.raises(ValueError, match="^cartesian_stiffness.target:"):
+        CartesianStiffnessParams(target="percent")
+
+
 def test_a_p_is_the_zz_entry_of_eq19():
     vs = VariableStiffness(QP, CTRL, FakeSolver(None))
     jc = _jc(1)
