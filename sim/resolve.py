@@ -59,6 +59,8 @@ RANGES: dict[str, tuple[float, float]] = {
     "controller.cartesian_stiffness.kz_late_swing": (0.0, 1e7),
     "controller.cartesian_stiffness.switch_period_s": (0.0, 3600.0),
     "controller.cartesian_stiffness.switch_kz": (0.0, 1e7),
+    "controller.cartesian_stiffness.kz_stance_ratio": (0.0, 10.0),
+    "controller.cartesian_stiffness.kz_late_swing_ratio": (0.0, 10.0),
     "controller.stand_height": (0.5, 0.9),
     "controller.stance_foot_x": (0.0, 0.7),
     "controller.stance_foot_y": (0.1, 0.5),
