@@ -7,9 +7,10 @@
     vsloco replay RUN_DIR [--out FILE] [--spawn]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N] [--sweep | --closed-loop]
     vsloco profile [--mode M] [--terrain T] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--json FILE]
-    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness [--out DIR] [--duration S]
-                 [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures] [--figures]
-                 [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick] [--replay]
+    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness|allocation [--out DIR]
+                 [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures]
+                 [--figures] [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
+                 [--modes LABELS] [--reference DIR] [--replay]
 
 Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
 kept), 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
@@ -163,9 +164,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     study = sub.add_parser("study", help="run a named study as a sweep: 'paper' (Sec. 4.2 comparison on "
                            "the steps), 'steps-offsets' (the steps shifted along x), 'late-swing', "
-                           "'population' (the comparison over a terrain family) or 'contact-stiffness'")
+                           "'population' (the comparison over a terrain family), 'contact-stiffness' or 'allocation' "
+                           "(the variable mode's nullspace targets)")
     study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets, late-swing, "
-                       "population or contact-stiffness")
+                       "population, contact-stiffness or allocation")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -529,7 +531,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness")
+STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness", "allocation")
 """Known studies (see `_study`), listed here so bad names fail fast."""
 
 
@@ -544,6 +546,9 @@ def _study(name: str):
     if name == "population":
         from vsloco.studies import population_study
         return population_study.run_population, population_study.FIXED_KEYS
+    if name == "allocation":
+        from vsloco.studies import allocation_study
+        return allocation_study.run_allocation, allocation_study.FIXED_KEYS
     if name == "contact-stiffness":
         from vsloco.studies import contact_stiffness_study
         return contact_stiffness_study.run_contact_stiffness, contact_stiffness_study.FIXED_KEYS
