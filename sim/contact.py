@@ -137,6 +137,7 @@ class CompliantContact:
         self.n_spheres = n_spheres
         self.bristle = np.zeros((n_spheres, len(self.lo), 3))
         self._anchor = np.full((n_spheres, 3), np.inf)
+        self._anchor_list = self._anchor.tolist()
         self._candidates: list[np.ndarray] = [np.zeros(0, dtype=int)] * n_spheres
         self._pairs_s = np.zeros(0, dtype=int)
         self._pairs_b = np.zeros(0, dtype=int)
@@ -161,6 +162,7 @@ class CompliantContact:
             self.bristle[i, dropped] = 0.0
             self._candidates[i] = near
             self._anchor[i] = c
+        self._anchor_list = self._anchor.tolist()
         self._pairs_s = np.concatenate([np.full(len(c), i) for i, c in enumerate(self._candidates)]).astype(int)
         self._pairs_b = np.concatenate(self._candidates).astype(int)
         self._lo_p, self._hi_p = self.lo[self._pairs_b], self.hi[self._pairs_b]
@@ -196,22 +198,40 @@ class CompliantContact:
     def forces(self, centres: np.ndarray, v_lin: np.ndarray, omega: np.ndarray):
         """(total force per sphere (n, 3), sphere index (m,), force (m, 3), point (m, 3)) of the
         m active contacts, from the spheres' centres, centre velocities and angular velocities
-        (world frame), all at the start of the step.
+        (world frame, (n, 3) each), all at the start of the step (`contacts` in arrays)."""
+        vl, om = v_lin.tolist(), omega.tolist()
+        out = self.contacts(centres.tolist(), [w + u for w, u in zip(om, vl)])
+        if out is None:
+            return self.forces_arrays(centres, v_lin, omega, refreshed=True)
+        which, forces, points, total = out
+        if not which:
+            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
+        return (np.array(total).reshape(self.n_spheres, 3), np.array(which), np.array(forces),
+                np.array(points))
+
+    def contacts(self, centres: list, spatial: list):
+        """The contacts of one physics step in floats: `centres` the spheres' centres (n lists of
+        3 floats), `spatial` their velocities [angular, linear] (n lists of 6), world frame, at
+        the start of the step. Returns (sphere indices, forces, points, total): the m active
+        contacts' spheres, forces and points (3-tuples) and the total force per sphere as a flat
+        list of 3 n floats; None when a centre is inside a box (a deep penetration: then
+        `forces_arrays(..., refreshed=True)` serves the step).
 
         A physics step has a handful of sphere-box pairs, too few for array operations to pay:
-        they are computed one by one in floats, with the same operations in the same order as
-        `forces_arrays` (so bit for bit the same forces and bristles); a sphere whose centre is
-        inside a box (a deep penetration) takes `forces_arrays`."""
-        self._refresh(centres)
+        they are computed one by one, with the same operations in the same order as
+        `forces_arrays` (so bit for bit the same forces and bristles)."""
+        if self._moved(centres):
+            self._refresh(np.array(centres, dtype=float))
         if self._pair_lists is None:
             self._pair_lists = (self._pairs_s.tolist(), self._pairs_b.tolist(), self._lo_p.tolist(),
                                 self._hi_p.tolist())
         ps, pb, plo, phi = self._pair_lists
+        n = self.n_spheres
         if not ps:
-            return np.zeros((self.n_spheres, 3)), self._pairs_s, _EMPTY, _EMPTY
-        geo = self._pair_geometry(centres.tolist(), ps, plo, phi)
+            return [], [], [], [0.0] * (3 * n)
+        geo = self._pair_geometry(centres, ps, plo, phi)
         if geo is None:
-            return self.forces_arrays(centres, v_lin, omega, refreshed=True)
+            return None
         touching = [g[0] > 0 for g in geo]
         prev = self._touching
         if not all(touching):
@@ -219,16 +239,27 @@ class CompliantContact:
                 if not t and (prev is None or prev[k]):
                     self.bristle[ps[k], pb[k]] = 0.0
         self._touching = touching
-        which, forces, points = self._pair_forces(geo, touching, ps, pb, v_lin.tolist(), omega.tolist())
-        if not which:
-            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
-        f = np.array(forces)
+        which, forces, points = self._pair_forces(geo, touching, ps, pb, spatial)
         if which == self._range:
-            total = f
-        else:
-            total = np.zeros((self.n_spheres, 3))
-            np.add.at(total, which, f)
-        return total, np.array(which), f, np.array(points)
+            total = [c for f in forces for c in f]
+        else:  # summed onto zeros in contact order, as np.add.at does
+            total = [0.0] * (3 * n)
+            for i, (fx, fy, fz) in zip(which, forces):
+                total[3 * i] += fx
+                total[3 * i + 1] += fy
+                total[3 * i + 2] += fz
+        return which, forces, points, total
+
+    def _moved(self, cs: list) -> bool:
+        """Whether a sphere has moved more than `BROAD_MARGIN` from where its candidate list was
+        made, or nearly: `_refresh` decides with its own arithmetic, so a rounding here never
+        keeps a refresh from happening."""
+        margin_sq = self.BROAD_MARGIN ** 2 * (1.0 - 1e-9)
+        for (cx, cy, cz), (ax, ay, az) in zip(cs, self._anchor_list):
+            dx, dy, dz = cx - ax, cy - ay, cz - az
+            if dx * dx + dy * dy + dz * dz > margin_sq:
+                return True
+        return False
 
     def _pair_geometry(self, cs: list, ps: list, plo: list, phi: list) -> list | None:
         """Per pair (penetration, normal, point on the box, sphere centre) as floats, in the
@@ -246,7 +277,7 @@ class CompliantContact:
             geo.append((radius - dist, dx / dist, dy / dist, dz / dist, px, py, pz, cx, cy, cz))
         return geo
 
-    def _pair_forces(self, geo: list, touching: list, ps: list, pb: list, vl: list, om: list):
+    def _pair_forces(self, geo: list, touching: list, ps: list, pb: list, spatial: list):
         """(sphere, force, point) of each touching pair, in the operations of `forces_arrays`;
         updates the bristles."""
         prm, bristles = self.params, self.bristle
@@ -258,8 +289,7 @@ class CompliantContact:
             i, j = ps[k], pb[k]
             x, nx, ny, nz, px, py, pz, cx, cy, cz = geo[k]
             rx, ry, rz = px - cx, py - cy, pz - cz
-            wx, wy, wz = om[i]
-            ux, uy, uz = vl[i]
+            wx, wy, wz, ux, uy, uz = spatial[i]
             vx, vy, vz = ux + (wy * rz - wz * ry), uy + (wz * rx - wx * rz), uz + (wx * ry - wy * rx)
             vn = vx * nx + vy * ny + vz * nz
             fn = k_n * x * (1.0 - diss * vn)  # penetration rate is -vn

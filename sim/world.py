@@ -133,13 +133,11 @@ class World:
             self.contact = CompliantContact(self.contact_params, terrain.boxes, WHEEL_RADIUS,
                                             len(self.wheels), physics_dt, mu)
         self._add_terrain(terrain, mu)
-        self._wheel_pos = np.zeros((len(self.wheels), 3))
-        self._wheel_vel = np.zeros((len(self.wheels), 3))
-        self._wheel_omega = np.zeros((len(self.wheels), 3))
         self.mass = self.skel.getMass()
         self.tau_applied = np.zeros(20)
         self.f_true = np.zeros(12)
         self._forces = np.zeros(self.skel.getNumDofs())
+        self._world_frame = dart.dynamics.Frame.World()
 
     TERRAIN_RADIUS = (2.0, 3.0)
     """m. Rigid contact: a box takes part in collisions once its footprint comes within the first radius of
@@ -252,16 +250,23 @@ class World:
         self.f_true = f
 
     def _step_compliant(self, tau: np.ndarray) -> None:
-        for i, wheel in enumerate(self.wheels):
-            self._wheel_pos[i] = wheel.getWorldTransform().translation()
-            self._wheel_vel[i] = wheel.getLinearVelocity()
-            self._wheel_omega[i] = wheel.getAngularVelocity()
-        total, which, force, point = self.contact.forces(self._wheel_pos, self._wheel_vel, self._wheel_omega)
+        world, wheels = self._world_frame, self.wheels
+        # getTransform() is DART's world transform, read without the copy getWorldTransform makes.
+        centres = [wheel.getTransform().translation().tolist() for wheel in wheels]
+        spatial = [wheel.getSpatialVelocity(world, world).tolist() for wheel in wheels]  # [angular, linear]
+        out = self.contact.contacts(centres, spatial)
+        if out is None:  # a centre inside a box: the array version
+            sv = np.array(spatial)
+            total, which, force, point = self.contact.forces_arrays(np.array(centres), sv[:, 3:], sv[:, :3],
+                                                                    refreshed=True)
+            which, total = which.tolist(), total.reshape(-1)
+        else:
+            which, force, point, total = out
         for i, f, p in zip(which, force, point):
-            self.wheels[i].addExtForce(f, p, False, False)
+            wheels[i].addExtForce(f, p, False, False)
         self.world.step()
         self.tau_applied = np.array(tau, dtype=float)
-        self.f_true = total.reshape(-1)
+        self.f_true = np.array(total, dtype=float)
 
     def contact_forces_true(self) -> np.ndarray:
         """4x3 ground-reaction forces on the feet (world) during the last step. Evaluation only."""
