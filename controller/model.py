@@ -57,6 +57,8 @@ class RobotModel:
         self._lower = np.tril_indices(self.model.nv, -1)
         self._state: tuple[bytes, bytes] | None = None
         self._cache: dict = {}
+        # The contact point relative to the wheel centre, as the cross-product matrix.
+        self._skew_contact = _skew(np.array([0.0, 0.0, -WHEEL_RADIUS]))
 
     # -- state ------------------------------------------------------------------------------
     def neutral(self) -> np.ndarray:
@@ -113,8 +115,7 @@ class RobotModel:
         J = self._cache.get(key)
         if J is None:
             J6 = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)
-            d = np.array([0.0, 0.0, -WHEEL_RADIUS])  # contact point relative to the wheel centre
-            J = self._cache[key] = J6[:3] - _skew(d) @ J6[3:]
+            J = self._cache[key] = J6[:3] - self._skew_contact @ J6[3:]
         return J.copy()
 
     def wheel_rotation(self, leg: int) -> np.ndarray:

@@ -162,12 +162,19 @@ class Setup:
     estimator: ContactEstimator
     log: RunLog
     q0: np.ndarray
+    tau_min: np.ndarray = field(init=False)
+    """Nm. -tau_max, the saturation's lower bound."""
+
+    def __post_init__(self) -> None:
+        self.tau_min = -self.model.tau_max
 
     def impedance(self, cmd: Command) -> np.ndarray:
         """Eq. 9 on the measured joint state, saturated at the URDF efforts (a new array)."""
         pos, vel = self.world.joint_state()
         tau = cmd.tau_ff + cmd.kp * (cmd.q_des - pos) + cmd.kd * (cmd.qd_des - vel)
-        return np.clip(tau, -self.model.tau_max, self.model.tau_max, out=tau)
+        # np.clip's arithmetic (max, then min; NaN stays NaN) without its Python wrapper.
+        np.maximum(tau, self.tau_min, out=tau)
+        return np.minimum(tau, self.model.tau_max, out=tau)
 
 
 @dataclass
@@ -267,33 +274,36 @@ def loop(s: Setup, signals: _Signals, progress: bool) -> LoopState:
     impedance = s.impedance
     bar = Progress(s.cfg.duration, enabled=progress)
     wall0 = time.perf_counter()
+    step, fz_peak_max, reduce_add = world.step, np.maximum, np.add.reduce
     try:
         for k in range(int(round(s.cfg.duration / dt))):
             st.k = k
             if signals.signum:
                 raise KeyboardInterrupt
-            if k % est_steps == 0 or k % ctrl_steps == 0:
+            est, ctrl = k % est_steps == 0, k % ctrl_steps == 0
+            if est or ctrl:
                 q, v = world.state()  # once per step, shared by the estimator and the controller
                 q_meas, v_meas = measured_state(q, v, sp, rng)
-            if k % est_steps == 0:
-                tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
-                                                if sp.torque_noise_std > 0 else 0.0)
-                st.f_est = s.estimator.update(q_meas, v_meas, tau_meas)
+                if est:
+                    tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
+                                                    if sp.torque_noise_std > 0 else 0.0)
+                    st.f_est = s.estimator.update(q_meas, v_meas, tau_meas)
             if k % plan_steps == 0:
                 world.update_terrain(q[0], q[1])
                 s.controller.planner_tick(k * dt)
-            if k % ctrl_steps == 0:
+            if ctrl:
                 if _control_tick(s, st, k * dt, q, v, q_meas, v_meas):
                     break
                 bar.update(k * dt)
             tau = st.tau = impedance(st.cmd)
-            if not math.isfinite(tau.sum()):  # the last gate: clipping keeps inf finite, not NaN
+            if not math.isfinite(reduce_add(tau)):  # the last gate: clipping keeps inf finite, not NaN
                 bad = [int(j) for j in np.flatnonzero(~np.isfinite(tau))]
                 st.stop_reason = f"non-finite torque at t = {k * dt:.4f} s on joints {bad}"
                 break
-            world.step(tau)
-            np.maximum(st.fz_peak, world.f_true[2::3], out=st.fz_peak)
-            st.fz_sum += world.f_true[2::3]
+            step(tau)
+            fz = world.f_true[2::3]
+            fz_peak_max(st.fz_peak, fz, out=st.fz_peak)
+            st.fz_sum += fz
             st.steps_in_tick += 1
     except KeyboardInterrupt:
         st.interrupted = True
