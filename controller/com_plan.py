@@ -72,12 +72,16 @@ class CoMPlan:
         zmp_ref = np.zeros((n, 2))
         xb_ref = np.zeros((n, 2))
         margin = planner.p.polygon_margin
+        polygons: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # the horizon repeats its supports
         for i, (sup, feet, ref) in enumerate(planner.horizon_support(t, self.dt, n)):
-            Ai, bi = convex_halfplanes(sup, k)
-            edges = np.any(Ai != 0.0, axis=1)
-            depth = np.min(bi[edges] - Ai[edges] @ sup.mean(axis=0))
-            bi[edges] -= min(margin, 0.5 * depth)
-            A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = Ai, bi
+            key = sup.tobytes()
+            if key not in polygons:
+                Ai, bi = convex_halfplanes(sup, k)
+                edges = np.any(Ai != 0.0, axis=1)
+                depth = np.min(bi[edges] - Ai[edges] @ sup.mean(axis=0))
+                bi[edges] -= min(margin, 0.5 * depth)
+                polygons[key] = Ai, bi
+            A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = polygons[key]
             zmp_ref[i] = ref
             xb_ref[i] = feet.mean(axis=0)
         # the margin is applied above, per polygon, so the formulation's own margin stays 0
