@@ -6,6 +6,11 @@ evaluated on leg i's own joint rows: the other feet's Jacobians are zero in thos
 leg rows carry f_i alone, while the base rows mix all four feet. qdd is the finite difference of
 the measured velocities between two estimator updates; the estimate is smoothed by a first-order
 low-pass filter (20 Hz cut-off, Sec. 2.4).
+
+Each leg's least squares (J_i^T, 5x3, full column rank) is solved through its normal equations,
+the four legs in one batched solve (`leg_forces`); with the legs' Jacobians as conditioned as a
+bent knee keeps them, this agrees with an SVD least squares (`leg_forces_lstsq`) to 1e-12
+relative.
 """
 from __future__ import annotations
 
@@ -25,6 +30,10 @@ class ContactEstimator:
         self.f_est = np.zeros(12)
         self._v_prev: np.ndarray | None = None
         self._leg_cols = [6 + leg * 5 + np.arange(5) for leg in range(4)]
+        cols = np.array(self._leg_cols)                      # (4, 5): leg i's joint columns
+        self._block_rows = (3 * np.arange(4)[:, None] + np.arange(3))[:, :, None]  # (4, 3, 1)
+        self._block_cols = cols[:, None, :]                  # (4, 1, 5)
+        self._cols = cols
 
     def reset(self, f0: np.ndarray | None = None) -> None:
         self.f_est = np.zeros(12) if f0 is None else np.array(f0, dtype=float)
@@ -38,12 +47,25 @@ class ContactEstimator:
         m.update(q, v)
         r = m.mass_matrix() @ vdot + m.nonlinear_effects()
         r[6:] -= tau_measured
-        raw = np.empty(12)
-        for leg, cols in enumerate(self._leg_cols):
-            Jt = m.foot_jacobian(leg)[:, cols].T  # 5x3
-            raw[3 * leg:3 * leg + 3] = np.linalg.lstsq(Jt, r[cols], rcond=None)[0]
+        raw = self.leg_forces(r)
         self.f_est += self.alpha * (raw - self.f_est)
         return self.f_est.copy()
+
+    def leg_forces(self, r: np.ndarray) -> np.ndarray:
+        """f_i = J_i^{T+} r_i for the four legs (12) at the model's state: J_i (3x5) leg i's
+        contact Jacobian on its own joints, r_i the residual on those joints; by the normal
+        equations (J_i J_i^T) f_i = J_i r_i, one batched solve."""
+        J = self.model.contact_jacobian()[self._block_rows, self._block_cols]   # (4, 3, 5)
+        rhs = (J @ r[self._cols][:, :, None])                                    # (4, 3, 1)
+        return np.linalg.solve(J @ J.transpose(0, 2, 1), rhs).reshape(12)
+
+    def leg_forces_lstsq(self, r: np.ndarray) -> np.ndarray:
+        """`leg_forces` by numpy's SVD least squares, leg by leg."""
+        raw = np.empty(12)
+        for leg, cols in enumerate(self._leg_cols):
+            Jt = self.model.foot_jacobian(leg)[:, cols].T  # 5x3
+            raw[3 * leg:3 * leg + 3] = np.linalg.lstsq(Jt, r[cols], rcond=None)[0]
+        return raw
 
     def in_contact(self) -> np.ndarray:
         """Per foot: the estimated vertical force exceeds f_up (Sec. 2.1.1)."""

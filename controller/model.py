@@ -131,7 +131,10 @@ class RobotModel:
 
     def contact_jacobian(self) -> np.ndarray:
         """Jc, 12x26: the four feet stacked LF, RF, LB, RB."""
-        return np.vstack([self.foot_jacobian(i) for i in range(4)])
+        Jc = self._cache.get("Jc")
+        if Jc is None:  # the estimator and the controller tick both read it at one state
+            Jc = self._cache["Jc"] = np.vstack([self.foot_jacobian(i) for i in range(4)])
+        return Jc.copy()
 
     def com(self) -> np.ndarray:
         return self.data.com[0].copy()

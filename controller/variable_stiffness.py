@@ -33,6 +33,7 @@ then uses the contact-force QP or its last forces. NaN never reaches kp.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,7 +65,62 @@ def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
     """A_p of Eq. 19-20 reduced to z (module docstring): (n_feet x n_pitch), row i nonzero on
     leg i's pitch joints (`pitch_index`, actuated indices leg by leg), so that A_p kp is each
     leg's Cartesian z-stiffness K^C_zz for pitch stiffness kp. `jc_act`: the contact Jacobian's
-    actuated columns (3 n_feet rows)."""
+    actuated columns (3 n_feet rows).
+
+    Three pitch joints per leg: each leg's rank-2 block is inverted in closed form in its column
+    plane (`_plane_z_column`, within round-off of the pseudo-inverse: 1e-12 relative); other
+    shapes, and a block whose second singular value is below `PINV_RCOND` of the first, take
+    the pseudo-inverse (`z_stiffness_map_pinv`)."""
+    pitch = np.asarray(pitch_index)
+    if len(pitch) != 3 * n_feet:
+        return z_stiffness_map_pinv(jc_act, pitch, n_feet)
+    rows = jc_act[:, pitch].tolist()
+    a = np.zeros((n_feet, 3 * n_feet))
+    for i in range(n_feet):
+        z = _plane_z_column([r[3 * i:3 * i + 3] for r in rows[3 * i:3 * i + 3]])
+        if z is None:
+            return z_stiffness_map_pinv(jc_act, pitch, n_feet)
+        a[i, 3 * i:3 * i + 3] = z
+    return a
+
+
+def _plane_z_column(block: list) -> list | None:
+    """The squared z column of the pseudo-inverse of a 3x3 block (rows of floats) whose columns
+    lie in a plane: with u1, u2 an orthonormal basis of the plane and C = [u1 u2]^T J (2x3),
+    J^+ e_z = C^T (C C^T)^-1 [u1_z, u2_z]. None when the columns do not span the plane
+    (second singular value below PINV_RCOND of the first)."""
+    c = list(zip(*block))  # the columns
+    best, normal = -1.0, None
+    for p, q in ((0, 1), (0, 2), (1, 2)):  # the plane's normal from its best-spanning pair
+        (px, py, pz), (qx, qy, qz) = c[p], c[q]
+        n = (py * qz - pz * qy, pz * qx - px * qz, px * qy - py * qx)
+        size = n[0] * n[0] + n[1] * n[1] + n[2] * n[2]
+        if size > best:
+            best, normal = size, n
+    lengths = [x * x + y * y + z * z for x, y, z in c]
+    k = lengths.index(max(lengths))
+    if not (best > 0.0 and lengths[k] > 0.0):
+        return None
+    na = math.sqrt(best)
+    ax, ay, az = normal[0] / na, normal[1] / na, normal[2] / na
+    nk = math.sqrt(lengths[k])
+    ux, uy, uz = c[k][0] / nk, c[k][1] / nk, c[k][2] / nk
+    vx, vy, vz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+    c1 = [ux * x + uy * y + uz * z for x, y, z in c]
+    c2 = [vx * x + vy * y + vz * z for x, y, z in c]
+    g00 = c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2]
+    g01 = c1[0] * c2[0] + c1[1] * c2[1] + c1[2] * c2[2]
+    g11 = c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2]
+    det = g00 * g11 - g01 * g01
+    trace = g00 + g11
+    if not det > PINV_RCOND ** 2 * trace * trace:  # s2^2 / s1^2 is about det / trace^2
+        return None
+    y0, y1 = (g11 * uz - g01 * vz) / det, (g00 * vz - g01 * uz) / det
+    return [(c1[j] * y0 + c2[j] * y1) ** 2 for j in range(3)]
+
+
+def z_stiffness_map_pinv(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
+    """`z_stiffness_map` by the pseudo-inverse (numpy's SVD, relative cut-off `PINV_RCOND`)."""
     pitch = np.asarray(pitch_index)
     npl = len(pitch) // n_feet
     blocks = np.stack([jc_act[3 * i:3 * i + 3, pitch[i * npl:(i + 1) * npl]] for i in range(n_feet)])
