@@ -232,7 +232,7 @@ class CompliantContact:
         geo = self._pair_geometry(centres, ps, plo, phi)
         if geo is None:
             return None
-        touching = [g[0] > 0 for g in geo]
+        touching = [g is not None and g[0] > 0 for g in geo]
         prev = self._touching
         if not all(touching):
             for k, t in enumerate(touching):  # a contact that ends forgets its bristle
@@ -263,15 +263,22 @@ class CompliantContact:
 
     def _pair_geometry(self, cs: list, ps: list, plo: list, phi: list) -> list | None:
         """Per pair (penetration, normal, point on the box, sphere centre) as floats, in the
-        operations of `_geometry`; None when a centre is inside a box."""
+        operations of `_geometry`, or None for a pair surely apart (its centre more than the
+        radius from the box, with room for rounding); None for all when a centre is inside a
+        box."""
         radius, geo = self.radius, []
+        apart_sq = radius * radius * (1.0 + 1e-9)
         for i, lo, hi in zip(ps, plo, phi):
             cx, cy, cz = cs[i]
             px = min(max(cx, lo[0]), hi[0])
             py = min(max(cy, lo[1]), hi[1])
             pz = min(max(cz, lo[2]), hi[2])
             dx, dy, dz = cx - px, cy - py, cz - pz
-            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            dist_sq = dx * dx + dy * dy + dz * dz
+            if dist_sq > apart_sq:  # sqrt is monotonic: radius - dist < 0
+                geo.append(None)
+                continue
+            dist = math.sqrt(dist_sq)
             if not dist > 1e-12:
                 return None
             geo.append((radius - dist, dx / dist, dy / dist, dz / dist, px, py, pz, cx, cy, cz))
