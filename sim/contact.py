@@ -146,6 +146,15 @@ class CompliantContact:
         self._arange = np.arange(n_spheres)
         self._range = list(range(n_spheres))
         self._pair_lists: tuple | None = None
+        self.centres_in = np.zeros((n_spheres, 3))
+        """m. The spheres' centres for `contacts_native` (world frame), written by the caller."""
+        self.spatial_in = np.zeros((n_spheres, 6))
+        """rad/s, m/s. The spheres' [angular, linear] velocities for `contacts_native`."""
+        from vsloco.sim import contact_native
+        self.native = contact_native.load()
+        """The C pair loop (`sim.contact_native`), None where it could not be built."""
+        self._native_args: tuple | None = None
+        self._native_touch = np.zeros(0, dtype=np.int8)
 
     # -- broad phase ------------------------------------------------------------------------
     def _refresh(self, centres: np.ndarray) -> None:
@@ -168,6 +177,7 @@ class CompliantContact:
         self._lo_p, self._hi_p = self.lo[self._pairs_b], self.hi[self._pairs_b]
         self._touching = None
         self._pair_lists = None
+        self._native_args = None
 
     # -- narrow phase -------------------------------------------------------------------------
     def geometry(self, centres: np.ndarray, s: np.ndarray, b: np.ndarray):
@@ -249,6 +259,54 @@ class CompliantContact:
                 total[3 * i + 1] += fy
                 total[3 * i + 2] += fz
         return which, forces, points, total
+
+    def contacts_native(self):
+        """`contacts` by the C pair loop (`native`, not None) on `centres_in` and `spatial_in`:
+        (which, force, point, total) with `which` a list and the others views of buffers that
+        the next call overwrites: force and point (m, 3), total (3 n); None when a centre is
+        inside a box (then `forces_arrays(..., refreshed=True)` serves the step)."""
+        centres = self.centres_in
+        if self._moved(centres.tolist()):
+            self._refresh(centres.copy())
+        args = self._native_args
+        if args is None:
+            args = self._native_setup()
+        touch = self._native_touch
+        if self._touching is not touch:  # the Python paths ran last: carry their state over
+            touch[:] = -1 if self._touching is None else np.asarray(self._touching, dtype=np.int8)
+            self._touching = touch
+        m = self.native(*args)
+        if m < 0:
+            self._touching = touch.astype(bool)
+            return None
+        return self._native_which[:m].tolist(), self._native_force[:m], self._native_point[:m], self._native_total
+
+    def _native_setup(self) -> tuple:
+        """The C function's arguments for the current pairs (rebuilt after `_refresh`)."""
+        n_pairs = len(self._pairs_s)
+        keep = [np.ascontiguousarray(a, dtype=dt) for a, dt in (
+            (self._pairs_s, np.int64), (self._pairs_b, np.int64), (self._lo_p.reshape(-1, 3), float),
+            (self._hi_p.reshape(-1, 3), float))]
+        self._native_touch = np.full(n_pairs, -1, dtype=np.int8)
+        if self._touching is not None:
+            self._native_touch[:] = np.asarray(self._touching, dtype=np.int8)
+        self._touching = self._native_touch
+        self._native_prm = np.array([self.radius, self.params.stiffness, self.params.dissipation,
+                                     self.params.tangential_stiffness, self.params.tangential_damping,
+                                     self.dt, self.mu])
+        self._native_geo = np.zeros((max(n_pairs, 1), 7))
+        self._native_which = np.zeros(max(n_pairs, 1), dtype=np.int64)
+        self._native_force = np.zeros((max(n_pairs, 1), 3))
+        self._native_point = np.zeros((max(n_pairs, 1), 3))
+        self._native_total = np.zeros(3 * self.n_spheres)
+        self._native_keep = keep  # the buffers the pointers point into
+        ptr = lambda a: a.ctypes.data  # noqa: E731
+        self._native_args = (n_pairs, *map(ptr, keep), ptr(self.centres_in), ptr(self.spatial_in),
+                             ptr(self.bristle), self.bristle.shape[1], ptr(self._native_touch),
+                             ptr(self._native_prm), self.n_spheres, ptr(self._native_geo),
+                             ptr(self._native_which), ptr(self._native_force), ptr(self._native_point),
+                             ptr(self._native_total))
+        return self._native_args
 
     def _moved(self, cs: list) -> bool:
         """Whether a sphere has moved more than `BROAD_MARGIN` from where its candidate list was

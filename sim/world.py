@@ -250,15 +250,25 @@ class World:
         self.f_true = f
 
     def _step_compliant(self, tau: np.ndarray) -> None:
-        world, wheels = self._world_frame, self.wheels
-        # getTransform() is DART's world transform, read without the copy getWorldTransform makes.
-        centres = [wheel.getTransform().translation().tolist() for wheel in wheels]
-        spatial = [wheel.getSpatialVelocity(world, world).tolist() for wheel in wheels]  # [angular, linear]
-        out = self.contact.contacts(centres, spatial)
+        world, wheels, contact = self._world_frame, self.wheels, self.contact
+        # getTransform() is DART's world transform, read without the copy getWorldTransform makes;
+        # the spatial velocity is [angular, linear], both at the wheel centre, world frame.
+        if contact.native is not None:
+            centres, spatial = contact.centres_in, contact.spatial_in
+            for i, wheel in enumerate(wheels):
+                centres[i] = wheel.getTransform().translation()
+                spatial[i] = wheel.getSpatialVelocity(world, world)
+            out = contact.contacts_native()
+            if out is None:
+                centres, spatial = centres.tolist(), spatial.tolist()
+        else:
+            centres = [wheel.getTransform().translation().tolist() for wheel in wheels]
+            spatial = [wheel.getSpatialVelocity(world, world).tolist() for wheel in wheels]
+            out = contact.contacts(centres, spatial)
         if out is None:  # a centre inside a box: the array version
             sv = np.array(spatial)
-            total, which, force, point = self.contact.forces_arrays(np.array(centres), sv[:, 3:], sv[:, :3],
-                                                                    refreshed=True)
+            total, which, force, point = contact.forces_arrays(np.array(centres), sv[:, 3:], sv[:, :3],
+                                                               refreshed=True)
             which, total = which.tolist(), total.reshape(-1)
         else:
             which, force, point, total = out

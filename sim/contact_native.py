@@ -1,0 +1,176 @@
+"""The compliant contact's per-step pair loop in C (`CompliantContact.contacts_native`).
+
+The C function does what `CompliantContact._pair_geometry`, the bristle reset and
+`_pair_forces` do in Python floats, with the same operations in the same order, compiled with
+`-ffp-contract=off` (no fused multiply-add), so its forces, points, totals and bristles are bit
+for bit those of the Python path (tests/test_contact_native.py). It is compiled once per source
+into the solver cache (`formulations.codegen.default_cache_dir`) with the C compiler the
+generated solvers use; without a compiler `load` returns None and the Python path serves.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+from pathlib import Path
+
+SOURCE = r"""
+#include <math.h>
+#include <stdint.h>
+
+/* Returns the number m of active contacts, or -1 when a sphere centre is inside a box (then
+   nothing is changed). prm: radius, k_n, dissipation, k_t, c_t, dt, mu. touch: per pair 1 or 0
+   as last step, -1 when unknown. spatial: per sphere [angular, linear]. */
+int vsloco_contacts(int64_t n_pairs, const int64_t *ps, const int64_t *pb, const double *plo,
+                    const double *phi, const double *centres, const double *spatial,
+                    double *bristle, int64_t n_boxes, signed char *touch, const double *prm,
+                    int64_t n_spheres, double *geo, int64_t *which, double *force, double *point,
+                    double *total)
+{
+    const double radius = prm[0], k_n = prm[1], diss = prm[2], k_t = prm[3], c_t = prm[4];
+    const double dt = prm[5], mu = prm[6];
+    const double apart_sq = radius * radius * (1.0 + 1e-9);
+    int all_touching = 1;
+    for (int64_t k = 0; k < n_pairs; ++k) {
+        const double *c = centres + 3 * ps[k], *lo = plo + 3 * k, *hi = phi + 3 * k;
+        double *g = geo + 7 * k;
+        double p[3], d[3];
+        for (int a = 0; a < 3; ++a) {  /* min(max(c, lo), hi) as Python's min and max */
+            double t = lo[a] > c[a] ? lo[a] : c[a];
+            p[a] = hi[a] < t ? hi[a] : t;
+            d[a] = c[a] - p[a];
+        }
+        double dist_sq = d[0] * d[0] + d[1] * d[1];
+        dist_sq = dist_sq + d[2] * d[2];
+        if (dist_sq > apart_sq) {
+            g[0] = -1.0;  /* apart: not touching */
+            all_touching = 0;
+            continue;
+        }
+        double dist = sqrt(dist_sq);
+        if (!(dist > 1e-12))
+            return -1;
+        g[0] = radius - dist;
+        g[1] = d[0] / dist; g[2] = d[1] / dist; g[3] = d[2] / dist;
+        g[4] = p[0]; g[5] = p[1]; g[6] = p[2];
+        if (!(g[0] > 0)) all_touching = 0;
+    }
+    if (!all_touching) {
+        for (int64_t k = 0; k < n_pairs; ++k) {  /* a contact that ends forgets its bristle */
+            int t = geo[7 * k] > 0;
+            if (!t && (touch[k] != 0)) {
+                double *b = bristle + 3 * (ps[k] * n_boxes + pb[k]);
+                b[0] = 0.0; b[1] = 0.0; b[2] = 0.0;
+            }
+        }
+    }
+    const double neg_k_t = -k_t;
+    int64_t m = 0;
+    for (int64_t k = 0; k < n_pairs; ++k) {
+        const double *g = geo + 7 * k;
+        int t = g[0] > 0;
+        touch[k] = (signed char)t;
+        if (!t) continue;
+        int64_t i = ps[k];
+        const double *c = centres + 3 * i, *w = spatial + 6 * i, *u = spatial + 6 * i + 3;
+        double x = g[0], nx = g[1], ny = g[2], nz = g[3], px = g[4], py = g[5], pz = g[6];
+        double rx = px - c[0], ry = py - c[1], rz = pz - c[2];
+        double vx = u[0] + (w[1] * rz - w[2] * ry);
+        double vy = u[1] + (w[2] * rx - w[0] * rz);
+        double vz = u[2] + (w[0] * ry - w[1] * rx);
+        double vn = vx * nx + vy * ny;
+        vn = vn + vz * nz;
+        double fn = k_n * x;
+        fn = fn * (1.0 - diss * vn);
+        if (fn < 0.0) fn = 0.0;
+        double tx = vx - vn * nx, ty = vy - vn * ny, tz = vz - vn * nz;
+        double *b = bristle + 3 * (i * n_boxes + pb[k]);
+        double bx = b[0], by = b[1], bz = b[2];
+        double bn = bx * nx + by * ny;
+        bn = bn + bz * nz;
+        bx = bx - bn * nx; by = by - bn * ny; bz = bz - bn * nz;
+        bx = bx + tx * dt; by = by + ty * dt; bz = bz + tz * dt;
+        double fx = neg_k_t * bx - c_t * tx, fy = neg_k_t * by - c_t * ty, fz = neg_k_t * bz - c_t * tz;
+        double f_sq = fx * fx + fy * fy;
+        f_sq = f_sq + fz * fz;
+        double limit = mu * fn;
+        if (f_sq > limit * limit) {
+            double scale = limit / sqrt(f_sq);
+            fx = fx * scale; fy = fy * scale; fz = fz * scale;
+            bx = fx / neg_k_t; by = fy / neg_k_t; bz = fz / neg_k_t;
+        }
+        b[0] = bx; b[1] = by; b[2] = bz;
+        which[m] = i;
+        force[3 * m] = fn * nx + fx; force[3 * m + 1] = fn * ny + fy; force[3 * m + 2] = fn * nz + fz;
+        point[3 * m] = px; point[3 * m + 1] = py; point[3 * m + 2] = pz;
+        ++m;
+    }
+    int in_order = m == n_spheres;
+    for (int64_t j = 0; in_order && j < m; ++j)
+        in_order = which[j] == j;
+    if (in_order) {
+        for (int64_t j = 0; j < 3 * m; ++j) total[j] = force[j];
+    } else {  /* summed onto zeros in contact order, as np.add.at does */
+        for (int64_t j = 0; j < 3 * n_spheres; ++j) total[j] = 0.0;
+        for (int64_t j = 0; j < m; ++j)
+            for (int a = 0; a < 3; ++a) total[3 * which[j] + a] += force[3 * j + a];
+    }
+    return (int)m;
+}
+"""
+
+_CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
+_lib = None
+_tried = False
+
+
+def library_path(cache_dir: Path | None = None) -> Path:
+    from vsloco.formulations.codegen import default_cache_dir
+    key = hashlib.sha256((SOURCE + " ".join(_CFLAGS)).encode()).hexdigest()[:16]
+    return Path(cache_dir or default_cache_dir()) / f"contact_native_{key}.so"
+
+
+def build(cache_dir: Path | None = None) -> Path:
+    """Compile the C source into the cache (once per source); RuntimeError if it cannot."""
+    from vsloco.formulations.codegen import CodegenError, compiler
+    so = library_path(cache_dir)
+    if so.is_file():
+        return so
+    so.parent.mkdir(parents=True, exist_ok=True)
+    c_path = so.with_suffix(f".{os.getpid()}.c")
+    tmp = so.with_suffix(f".{os.getpid()}.tmp.so")
+    try:
+        c_path.write_text(SOURCE)
+        cc = compiler()
+        proc = subprocess.run([cc, *_CFLAGS, str(c_path), "-o", str(tmp), "-lm"], capture_output=True,
+                              text=True, timeout=120)
+        if proc.returncode != 0:
+            raise RuntimeError(f"contact_native: {cc} failed: {proc.stderr.strip()[:200]}")
+        os.replace(tmp, so)  # atomic: sweep workers may build at once
+    except (OSError, subprocess.TimeoutExpired, CodegenError) as exc:
+        raise RuntimeError(f"contact_native: cannot compile ({exc})") from None
+    finally:
+        c_path.unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
+    return so
+
+
+def load():
+    """The C function (ctypes), or None when it cannot be built or loaded (then the Python
+    path serves, with the same results). Built and loaded once per process."""
+    global _lib, _tried
+    if not _tried:
+        _tried = True
+        if os.environ.get("VSLOCO_CONTACT_NATIVE", "1") == "0":
+            return None
+        try:
+            lib = ctypes.CDLL(str(build()))
+        except (RuntimeError, OSError):
+            return None
+        fn = lib.vsloco_contacts
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_int64, *[ctypes.c_void_p] * 7, ctypes.c_int64, ctypes.c_void_p,
+                       ctypes.c_void_p, ctypes.c_int64, *[ctypes.c_void_p] * 5]
+        _lib = fn
+    return _lib
