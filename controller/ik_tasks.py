@@ -138,7 +138,8 @@ class IKTaskStack:
         # A reference past a limit (after a re-sync) would make the limit rows ill-posed, and one
         # exactly on it gives a zero-width velocity bound on which DAQP can fail (seen in the
         # level-2 QP with six joints on their limits): clamp just inside.
-        np.clip(self.q_ref[7:], *self.q_ref_range, out=self.q_ref[7:])
+        joints = self.q_ref[7:]  # np.clip's arithmetic (max, then min) without its wrapper
+        np.minimum(np.maximum(joints, self.q_ref_range[0], out=joints), self.q_ref_range[1], out=joints)
         out = self.solver(J1=J1, xd1=xd1, J2=self.J2, xd2=xd2, q_joint=self.q_ref[7:],
                           q_min=self.q_min, q_max=self.q_max, qd_max=m.qd_max)
         qd = self.velocity(out)

@@ -114,16 +114,26 @@ class RobotModel:
         key = ("Jfoot", leg)
         J = self._cache.get(key)
         if J is None:
-            J6 = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)
+            J6 = self._wheel_jacobian(leg)
             J = self._cache[key] = J6[:3] - self._skew_contact @ J6[3:]
         return J.copy()
+
+    def _wheel_jacobian(self, leg: int) -> np.ndarray:
+        """6x26 Jacobian of leg `leg`'s wheel frame (LOCAL_WORLD_ALIGNED), kept per state (the
+        foot and the wheel-angular Jacobians both read it). Not to be modified."""
+        key = ("J6", leg)
+        J6 = self._cache.get(key)
+        if J6 is None:
+            J6 = self._cache[key] = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg],
+                                                         pin.LOCAL_WORLD_ALIGNED)
+        return J6
 
     def wheel_rotation(self, leg: int) -> np.ndarray:
         return self.data.oMf[self.foot_frames[leg]].rotation.copy()
 
     def wheel_angular_jacobian(self, leg: int) -> np.ndarray:
         """3x26 map from v to the wheel's (hence the shank's) angular velocity, world frame."""
-        return pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)[3:]
+        return self._wheel_jacobian(leg)[3:].copy()
 
     def pitch_axis(self, leg: int) -> np.ndarray:
         """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""
