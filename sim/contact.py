@@ -265,9 +265,6 @@ class CompliantContact:
         (which, force, point, total) with `which` a list and the others views of buffers that
         the next call overwrites: force and point (m, 3), total (3 n); None when a centre is
         inside a box (then `forces_arrays(..., refreshed=True)` serves the step)."""
-        centres = self.centres_in
-        if self._moved(centres.tolist()):
-            self._refresh(centres.copy())
         args = self._native_args
         if args is None:
             args = self._native_setup()
@@ -275,7 +272,13 @@ class CompliantContact:
         if self._touching is not touch:  # the Python paths ran last: carry their state over
             touch[:] = -1 if self._touching is None else np.asarray(self._touching, dtype=np.int8)
             self._touching = touch
-        m = self.native(*args)
+        m = self.native(*args, 1)
+        if m == -2:  # moved (`_moved`'s test): the broad phase, then the step without the test
+            self._refresh(self.centres_in.copy())
+            if self._native_args is None:
+                args = self._native_setup()
+            touch = self._native_touch
+            m = self.native(*args, 0)
         if m < 0:
             self._touching = touch.astype(bool)
             return None
@@ -293,7 +296,7 @@ class CompliantContact:
         self._touching = self._native_touch
         self._native_prm = np.array([self.radius, self.params.stiffness, self.params.dissipation,
                                      self.params.tangential_stiffness, self.params.tangential_damping,
-                                     self.dt, self.mu])
+                                     self.dt, self.mu, self.BROAD_MARGIN ** 2 * (1.0 - 1e-9)])
         self._native_geo = np.zeros((max(n_pairs, 1), 7))
         self._native_which = np.zeros(max(n_pairs, 1), dtype=np.int64)
         self._native_force = np.zeros((max(n_pairs, 1), 3))
@@ -305,7 +308,7 @@ class CompliantContact:
                              ptr(self.bristle), self.bristle.shape[1], ptr(self._native_touch),
                              ptr(self._native_prm), self.n_spheres, ptr(self._native_geo),
                              ptr(self._native_which), ptr(self._native_force), ptr(self._native_point),
-                             ptr(self._native_total))
+                             ptr(self._native_total), ptr(self._anchor))
         return self._native_args
 
     def _moved(self, cs: list) -> bool:

@@ -19,17 +19,27 @@ SOURCE = r"""
 #include <math.h>
 #include <stdint.h>
 
-/* Returns the number m of active contacts, or -1 when a sphere centre is inside a box (then
-   nothing is changed). prm: radius, k_n, dissipation, k_t, c_t, dt, mu. touch: per pair 1 or 0
-   as last step, -1 when unknown. spatial: per sphere [angular, linear]. */
+/* Returns the number m of active contacts; -1 when a sphere centre is inside a box, -2 when
+   (check_moved set) a sphere has moved more than the margin, or nearly, from its anchor (the
+   broad phase is due); nothing is changed then. prm: radius, k_n, dissipation, k_t, c_t, dt,
+   mu, margin^2 (1 - 1e-9). touch: per pair 1 or 0 as last step, -1 when unknown. spatial: per
+   sphere [angular, linear]. */
 int vsloco_contacts(int64_t n_pairs, const int64_t *ps, const int64_t *pb, const double *plo,
                     const double *phi, const double *centres, const double *spatial,
                     double *bristle, int64_t n_boxes, signed char *touch, const double *prm,
                     int64_t n_spheres, double *geo, int64_t *which, double *force, double *point,
-                    double *total)
+                    double *total, const double *anchor, int64_t check_moved)
 {
     const double radius = prm[0], k_n = prm[1], diss = prm[2], k_t = prm[3], c_t = prm[4];
-    const double dt = prm[5], mu = prm[6];
+    const double dt = prm[5], mu = prm[6], margin_sq = prm[7];
+    for (int64_t i = 0; check_moved && i < n_spheres; ++i) {  /* as CompliantContact._moved */
+        double dx = centres[3 * i] - anchor[3 * i], dy = centres[3 * i + 1] - anchor[3 * i + 1];
+        double dz = centres[3 * i + 2] - anchor[3 * i + 2];
+        double d2 = dx * dx + dy * dy;
+        d2 = d2 + dz * dz;
+        if (d2 > margin_sq)
+            return -2;
+    }
     const double apart_sq = radius * radius * (1.0 + 1e-9);
     int all_touching = 1;
     for (int64_t k = 0; k < n_pairs; ++k) {
@@ -171,6 +181,6 @@ def load():
         fn = lib.vsloco_contacts
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_int64, *[ctypes.c_void_p] * 7, ctypes.c_int64, ctypes.c_void_p,
-                       ctypes.c_void_p, ctypes.c_int64, *[ctypes.c_void_p] * 5]
+                       ctypes.c_void_p, ctypes.c_int64, *[ctypes.c_void_p] * 6, ctypes.c_int64]
         _lib = fn
     return _lib
