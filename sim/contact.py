@@ -137,6 +137,7 @@ class CompliantContact:
         self.n_spheres = n_spheres
         self.bristle = np.zeros((n_spheres, len(self.lo), 3))
         self._anchor = np.full((n_spheres, 3), np.inf)
+        self._anchor_list = self._anchor.tolist()
         self._candidates: list[np.ndarray] = [np.zeros(0, dtype=int)] * n_spheres
         self._pairs_s = np.zeros(0, dtype=int)
         self._pairs_b = np.zeros(0, dtype=int)
@@ -145,6 +146,15 @@ class CompliantContact:
         self._arange = np.arange(n_spheres)
         self._range = list(range(n_spheres))
         self._pair_lists: tuple | None = None
+        self.centres_in = np.zeros((n_spheres, 3))
+        """m. The spheres' centres for `contacts_native` (world frame), written by the caller."""
+        self.spatial_in = np.zeros((n_spheres, 6))
+        """rad/s, m/s. The spheres' [angular, linear] velocities for `contacts_native`."""
+        from vsloco.sim import contact_native
+        self.native = contact_native.load()
+        """The C pair loop (`sim.contact_native`), None where it could not be built."""
+        self._native_args: tuple | None = None
+        self._native_touch = np.zeros(0, dtype=np.int8)
 
     # -- broad phase ------------------------------------------------------------------------
     def _refresh(self, centres: np.ndarray) -> None:
@@ -161,11 +171,13 @@ class CompliantContact:
             self.bristle[i, dropped] = 0.0
             self._candidates[i] = near
             self._anchor[i] = c
+        self._anchor_list = self._anchor.tolist()
         self._pairs_s = np.concatenate([np.full(len(c), i) for i, c in enumerate(self._candidates)]).astype(int)
         self._pairs_b = np.concatenate(self._candidates).astype(int)
         self._lo_p, self._hi_p = self.lo[self._pairs_b], self.hi[self._pairs_b]
         self._touching = None
         self._pair_lists = None
+        self._native_args = None
 
     # -- narrow phase -------------------------------------------------------------------------
     def geometry(self, centres: np.ndarray, s: np.ndarray, b: np.ndarray):
@@ -196,57 +208,144 @@ class CompliantContact:
     def forces(self, centres: np.ndarray, v_lin: np.ndarray, omega: np.ndarray):
         """(total force per sphere (n, 3), sphere index (m,), force (m, 3), point (m, 3)) of the
         m active contacts, from the spheres' centres, centre velocities and angular velocities
-        (world frame), all at the start of the step.
+        (world frame, (n, 3) each), all at the start of the step (`contacts` in arrays)."""
+        vl, om = v_lin.tolist(), omega.tolist()
+        out = self.contacts(centres.tolist(), [w + u for w, u in zip(om, vl)])
+        if out is None:
+            return self.forces_arrays(centres, v_lin, omega, refreshed=True)
+        which, forces, points, total = out
+        if not which:
+            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
+        return (np.array(total).reshape(self.n_spheres, 3), np.array(which), np.array(forces),
+                np.array(points))
+
+    def contacts(self, centres: list, spatial: list):
+        """The contacts of one physics step in floats: `centres` the spheres' centres (n lists of
+        3 floats), `spatial` their velocities [angular, linear] (n lists of 6), world frame, at
+        the start of the step. Returns (sphere indices, forces, points, total): the m active
+        contacts' spheres, forces and points (3-tuples) and the total force per sphere as a flat
+        list of 3 n floats; None when a centre is inside a box (a deep penetration: then
+        `forces_arrays(..., refreshed=True)` serves the step).
 
         A physics step has a handful of sphere-box pairs, too few for array operations to pay:
-        they are computed one by one in floats, with the same operations in the same order as
-        `forces_arrays` (so bit for bit the same forces and bristles); a sphere whose centre is
-        inside a box (a deep penetration) takes `forces_arrays`."""
-        self._refresh(centres)
+        they are computed one by one, with the same operations in the same order as
+        `forces_arrays` (so bit for bit the same forces and bristles)."""
+        if self._moved(centres):
+            self._refresh(np.array(centres, dtype=float))
         if self._pair_lists is None:
             self._pair_lists = (self._pairs_s.tolist(), self._pairs_b.tolist(), self._lo_p.tolist(),
                                 self._hi_p.tolist())
         ps, pb, plo, phi = self._pair_lists
+        n = self.n_spheres
         if not ps:
-            return np.zeros((self.n_spheres, 3)), self._pairs_s, _EMPTY, _EMPTY
-        geo = self._pair_geometry(centres.tolist(), ps, plo, phi)
+            return [], [], [], [0.0] * (3 * n)
+        geo = self._pair_geometry(centres, ps, plo, phi)
         if geo is None:
-            return self.forces_arrays(centres, v_lin, omega, refreshed=True)
-        touching = [g[0] > 0 for g in geo]
+            return None
+        touching = [g is not None and g[0] > 0 for g in geo]
         prev = self._touching
         if not all(touching):
             for k, t in enumerate(touching):  # a contact that ends forgets its bristle
                 if not t and (prev is None or prev[k]):
                     self.bristle[ps[k], pb[k]] = 0.0
         self._touching = touching
-        which, forces, points = self._pair_forces(geo, touching, ps, pb, v_lin.tolist(), omega.tolist())
-        if not which:
-            return np.zeros((self.n_spheres, 3)), self._pairs_s[:0], _EMPTY, _EMPTY
-        f = np.array(forces)
+        which, forces, points = self._pair_forces(geo, touching, ps, pb, spatial)
         if which == self._range:
-            total = f
-        else:
-            total = np.zeros((self.n_spheres, 3))
-            np.add.at(total, which, f)
-        return total, np.array(which), f, np.array(points)
+            total = [c for f in forces for c in f]
+        else:  # summed onto zeros in contact order, as np.add.at does
+            total = [0.0] * (3 * n)
+            for i, (fx, fy, fz) in zip(which, forces):
+                total[3 * i] += fx
+                total[3 * i + 1] += fy
+                total[3 * i + 2] += fz
+        return which, forces, points, total
+
+    def contacts_native(self):
+        """`contacts` by the C pair loop (`native`, not None) on `centres_in` and `spatial_in`:
+        (which, force, point, total) with `which` a list and the others views of buffers that
+        the next call overwrites: force and point (m, 3), total (3 n); None when a centre is
+        inside a box (then `forces_arrays(..., refreshed=True)` serves the step)."""
+        args = self._native_args
+        if args is None:
+            args = self._native_setup()
+        touch = self._native_touch
+        if self._touching is not touch:  # the Python paths ran last: carry their state over
+            touch[:] = -1 if self._touching is None else np.asarray(self._touching, dtype=np.int8)
+            self._touching = touch
+        m = self.native(*args, 1)
+        if m == -2:  # moved (`_moved`'s test): the broad phase, then the step without the test
+            self._refresh(self.centres_in.copy())
+            if self._native_args is None:
+                args = self._native_setup()
+            touch = self._native_touch
+            m = self.native(*args, 0)
+        if m < 0:
+            self._touching = touch.astype(bool)
+            return None
+        return self._native_which[:m].tolist(), self._native_force[:m], self._native_point[:m], self._native_total
+
+    def _native_setup(self) -> tuple:
+        """The C function's arguments for the current pairs (rebuilt after `_refresh`)."""
+        n_pairs = len(self._pairs_s)
+        keep = [np.ascontiguousarray(a, dtype=dt) for a, dt in (
+            (self._pairs_s, np.int64), (self._pairs_b, np.int64), (self._lo_p.reshape(-1, 3), float),
+            (self._hi_p.reshape(-1, 3), float))]
+        self._native_touch = np.full(n_pairs, -1, dtype=np.int8)
+        if self._touching is not None:
+            self._native_touch[:] = np.asarray(self._touching, dtype=np.int8)
+        self._touching = self._native_touch
+        self._native_prm = np.array([self.radius, self.params.stiffness, self.params.dissipation,
+                                     self.params.tangential_stiffness, self.params.tangential_damping,
+                                     self.dt, self.mu, self.BROAD_MARGIN ** 2 * (1.0 - 1e-9)])
+        self._native_geo = np.zeros((max(n_pairs, 1), 7))
+        self._native_which = np.zeros(max(n_pairs, 1), dtype=np.int64)
+        self._native_force = np.zeros((max(n_pairs, 1), 3))
+        self._native_point = np.zeros((max(n_pairs, 1), 3))
+        self._native_total = np.zeros(3 * self.n_spheres)
+        self._native_keep = keep  # the buffers the pointers point into
+        ptr = lambda a: a.ctypes.data  # noqa: E731
+        self._native_args = (n_pairs, *map(ptr, keep), ptr(self.centres_in), ptr(self.spatial_in),
+                             ptr(self.bristle), self.bristle.shape[1], ptr(self._native_touch),
+                             ptr(self._native_prm), self.n_spheres, ptr(self._native_geo),
+                             ptr(self._native_which), ptr(self._native_force), ptr(self._native_point),
+                             ptr(self._native_total), ptr(self._anchor))
+        return self._native_args
+
+    def _moved(self, cs: list) -> bool:
+        """Whether a sphere has moved more than `BROAD_MARGIN` from where its candidate list was
+        made, or nearly: `_refresh` decides with its own arithmetic, so a rounding here never
+        keeps a refresh from happening."""
+        margin_sq = self.BROAD_MARGIN ** 2 * (1.0 - 1e-9)
+        for (cx, cy, cz), (ax, ay, az) in zip(cs, self._anchor_list):
+            dx, dy, dz = cx - ax, cy - ay, cz - az
+            if dx * dx + dy * dy + dz * dz > margin_sq:
+                return True
+        return False
 
     def _pair_geometry(self, cs: list, ps: list, plo: list, phi: list) -> list | None:
         """Per pair (penetration, normal, point on the box, sphere centre) as floats, in the
-        operations of `_geometry`; None when a centre is inside a box."""
+        operations of `_geometry`, or None for a pair surely apart (its centre more than the
+        radius from the box, with room for rounding); None for all when a centre is inside a
+        box."""
         radius, geo = self.radius, []
+        apart_sq = radius * radius * (1.0 + 1e-9)
         for i, lo, hi in zip(ps, plo, phi):
             cx, cy, cz = cs[i]
             px = min(max(cx, lo[0]), hi[0])
             py = min(max(cy, lo[1]), hi[1])
             pz = min(max(cz, lo[2]), hi[2])
             dx, dy, dz = cx - px, cy - py, cz - pz
-            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            dist_sq = dx * dx + dy * dy + dz * dz
+            if dist_sq > apart_sq:  # sqrt is monotonic: radius - dist < 0
+                geo.append(None)
+                continue
+            dist = math.sqrt(dist_sq)
             if not dist > 1e-12:
                 return None
             geo.append((radius - dist, dx / dist, dy / dist, dz / dist, px, py, pz, cx, cy, cz))
         return geo
 
-    def _pair_forces(self, geo: list, touching: list, ps: list, pb: list, vl: list, om: list):
+    def _pair_forces(self, geo: list, touching: list, ps: list, pb: list, spatial: list):
         """(sphere, force, point) of each touching pair, in the operations of `forces_arrays`;
         updates the bristles."""
         prm, bristles = self.params, self.bristle
@@ -258,8 +357,7 @@ class CompliantContact:
             i, j = ps[k], pb[k]
             x, nx, ny, nz, px, py, pz, cx, cy, cz = geo[k]
             rx, ry, rz = px - cx, py - cy, pz - cz
-            wx, wy, wz = om[i]
-            ux, uy, uz = vl[i]
+            wx, wy, wz, ux, uy, uz = spatial[i]
             vx, vy, vz = ux + (wy * rz - wz * ry), uy + (wz * rx - wx * rz), uz + (wx * ry - wy * rx)
             vn = vx * nx + vy * ny + vz * nz
             fn = k_n * x * (1.0 - diss * vn)  # penetration rate is -vn
