@@ -129,10 +129,11 @@ class Params(force_qp.Params):
     ``lam_g`` and the ``tank_rows`` output (the would-be row, > 0 where the tank would be
     overdrawn) keep their shapes; it is a different generated solver (the cache key covers
     this field). It exists to show what the rows prevent (`vsloco study tank`)."""
-    null_space_target: str = "paper"
+    null_space_target: str = "high_gain_shape"
     """nullspace target of Eq. 21-22 (module docstring): "paper" (Eq. 22, beta q_err^2) or
     "high_gain_shape" (the nominal high gains' shape scaled to the Cartesian target, plus
-    beta q_err^2). Default "paper"."""
+    beta q_err^2). Default "high_gain_shape": over the 20 terrains of `vsloco study population`
+    the variable mode climbed 5 with it and 3 with Eq. 22's (README, "The stiffness allocation")."""
     kp_nominal_leg: tuple[float, ...] = (2000.0, 2000.0, 1000.0)
     """Nm/rad, the nominal allocation per leg of "high_gain_shape": the fixed high gains
     (Sec. 4.2.2.1), derived from controller.gains.kp_high at set-up. Default (2000, 2000, 1000)."""

@@ -297,6 +297,7 @@ def test_without_the_polish_and_at_daqps_tight_tolerance_the_stress_set_fails():
 
 # -- the nullspace target (module docstring) ------------------------------------------------------
 SHAPE = Params(null_space_target="high_gain_shape")
+PAPER = Params(null_space_target="paper")
 
 
 def _at_rest(seed, params, kp_prev):
@@ -324,7 +325,7 @@ def test_the_high_gain_shape_holds_the_scaled_high_gains_where_the_paper_form_mo
     assert np.all(kp > P.kp_min)
     inst = {**_at_rest(seed, SHAPE, kp), "kc_des": kc_des}
     shaped = _solve(inst, SHAPE)
-    paper = _solve(inst, P)
+    paper = _solve(inst, PAPER)
     assert np.max(np.abs(shaped["kp_dot"])) < 1e-6 * np.max(kp) / P.dt
     assert np.max(np.abs(paper["kp_dot"])) > 1.0
     np.testing.assert_allclose(shaped["kc_z"].ravel(), kc_des, rtol=1e-9)
@@ -335,17 +336,17 @@ def test_the_paper_nullspace_error_decays_at_the_rate_the_docstring_gives():
     its distance to the target (0), the 20 s time constant behind the allocation's drift."""
     inst = fx.instances(NAME, 1, seed=4)[0]
     kp = np.tile([2000.0, 2000.0, 1000.0], 4)
-    inst = {**_at_rest(4, P, kp), "kc_des": inst["a_p"] @ kp}
-    out = _solve(inst, P)
+    inst = {**_at_rest(4, PAPER, kp), "kc_des": inst["a_p"] @ kp}
+    out = _solve(inst, PAPER)
     null = np.eye(P.n_pitch) - np.linalg.pinv(inst["a_p"]) @ inst["a_p"]
     rate = P.alpha4 / (P.alpha4 + P.alpha5 / P.dt ** 2)
     np.testing.assert_allclose(null @ out["kp_pitch"].ravel(), (1.0 - rate) * (null @ kp), rtol=1e-7)
     assert 19.0 < P.dt / rate < 21.0       # the time constant, s
 
 
-def test_the_high_gain_shape_agrees_with_the_cvxpy_reference():
-    ref = StiffnessQPReference(SHAPE)
-    fun = stiffness_qp.build(SHAPE)
+def test_the_paper_nullspace_target_agrees_with_the_cvxpy_reference():
+    ref = StiffnessQPReference(PAPER)
+    fun = stiffness_qp.build(PAPER)
     for inst in fx.instances(NAME, 6, seed=11):
         out, r = fx.solve(fun, inst), ref(inst)
         for key in ("f_contact", "kp_dot", "tau_limit_slack", "kp_pitch", "cost"):
