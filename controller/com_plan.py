@@ -51,18 +51,17 @@ class CoMPlan:
 
     def reference(self, t: float) -> np.ndarray:
         """Reference CoM [pos, vel, acc] (2x3) at t from the last MPC solution."""
-        x = self.state.copy()
-        tau = t - self.t0
+        rows = self.state.tolist()  # per axis [pos, vel, acc], in floats: the elementwise
+        tau = t - self.t0             # operations of the array form, term by term
         k = 0
         while tau > 1e-12 and k < self.n:
             h = min(tau, self.dt)
-            j = self.jerk[k]
-            x = np.stack([x[:, 0] + h * x[:, 1] + h * h / 2 * x[:, 2] + h**3 / 6 * j,
-                          x[:, 1] + h * x[:, 2] + h * h / 2 * j,
-                          x[:, 2] + h * j], axis=1)
+            for row, j in zip(rows, self.jerk[k].tolist()):
+                p, v, a = row
+                row[:] = (p + h * v + h * h / 2 * a + h**3 / 6 * j, v + h * a + h * h / 2 * j, a + h * j)
             tau -= h
             k += 1
-        return x
+        return np.array(rows)
 
     def inputs(self, t: float, planner: CrawlPlanner) -> dict:
         """The MPC's inputs at t over the planner's support schedule (module docstring)."""
