@@ -55,6 +55,7 @@ class RobotModel:
         self.leg_names = LEG_NAMES
         self._hip_pitch = [self.model.getJointId(f"hip_pitch_{leg + 1}") for leg in range(4)]
         self._lower = np.tril_indices(self.model.nv, -1)
+        self._lower_mask = np.tri(self.model.nv, k=-1, dtype=bool)
         self._state: tuple[bytes, bytes] | None = None
         self._cache: dict = {}
         # The contact point relative to the wheel centre, as the cross-product matrix.
@@ -87,7 +88,7 @@ class RobotModel:
         M = self._cache.get("M")
         if M is None:  # the upper triangle as computed, mirrored (and -0.0 as +0.0, as triu + triu.T gave)
             M = self.data.M + 0.0
-            M[self._lower] = M.T[self._lower]
+            np.copyto(M, M.T, where=self._lower_mask)  # numpy copies the overlapping source first
             self._cache["M"] = M
         return M.copy()
 
