@@ -31,7 +31,7 @@ The disturbances (applied unless the configuration sets its own, below):
   so the QP keeps changing kp.
 
 How the sizes were chosen (12 s flat walks without the tank rows, worst-window net injection
-over the legs, as measured): the switching target alone (0.2 s, 1e4 N/m) injects 0.24 J;
+over the legs, as measured with the nullspace target of Eq. 22, the default when they were chosen): the switching target alone (0.2 s, 1e4 N/m) injects 0.24 J;
 pushes of 400 N down 3.85 J, 250 N fore-aft 3.41 J, 120 N sideways 3.40 J (with 1e4 N/m
 switching: the tank never empties); 160 N sideways 21.2 J, both variants upright; 200 N
 sideways: both variants fall (the pushes alone tip the robot); 120 N sideways with switching
