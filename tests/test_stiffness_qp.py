@@ -216,11 +216,18 @@ def test_agrees_with_cvxpy_reference(cases):
 
 
 # -- the stress set: hard instances recorded in closed loop and generated --------------------------
-@pytest.fixture(scope="module")
-def stress():
-    """(kind, instance, clarabel's solution or None when clarabel does not solve it)."""
+def _stress_params(target: str):
+    import dataclasses
+    return dataclasses.replace(fx.stress_params(), null_space_target=target)
+
+
+@pytest.fixture(scope="module", params=stiffness_qp.NULL_SPACE_TARGETS)
+def stress(request):
+    """(kind, instance, clarabel's solution or None when clarabel does not solve it), and the
+    Params: the recorded runs' with each nullspace target."""
     from vsloco.studies.reference_models import ReferenceError
-    ref = StiffnessQPReference(fx.stress_params())
+    params = _stress_params(request.param)
+    ref = StiffnessQPReference(params)
     out = []
     for kind, inst in fx.stress_instances():
         try:
@@ -228,11 +235,11 @@ def stress():
         except ReferenceError:
             sol = None
         out.append((kind, inst, sol))
-    return out
+    return out, params
 
 
 def test_the_stress_set_holds_the_hard_cases_it_names(stress):
-    p = fx.stress_params()
+    stress, p = stress
     solved = [(inst, sol) for _, inst, sol in stress if sol is not None]
     assert sum(kind == "recorded failure" for kind, _, _ in stress) >= 20
     assert len(solved) >= 0.95 * len(stress)
@@ -248,7 +255,7 @@ def test_the_stress_set_holds_the_hard_cases_it_names(stress):
 def test_generated_stiffness_qp_solves_every_stress_instance_clarabel_solves(stress):
     """Zero failures where clarabel succeeds; each solution passes the KKT conditions recomputed
     in numpy from the declaration, and its objective matches clarabel's."""
-    p = fx.stress_params()
+    stress, p = stress
     so = codegen.build_library(stiffness_qp, p, cache_dir=fx.session_cache(), log=lambda *_: None)
     gen = FastCall(codegen.load(so, NAME), "generated")
     decl = stiffness_qp.declare(p)
