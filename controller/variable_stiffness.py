@@ -196,7 +196,8 @@ class VariableStiffness:
         self.kd = params.kd
         self.e_tank = np.full(n, float(params.e_max))
         cs = ctrl.cartesian_stiffness
-        self.kz_stance, self.kz_late_swing = cs.kz_stance, cs.kz_late_swing
+        self.kz_stance, self.kz_late_swing = np.full(n, cs.kz_stance), np.full(n, cs.kz_late_swing)
+        """N/m per leg: the pattern's two targets (Sec. 4.2.1)."""
         self.kc_high_nominal = None
         """N/m per leg: the high gains' z-stiffness at the nominal stance (target "relative")."""
         if cs.target == "relative":
@@ -214,10 +215,9 @@ class VariableStiffness:
 
     def desired_z_stiffness(self, swing_leg: int, swing_progress: float) -> np.ndarray:
         """kc_des per leg (Sec. 4.2.1): low in the second half of the swing leg's swing."""
-        kc = np.zeros(self.p.n_feet)
-        kc[:] = self.kz_stance        # a number (target "absolute") or one per leg ("relative")
+        kc = self.kz_stance.copy()
         if swing_leg >= 0 and swing_progress >= 0.5:
-            kc[swing_leg] = self.kz_late_swing if np.ndim(self.kz_late_swing) == 0 else self.kz_late_swing[swing_leg]
+            kc[swing_leg] = self.kz_late_swing[swing_leg]
         return kc
 
     def a_p(self, jc_act: np.ndarray) -> np.ndarray:

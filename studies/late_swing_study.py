@@ -29,8 +29,9 @@ KZ_LATE_SWING = (1.0e4, 2.0e4, 3.0e4)
 """N/m. Desired z-stiffness of the second half of a swing: the paper's 1e4 (Sec. 4.2.1), half-way
 to the stance value, and the stance value 3e4 itself (no softening)."""
 
-FIXED_KEYS = ("scenario", "mode", "controller.cartesian_stiffness.kz_late_swing")
-"""Configuration keys the study sets per run."""
+FIXED_KEYS = ("scenario", "mode", "controller.cartesian_stiffness.kz_late_swing",
+              "controller.cartesian_stiffness.target")
+"""Configuration keys the study sets per run (the target is "absolute": the study sweeps N/m)."""
 
 COLUMNS = ("success", "fell", "peak_touchdown_force_N", "peak_touchdown_force_est_N",
            "median_landing_force_N", "median_landing_descent_m_s", "joint_tracking_rms_rad",
@@ -42,7 +43,7 @@ def study_configs(base: RunConfig) -> dict[str, RunConfig]:
     """Label -> configuration: the variable mode at each KZ_LATE_SWING, then fixed high."""
     out = {}
     for kz in KZ_LATE_SWING:
-        stiffness = dataclasses.replace(base.controller.cartesian_stiffness, kz_late_swing=kz)
+        stiffness = dataclasses.replace(base.controller.cartesian_stiffness, kz_late_swing=kz, target="absolute")
         controller = dataclasses.replace(base.controller, cartesian_stiffness=stiffness)
         out[f"variable_kz{kz:.0e}".replace("+0", "")] = dataclasses.replace(
             base, scenario="walk", mode="variable", controller=controller)

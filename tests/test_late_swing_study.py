@@ -1,6 +1,7 @@
 """`vsloco study late-swing` with a stand-in runner that writes a small walk log per run."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -71,3 +72,16 @@ def test_late_swing_study_refuses_to_have_its_swept_key_set(capsys):
     from vsloco.studies import cli
     assert cli.main(["study", "late-swing", "--set", "controller.cartesian_stiffness.kz_late_swing=5000"]) == 2
     assert "the study sets it" in capsys.readouterr().err
+
+
+def test_late_swing_study_keeps_the_absolute_target(capsys):
+    """It sweeps kz_late_swing in N/m, which only the absolute target reads."""
+    from vsloco.studies import cli
+    assert cli.main(["study", "late-swing", "--set", "controller.cartesian_stiffness.target=relative"]) == 2
+    assert "controller.cartesian_stiffness.target" in capsys.readouterr().err
+    base = RunConfig(terrain="flat")
+    from vsloco.controller.params import CartesianStiffnessParams, ControllerParams
+    base = dataclasses.replace(base, controller=ControllerParams(
+        cartesian_stiffness=CartesianStiffnessParams(target="relative")))
+    configs = late_swing_study.study_configs(base)
+    assert {c.controller.cartesian_stiffness.target for k, c in configs.items() if k != "high"} == {"absolute"}
