@@ -50,7 +50,8 @@ class WalkGains:
 
 def rot_error(R: np.ndarray) -> np.ndarray:
     """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2."""
-    return -0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    r = R.tolist()  # the differences in floats: the same numbers, without numpy's scalars
+    return -0.5 * np.array([r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]])
 
 
 def ik_limits(model: RobotModel, q0: np.ndarray, g: WalkGains) -> tuple[np.ndarray, np.ndarray]:
@@ -99,8 +100,11 @@ class IKTaskStack:
         pair against back pair), low-pass filtered (WalkGains.terrain_pitch_tau)."""
         tau = self.gains.terrain_pitch_tau
         if tau > 0:
-            f = footholds
-            target = -np.arctan2(f[:2, 2].mean() - f[2:, 2].mean(), f[:2, 0].mean() - f[2:, 0].mean())
+            f = footholds.tolist()
+            # numpy's mean of two, in floats: its sum starts from +0.0, then divides
+            dz = (0.0 + f[0][2] + f[1][2]) / 2 - (0.0 + f[2][2] + f[3][2]) / 2
+            dx = (0.0 + f[0][0] + f[1][0]) / 2 - (0.0 + f[2][0] + f[3][0]) / 2
+            target = -np.arctan2(dz, dx)
             self.base_pitch_ref += min(self.dt / tau, 1.0) * (target - self.base_pitch_ref)
         c, s = np.cos(self.base_pitch_ref), np.sin(self.base_pitch_ref)
         return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
@@ -116,7 +120,9 @@ class IKTaskStack:
         J_shank = np.vstack([a @ m.wheel_angular_jacobian(i) for i, a in enumerate(axes)])
         shank_err = np.array([a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom[i].T)
                               for i, a in enumerate(axes)])
-        J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(), J_shank])
+        J1 = np.empty((N_TASK1, m.model.nv))  # the stacked tasks, as np.vstack would give them
+        J1[:3], J1[3:6] = m.com_jacobian(), m.base_angular_jacobian()
+        J1[6:18], J1[18:] = m.contact_jacobian(), J_shank
         xd1 = np.concatenate([
             com_vel_ref + g.com * (com_pos_ref - m.com()),
             g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T),

@@ -34,6 +34,9 @@ class Outputs(Mapping):
             return raw.copy().reshape(self._shape[name], order="F")  # the layout the general path gives
         return np.array(self._fast.out(name), dtype=float).reshape(self._shape[name], order="F")
 
+    def __contains__(self, name) -> bool:  # Mapping's would copy the output to test for it
+        return name in self._shape
+
     def __iter__(self):
         return iter(self._names)
 
@@ -100,7 +103,10 @@ def solved(out: dict | None, *names: str) -> bool:
     """The call returned, reported success, and the named outputs are finite."""
     if out is None or "success" in out and not float(np.ravel(out["success"])[0]) > 0.5:
         return False
-    return all(np.all(np.isfinite(out[n])) for n in names)
+    for n in names:
+        if not np.isfinite(out[n]).all():
+            return False
+    return True
 
 
 def load_solver(name: str, params=None, generated: bool = True, record_every: int = 0) -> NamedCall:

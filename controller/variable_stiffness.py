@@ -194,6 +194,9 @@ class VariableStiffness:
         if np.any(self.kp < params.kp_min):
             raise ValueError(f"gains.kp_high: the initial stiffness is below kp_min = {params.kp_min}")
         self.kd = params.kd
+        cols = (6 + self.pitch).reshape(n, npl)  # velocity indices: 6 base dofs first
+        self._block_rows, self._block_cols = cols[:, :, None], cols[:, None, :]
+        """Index arrays of each leg's pitch block of the mass matrix (`storage`)."""
         self.e_tank = np.full(n, float(params.e_max))
         cs = ctrl.cartesian_stiffness
         self.kz_stance, self.kz_late_swing = cs.kz_stance, cs.kz_late_swing
@@ -229,8 +232,7 @@ class VariableStiffness:
         mass matrix (the leg's own inertia as seen by its joints, base coupling left out: Eq. 11
         treats a limb as a chain of its own)."""
         n, npl = self.p.n_feet, len(self.p.pitch_joints)
-        cols = (6 + self.pitch).reshape(n, npl)  # velocity indices: 6 base dofs first
-        m_blocks = mass_matrix[cols[:, :, None], cols[:, None, :]]       # (n, npl, npl)
+        m_blocks = mass_matrix[self._block_rows, self._block_cols]       # (n, npl, npl)
         qd = qd_err.reshape(n, npl)
         kinetic = 0.5 * np.einsum("li,lij,lj->l", qd, m_blocks, qd)
         return kinetic + 0.5 * np.sum((self.kp * q_err ** 2).reshape(n, npl), axis=1)
