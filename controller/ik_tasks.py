@@ -83,6 +83,7 @@ class IKTaskStack:
         self.q_nom = q0[7:].copy()
         model.update(q0, np.zeros(26))
         self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
+        self.wheel_rot_nom_T = [r.T for r in self.wheel_rot_nom]
         self.q_min, self.q_max = ik_limits(model, q0, gains)
         self.q_ref_range = (self.q_min + LIMIT_MARGIN, self.q_max - LIMIT_MARGIN)
         self.q_ref = q0.copy()
@@ -114,21 +115,18 @@ class IKTaskStack:
         """(J1, xd1) of level 1 at the model's state (q_ref)."""
         m, g = self.model, self.gains
         _, R = m.base_pose()
+        J1, xd1 = np.empty((N_TASK1, m.model.nv)), np.empty(N_TASK1)  # the tasks stacked in place
         # Shank pitch held at the nominal: a locked wheel rolls when its shank turns, so a
         # free shank angle would move the real contact point while the model's stays put.
-        axes = [m.pitch_axis(i) for i in range(4)]
-        J_shank = np.vstack([a @ m.wheel_angular_jacobian(i) for i, a in enumerate(axes)])
-        shank_err = np.array([a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom[i].T)
-                              for i, a in enumerate(axes)])
-        J1 = np.empty((N_TASK1, m.model.nv))  # the stacked tasks, as np.vstack would give them
-        J1[:3], J1[3:6] = m.com_jacobian(), m.base_angular_jacobian()
-        J1[6:18], J1[18:] = m.contact_jacobian(), J_shank
-        xd1 = np.concatenate([
-            com_vel_ref + g.com * (com_pos_ref - m.com()),
-            g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T),
-            (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
-            g.shank * shank_err,
-        ])
+        for i in range(4):
+            a = m.pitch_axis(i)
+            J1[18 + i] = a @ m.wheel_angular_jacobian(i)
+            xd1[18 + i] = a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom_T[i])
+        xd1[18:] *= g.shank
+        J1[:3], J1[3:6], J1[6:18] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian()
+        xd1[:3] = com_vel_ref + g.com * (com_pos_ref - m.com())
+        xd1[3:6] = g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T)
+        xd1[6:18] = (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel()
         return J1, xd1
 
     def step(self, com: np.ndarray, com_z_ref: float, feet_ref: np.ndarray, feet_vel: np.ndarray,
