@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import faulthandler
 import hashlib
 import io
 import json
@@ -246,6 +247,7 @@ def _child(conn, task: _Task) -> None:
     os.dup2(fd, 1)
     os.dup2(fd, 2)
     os.close(fd)
+    faulthandler.enable(file=2)  # a worker killed by a signal leaves its Python stack in worker.log
     try:
         result = execute(task)
     except BaseException as exc:  # a run that raises is reported, never re-raised in the worker

@@ -1,19 +1,37 @@
-"""The Ray engine against a real local Ray instance (two worker CPUs, two short stand runs)."""
+"""The Ray engine against a real local Ray instance (two worker CPUs, two short stand runs).
+
+The tests run in a Python process of their own (`test_the_ray_engine_in_its_own_process`
+starts pytest on this file again): a process that has initialized Ray leaves threads behind that
+make the local engine's forked workers die of SIGSEGV later in the same process (seen in the full
+suite, not alone), so the suite's own process never initializes Ray."""
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 ray = pytest.importorskip("ray")
+IN_CHILD = os.environ.get("VSLOCO_RAY_TESTS_IN_CHILD") == "1"
+
+if not IN_CHILD:
+    def test_the_ray_engine_in_its_own_process():
+        env = {**os.environ, "VSLOCO_RAY_TESTS_IN_CHILD": "1"}
+        done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", __file__],
+                              env=env, cwd=Path(__file__).parent, capture_output=True, text=True)
+        assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
+        assert "2 passed" in done.stdout.splitlines()[-1]
 
 from vsloco.sim.config import RunConfig, SimParams  # noqa: E402
 from vsloco.sim.runlog import LOG_NAME, SUMMARY_NAME, load_log  # noqa: E402
 from vsloco.studies.sweep import SweepOptions, SweepRun, config_hash, run_sweep  # noqa: E402
 
 
-def test_two_stand_runs_on_a_local_ray_instance(tmp_path):
+def _test_two_stand_runs_on_a_local_ray_instance(tmp_path):
     pytest.importorskip("dartpy")
     runs = [SweepRun(f"seed{k}", RunConfig(scenario="stand", duration=0.5, seed=k,
                                            sim=SimParams(torque_noise_std=1.0)))
@@ -63,7 +81,7 @@ def self_killing_runner(cfg, out_dir, progress=True):
     return {"fell": False, "seed": cfg.seed}
 
 
-def test_a_killed_ray_worker_is_retried_once_then_recorded_as_error(tmp_path):
+def _test_a_killed_ray_worker_is_retried_once_then_recorded_as_error(tmp_path):
     import sys
     from ray import cloudpickle
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import tests/
@@ -76,3 +94,9 @@ def test_a_killed_ray_worker_is_retried_once_then_recorded_as_error(tmp_path):
     assert result.rows["seed0"]["error"].startswith("worker died") and "\n" not in result.rows["seed0"]["error"]
     assert result.rows["seed1"]["status"] == "ok" and result.rows["seed1"]["attempts"] == 2
     assert (tmp_path / "attempts0.txt").read_text() == "xx" and (tmp_path / "attempts1.txt").read_text() == "xx"
+
+
+if IN_CHILD:
+    test_two_stand_runs_on_a_local_ray_instance = _test_two_stand_runs_on_a_local_ray_instance
+    test_a_killed_ray_worker_is_retried_once_then_recorded_as_error = (
+        _test_a_killed_ray_worker_is_retried_once_then_recorded_as_error)
