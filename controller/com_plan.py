@@ -72,6 +72,7 @@ class CoMPlan:
         xb_ref = np.zeros((n, 2))
         margin = planner.p.polygon_margin
         polygons: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # the horizon repeats its supports
+        centres: dict[int, np.ndarray] = {}
         for i, (sup, feet, ref) in enumerate(planner.horizon_support(t, self.dt, n)):
             key = sup.tobytes()
             if key not in polygons:
@@ -82,7 +83,10 @@ class CoMPlan:
                 polygons[key] = Ai, bi
             A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = polygons[key]
             zmp_ref[i] = ref
-            xb_ref[i] = feet.mean(axis=0)
+            xb = centres.get(id(feet))  # steps share their entries (`horizon_support`)
+            if xb is None:
+                xb = centres[id(feet)] = feet.mean(axis=0)
+            xb_ref[i] = xb
         # the margin is applied above, per polygon, so the formulation's own margin stays 0
         return dict(x0=self.reference(t), zmp_ref=zmp_ref, xb_ref=xb_ref, com_height=self.com_height,
                     com_offset=self.com_offset, polygon_a=A, polygon_b=b, margin=0.0)

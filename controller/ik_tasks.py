@@ -50,7 +50,8 @@ class WalkGains:
 
 def rot_error(R: np.ndarray) -> np.ndarray:
     """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2."""
-    return -0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    r = R.tolist()  # the differences in floats: the same numbers, without numpy's scalars
+    return -0.5 * np.array([r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]])
 
 
 def ik_limits(model: RobotModel, q0: np.ndarray, g: WalkGains) -> tuple[np.ndarray, np.ndarray]:
@@ -82,6 +83,7 @@ class IKTaskStack:
         self.q_nom = q0[7:].copy()
         model.update(q0, np.zeros(26))
         self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
+        self.wheel_rot_nom_T = [r.T for r in self.wheel_rot_nom]
         self.q_min, self.q_max = ik_limits(model, q0, gains)
         self.q_ref_range = (self.q_min + LIMIT_MARGIN, self.q_max - LIMIT_MARGIN)
         self.q_ref = q0.copy()
@@ -99,8 +101,11 @@ class IKTaskStack:
         pair against back pair), low-pass filtered (WalkGains.terrain_pitch_tau)."""
         tau = self.gains.terrain_pitch_tau
         if tau > 0:
-            f = footholds
-            target = -np.arctan2(f[:2, 2].mean() - f[2:, 2].mean(), f[:2, 0].mean() - f[2:, 0].mean())
+            f = footholds.tolist()
+            # numpy's mean of two, in floats: its sum starts from +0.0, then divides
+            dz = (0.0 + f[0][2] + f[1][2]) / 2 - (0.0 + f[2][2] + f[3][2]) / 2
+            dx = (0.0 + f[0][0] + f[1][0]) / 2 - (0.0 + f[2][0] + f[3][0]) / 2
+            target = -np.arctan2(dz, dx)
             self.base_pitch_ref += min(self.dt / tau, 1.0) * (target - self.base_pitch_ref)
         c, s = np.cos(self.base_pitch_ref), np.sin(self.base_pitch_ref)
         return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
@@ -110,19 +115,18 @@ class IKTaskStack:
         """(J1, xd1) of level 1 at the model's state (q_ref)."""
         m, g = self.model, self.gains
         _, R = m.base_pose()
+        J1, xd1 = np.empty((N_TASK1, m.model.nv)), np.empty(N_TASK1)  # the tasks stacked in place
         # Shank pitch held at the nominal: a locked wheel rolls when its shank turns, so a
         # free shank angle would move the real contact point while the model's stays put.
-        axes = [m.pitch_axis(i) for i in range(4)]
-        J_shank = np.vstack([a @ m.wheel_angular_jacobian(i) for i, a in enumerate(axes)])
-        shank_err = np.array([a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom[i].T)
-                              for i, a in enumerate(axes)])
-        J1 = np.vstack([m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(), J_shank])
-        xd1 = np.concatenate([
-            com_vel_ref + g.com * (com_pos_ref - m.com()),
-            g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T),
-            (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel(),
-            g.shank * shank_err,
-        ])
+        for i in range(4):
+            a = m.pitch_axis(i)
+            J1[18 + i] = a @ m.wheel_angular_jacobian(i)
+            xd1[18 + i] = a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom_T[i])
+        xd1[18:] *= g.shank
+        J1[:3], J1[3:6], J1[6:18] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian()
+        xd1[:3] = com_vel_ref + g.com * (com_pos_ref - m.com())
+        xd1[3:6] = g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T)
+        xd1[6:18] = (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel()
         return J1, xd1
 
     def step(self, com: np.ndarray, com_z_ref: float, feet_ref: np.ndarray, feet_vel: np.ndarray,

@@ -108,7 +108,9 @@ class RobotModel:
 
     def feet_positions(self) -> np.ndarray:
         """4x3 contact-point positions (world): the lowest point of each wheel sphere."""
-        return self.wheel_centres() - np.array([0.0, 0.0, WHEEL_RADIUS])
+        p = self.wheel_centres()
+        p[:, 2] -= WHEEL_RADIUS  # x - 0.0 is x: the same numbers as subtracting [0, 0, r]
+        return p
 
     def foot_jacobian(self, leg: int) -> np.ndarray:
         """3x26 Jacobian of leg `leg`'s contact-point velocity in the world frame."""

@@ -340,6 +340,10 @@ class CrawlPlanner:
         target = self.swing_p1[:2].copy() if leg >= 0 else None
         t_swing = self._swing_shape[1] if phase == SWING else p.t_swing  # a step-up swing is short
         out = []
+        # Steps with the same footholds and the same leg up share one entry (made once);
+        # `landed` counts the footholds' changes.
+        entries: dict[tuple, tuple] = {}
+        landed = 0
         for k in range(1, n + 1):
             tk = t + k * dt
             # Advance the nominal schedule up to tk.
@@ -351,17 +355,23 @@ class CrawlPlanner:
                     phase, t0, t_swing = SWING, t0 + p.t_all_stance, p.t_swing
                 elif phase in (SWING, CONTACT_SEARCH) and tk - t0 >= t_swing:
                     feet[leg] = target
+                    landed += 1
                     idx += 1
                     phase, t0, leg = ALL_STANCE, max(t0 + t_swing, t), -1
                 else:
                     break
-            if phase in (SWING, CONTACT_SEARCH):
-                support = np.delete(feet, leg, axis=0)
-            else:
-                nxt = SWING_ORDER[idx % 4]
-                support = feet  # all four in contact; the reference moves toward the next triangle
-                support_next = np.delete(feet, nxt, axis=0)
-                out.append((support, feet.copy(), support_next.mean(axis=0)))
-                continue
-            out.append((support, feet.copy(), support.mean(axis=0)))
+            swinging = phase in (SWING, CONTACT_SEARCH)
+            key = (landed, swinging, leg if swinging else SWING_ORDER[idx % 4])
+            entry = entries.get(key)
+            if entry is None:
+                if swinging:
+                    support = np.delete(feet, leg, axis=0)
+                    entry = (support, feet.copy(), support.mean(axis=0))
+                else:
+                    # all four in contact (the live array: the footholds where the horizon
+                    # ends); the reference moves toward the next triangle
+                    support_next = np.delete(feet, key[2], axis=0)
+                    entry = (feet, feet.copy(), support_next.mean(axis=0))
+                entries[key] = entry
+            out.append(entry)
         return out

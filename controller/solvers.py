@@ -24,6 +24,7 @@ class Outputs(Mapping):
         self._names = fast.output_names
         f = fast.fun
         self._shape = {name: (f.size1_out(i), f.size2_out(i)) for i, name in enumerate(f.name_out())}
+        self._raw = fast._out  # every output's nonzeros, as the solver wrote them
         # Dense outputs are copied straight from their buffers (the solver's own arrays).
         self._dense = {name: fast._out[name] for i, name in enumerate(f.name_out())
                        if f.sparsity_out(i).nnz() == f.sparsity_out(i).numel()}
@@ -33,6 +34,17 @@ class Outputs(Mapping):
         if raw is not None:
             return raw.copy().reshape(self._shape[name], order="F")  # the layout the general path gives
         return np.array(self._fast.out(name), dtype=float).reshape(self._shape[name], order="F")
+
+    def all_finite(self, names) -> bool:
+        """Whether the named outputs are all finite, read in place (their nonzeros: a sparse
+        output's structural zeros are finite)."""
+        for n in names:
+            if not np.isfinite(self._raw[n]).all():
+                return False
+        return True
+
+    def __contains__(self, name) -> bool:  # Mapping's would copy the output to test for it
+        return name in self._shape
 
     def __iter__(self):
         return iter(self._names)
@@ -100,7 +112,12 @@ def solved(out: dict | None, *names: str) -> bool:
     """The call returned, reported success, and the named outputs are finite."""
     if out is None or "success" in out and not float(np.ravel(out["success"])[0]) > 0.5:
         return False
-    return all(np.all(np.isfinite(out[n])) for n in names)
+    if isinstance(out, Outputs):
+        return out.all_finite(names)
+    for n in names:
+        if not np.isfinite(out[n]).all():
+            return False
+    return True
 
 
 def load_solver(name: str, params=None, generated: bool = True, record_every: int = 0) -> NamedCall:

@@ -38,12 +38,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsloco.controller import stiffness_native
 from vsloco.controller.params import ControllerParams, derive_fields
 from vsloco.controller.solvers import solved
 from vsloco.formulations import force_qp, stiffness_qp
 
 PINV_RCOND = 1e-6
 """Relative singular-value cut-off of J_i^+ (the third singular value is ~1e-14 of the first)."""
+_RCOND_SQ = PINV_RCOND ** 2  # the closed form's threshold on det / trace^2
 
 SHARED_FORCE_FIELDS = ("n_feet", "n_act", "alpha1", "alpha2", "mu", "fz_min", "fz_max", "gravity", "f_reg")
 """Fields of Eq. 18's Eq. 6 part ("exactly from the previous optimization Eq. 6", Sec. 3.2)."""
@@ -70,12 +72,24 @@ def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
     Three pitch joints per leg: each leg's rank-2 block is inverted in closed form in its column
     plane (`_plane_z_column`, within round-off of the pseudo-inverse: 1e-12 relative); other
     shapes, and a block whose second singular value is below `PINV_RCOND` of the first, take
-    the pseudo-inverse (`z_stiffness_map_pinv`)."""
+    the pseudo-inverse (`z_stiffness_map_pinv`). The closed form runs in C where it could be
+    built (`stiffness_native`, bit for bit `z_stiffness_map_floats`)."""
     pitch = np.asarray(pitch_index)
     if len(pitch) != 3 * n_feet:
         return z_stiffness_map_pinv(jc_act, pitch, n_feet)
-    rows = jc_act[:, pitch].tolist()
     a = np.zeros((n_feet, 3 * n_feet))
+    native = stiffness_native.load()
+    sub = np.ascontiguousarray(jc_act[:, pitch], dtype=float)
+    if native is not None and sub.shape == (3 * n_feet, 3 * n_feet):  # the same operations in C
+        if native(n_feet, sub.ctypes.data, _RCOND_SQ, a.ctypes.data) == 0:
+            return a
+        return z_stiffness_map_pinv(jc_act, pitch, n_feet)
+    return z_stiffness_map_floats(jc_act, pitch, n_feet, a)
+
+
+def z_stiffness_map_floats(jc_act: np.ndarray, pitch: np.ndarray, n_feet: int, a: np.ndarray) -> np.ndarray:
+    """`z_stiffness_map`'s closed form in Python floats, into the zeros `a` (n_feet x 3 n_feet)."""
+    rows = jc_act[:, pitch].tolist()
     for i in range(n_feet):
         z = _plane_z_column([r[3 * i:3 * i + 3] for r in rows[3 * i:3 * i + 3]])
         if z is None:
@@ -113,7 +127,7 @@ def _plane_z_column(block: list) -> list | None:
     g11 = c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2]
     det = g00 * g11 - g01 * g01
     trace = g00 + g11
-    if not det > PINV_RCOND ** 2 * trace * trace:  # s2^2 / s1^2 is about det / trace^2
+    if not det > _RCOND_SQ * trace * trace:  # s2^2 / s1^2 is about det / trace^2
         return None
     y0, y1 = (g11 * uz - g01 * vz) / det, (g00 * vz - g01 * uz) / det
     return [(c1[j] * y0 + c2[j] * y1) ** 2 for j in range(3)]
@@ -194,6 +208,9 @@ class VariableStiffness:
         if np.any(self.kp < params.kp_min):
             raise ValueError(f"gains.kp_high: the initial stiffness is below kp_min = {params.kp_min}")
         self.kd = params.kd
+        cols = (6 + self.pitch).reshape(n, npl)  # velocity indices: 6 base dofs first
+        self._block_rows, self._block_cols = cols[:, :, None], cols[:, None, :]
+        """Index arrays of each leg's pitch block of the mass matrix (`storage`)."""
         self.e_tank = np.full(n, float(params.e_max))
         cs = ctrl.cartesian_stiffness
         self.kz_stance, self.kz_late_swing = np.full(n, cs.kz_stance), np.full(n, cs.kz_late_swing)
@@ -229,8 +246,7 @@ class VariableStiffness:
         mass matrix (the leg's own inertia as seen by its joints, base coupling left out: Eq. 11
         treats a limb as a chain of its own)."""
         n, npl = self.p.n_feet, len(self.p.pitch_joints)
-        cols = (6 + self.pitch).reshape(n, npl)  # velocity indices: 6 base dofs first
-        m_blocks = mass_matrix[cols[:, :, None], cols[:, None, :]]       # (n, npl, npl)
+        m_blocks = mass_matrix[self._block_rows, self._block_cols]       # (n, npl, npl)
         qd = qd_err.reshape(n, npl)
         kinetic = 0.5 * np.einsum("li,lij,lj->l", qd, m_blocks, qd)
         return kinetic + 0.5 * np.sum((self.kp * q_err ** 2).reshape(n, npl), axis=1)

@@ -19,7 +19,7 @@ the equality form; qd1* is feasible for level 2 (z = 0), so level 2 is feasible 
 level 1 is. One casadi Function solves both levels (two conic calls in one graph). The
 verification model (studies/reference_motion.py) keeps Eq. 2b as written. Each level's QP
 data are written out in matrix form (``declare(...)[i].data``), which keeps the generated C
-at 0.2 MB (about 2 s of gcc -O2) instead of 4 MB of differentiated SX.
+at 0.2 MB (about 3 s of gcc -O3) instead of 4 MB of differentiated SX.
 """
 from __future__ import annotations
 

@@ -35,6 +35,7 @@ class FastCall:
         self._buf, self._eval = fun.buffer()
         self._in: dict[str, np.ndarray] = {}
         self._in_shape: dict[str, tuple[int, int]] = {}
+        self._in_view: dict[str, np.ndarray] = {}
         for i, name in enumerate(fun.name_in()):
             if fun.nnz_in(i) != fun.numel_in(i):
                 raise InputError(f"{fun.name()}: input {name!r} is sparse; FastCall needs dense inputs")
@@ -42,6 +43,8 @@ class FastCall:
             self._buf.set_arg(i, memoryview(arr))
             self._in[name] = arr
             self._in_shape[name] = (fun.size1_in(i), fun.size2_in(i))
+            # A matrix input is written through its column-major view: one copy, no temporary.
+            self._in_view[name] = arr.reshape(self._in_shape[name], order="F")
         self._out: dict[str, np.ndarray] = {}
         self._out_sp: dict[str, ca.Sparsity] = {}
         for i, name in enumerate(fun.name_out()):
@@ -68,7 +71,10 @@ class FastCall:
         if v.size != dst.size:
             raise InputError(f"{self.fun.name()}: input {name!r} has {v.size} entries, "
                              f"expected {self._in_shape[name]}")
-        dst[:] = v.ravel(order="F") if v.ndim > 1 else v.ravel()
+        if v.ndim > 1 and v.shape == self._in_shape[name]:
+            self._in_view[name][...] = v
+        else:
+            dst[:] = v.ravel(order="F") if v.ndim > 1 else v.ravel()
 
     def evaluate(self) -> int:
         self._eval()

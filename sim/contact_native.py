@@ -10,10 +10,10 @@ generated solvers use; without a compiler `load` returns None and the Python pat
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
 from pathlib import Path
+
+from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path
 
 SOURCE = r"""
 #include <math.h>
@@ -130,40 +130,18 @@ int vsloco_contacts(int64_t n_pairs, const int64_t *ps, const int64_t *pb, const
 }
 """
 
-_CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
+_CFLAGS = CFLAGS
 _lib = None
 _tried = False
 
 
 def library_path(cache_dir: Path | None = None) -> Path:
-    from vsloco.formulations.codegen import default_cache_dir
-    key = hashlib.sha256((SOURCE + " ".join(_CFLAGS)).encode()).hexdigest()[:16]
-    return Path(cache_dir or default_cache_dir()) / f"contact_native_{key}.so"
+    return kernel_path("contact_native", SOURCE, _CFLAGS, cache_dir)
 
 
 def build(cache_dir: Path | None = None) -> Path:
     """Compile the C source into the cache (once per source); RuntimeError if it cannot."""
-    from vsloco.formulations.codegen import CodegenError, compiler
-    so = library_path(cache_dir)
-    if so.is_file():
-        return so
-    so.parent.mkdir(parents=True, exist_ok=True)
-    c_path = so.with_suffix(f".{os.getpid()}.c")
-    tmp = so.with_suffix(f".{os.getpid()}.tmp.so")
-    try:
-        c_path.write_text(SOURCE)
-        cc = compiler()
-        proc = subprocess.run([cc, *_CFLAGS, str(c_path), "-o", str(tmp), "-lm"], capture_output=True,
-                              text=True, timeout=120)
-        if proc.returncode != 0:
-            raise RuntimeError(f"contact_native: {cc} failed: {proc.stderr.strip()[:200]}")
-        os.replace(tmp, so)  # atomic: sweep workers may build at once
-    except (OSError, subprocess.TimeoutExpired, CodegenError) as exc:
-        raise RuntimeError(f"contact_native: cannot compile ({exc})") from None
-    finally:
-        c_path.unlink(missing_ok=True)
-        tmp.unlink(missing_ok=True)
-    return so
+    return compile_kernel("contact_native", SOURCE, _CFLAGS, cache_dir)
 
 
 def load():
