@@ -8,9 +8,8 @@ into the solver cache (`formulations.native`); without a C compiler, or with
 from __future__ import annotations
 
 import ctypes
-import os
 
-from vsloco.formulations.native import CFLAGS, compile_kernel
+from vsloco.formulations.native import CFLAGS, load_kernel
 
 SOURCE = r"""
 #include <math.h>
@@ -70,24 +69,10 @@ int vsloco_z_map(int64_t n, const double *sub, double rc2, double *a)
 """
 
 _CFLAGS = (*CFLAGS, "-fno-builtin")
-_fn = None
-_tried = False
 
 
 def load():
-    """The C function (ctypes), or None when it cannot be built or loaded (then the Python
-    path serves, with the same results). Built and loaded once per process."""
-    global _fn, _tried
-    if not _tried:
-        _tried = True
-        if os.environ.get("VSLOCO_STIFFNESS_NATIVE", "1") == "0":
-            return None
-        try:
-            lib = ctypes.CDLL(str(compile_kernel("stiffness_native", SOURCE, _CFLAGS)))
-        except (RuntimeError, OSError):
-            return None
-        fn = lib.vsloco_z_map
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
-        _fn = fn
-    return _fn
+    """The C function (ctypes), or None (`formulations.native.load_kernel`)."""
+    return load_kernel("stiffness_native", SOURCE, _CFLAGS, "vsloco_z_map",
+                       [ctypes.c_int64, ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p],
+                       "VSLOCO_STIFFNESS_NATIVE")

@@ -32,7 +32,6 @@ then uses the contact-force QP or its last forces. NaN never reaches kp.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 

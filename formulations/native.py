@@ -7,6 +7,7 @@ of the source and flags; sweep workers that build at once rename their results a
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import subprocess
@@ -47,3 +48,24 @@ def compile_kernel(stem: str, source: str, cflags: tuple[str, ...] = CFLAGS,
         c_path.unlink(missing_ok=True)
         tmp.unlink(missing_ok=True)
     return so
+
+
+_loaded: dict[str, object] = {}
+
+
+def load_kernel(stem: str, source: str, cflags: tuple[str, ...], symbol: str, argtypes: list,
+                env_switch: str):
+    """The kernel's C function `symbol` (ctypes, returning int), or None when the environment
+    variable `env_switch` is "0" or the kernel cannot be built or loaded (the Python path then
+    serves, with the same results). Built and loaded once per process."""
+    if stem not in _loaded:
+        fn = None
+        if os.environ.get(env_switch, "1") != "0":
+            try:
+                fn = getattr(ctypes.CDLL(str(compile_kernel(stem, source, cflags))), symbol)
+                fn.restype = ctypes.c_int
+                fn.argtypes = argtypes
+            except (RuntimeError, OSError, AttributeError):
+                fn = None
+        _loaded[stem] = fn
+    return _loaded[stem]

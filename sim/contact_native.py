@@ -10,10 +10,9 @@ generated solvers use; without a compiler `load` returns None and the Python pat
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 
-from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path
+from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path, load_kernel
 
 SOURCE = r"""
 #include <math.h>
@@ -131,8 +130,6 @@ int vsloco_contacts(int64_t n_pairs, const int64_t *ps, const int64_t *pb, const
 """
 
 _CFLAGS = CFLAGS
-_lib = None
-_tried = False
 
 
 def library_path(cache_dir: Path | None = None) -> Path:
@@ -145,20 +142,8 @@ def build(cache_dir: Path | None = None) -> Path:
 
 
 def load():
-    """The C function (ctypes), or None when it cannot be built or loaded (then the Python
-    path serves, with the same results). Built and loaded once per process."""
-    global _lib, _tried
-    if not _tried:
-        _tried = True
-        if os.environ.get("VSLOCO_CONTACT_NATIVE", "1") == "0":
-            return None
-        try:
-            lib = ctypes.CDLL(str(build()))
-        except (RuntimeError, OSError):
-            return None
-        fn = lib.vsloco_contacts
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_int64, *[ctypes.c_void_p] * 7, ctypes.c_int64, ctypes.c_void_p,
-                       ctypes.c_void_p, ctypes.c_int64, *[ctypes.c_void_p] * 6, ctypes.c_int64]
-        _lib = fn
-    return _lib
+    """The C function (ctypes), or None (`formulations.native.load_kernel`)."""
+    return load_kernel("contact_native", SOURCE, _CFLAGS, "vsloco_contacts",
+                       [ctypes.c_int64, *[ctypes.c_void_p] * 7, ctypes.c_int64, ctypes.c_void_p,
+                        ctypes.c_void_p, ctypes.c_int64, *[ctypes.c_void_p] * 6, ctypes.c_int64],
+                       "VSLOCO_CONTACT_NATIVE")

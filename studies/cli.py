@@ -23,7 +23,6 @@ input errors are fast and do not need DART.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib
 import sys
 import time
@@ -532,32 +531,25 @@ def cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-STUDY_NAMES = ("paper", "steps-offsets", "late-swing", "population", "contact-stiffness", "allocation", "tank")
-"""Known studies (see `_study`), listed here so bad names fail fast."""
+STUDIES = {
+    "paper": ("paper_study", "run_paper_study"),
+    "steps-offsets": ("robustness_study", "run_steps_offsets"),
+    "late-swing": ("late_swing_study", "run_late_swing"),
+    "population": ("population_study", "run_population"),
+    "contact-stiffness": ("contact_stiffness_study", "run_contact_stiffness"),
+    "allocation": ("allocation_study", "run_allocation"),
+    "tank": ("tank_study", "run_tank_study"),
+}
+"""Study name -> (module of vsloco.studies, its runner); modules are imported when run."""
+STUDY_NAMES = tuple(STUDIES)
+"""Known studies, listed here so bad names fail fast."""
 
 
 def _study(name: str):
     """(runner, configuration keys the study sets itself) of a study."""
-    if name == "paper":
-        from vsloco.studies import paper_study
-        return paper_study.run_paper_study, paper_study.FIXED_KEYS
-    if name == "late-swing":
-        from vsloco.studies import late_swing_study
-        return late_swing_study.run_late_swing, late_swing_study.FIXED_KEYS
-    if name == "population":
-        from vsloco.studies import population_study
-        return population_study.run_population, population_study.FIXED_KEYS
-    if name == "allocation":
-        from vsloco.studies import allocation_study
-        return allocation_study.run_allocation, allocation_study.FIXED_KEYS
-    if name == "contact-stiffness":
-        from vsloco.studies import contact_stiffness_study
-        return contact_stiffness_study.run_contact_stiffness, contact_stiffness_study.FIXED_KEYS
-    if name == "tank":
-        from vsloco.studies import tank_study
-        return tank_study.run_tank_study, tank_study.FIXED_KEYS
-    from vsloco.studies import robustness_study
-    return robustness_study.run_steps_offsets, robustness_study.FIXED_KEYS
+    module_name, runner = STUDIES[name]
+    module = importlib.import_module(f"vsloco.studies.{module_name}")
+    return getattr(module, runner), module.FIXED_KEYS
 
 
 def _set_value(text: str) -> Any:
