@@ -27,6 +27,7 @@ import numpy as np
 from vsloco.controller.robot_description import (
     WHEEL_RADIUS, RobotParams, joint_names, urdf_for, wheel_link_names,
 )
+from vsloco.sim import physics_native
 from vsloco.sim.contact import CompliantContact, ContactParams
 from vsloco.sim.config import GRAVITY
 from vsloco.sim.terrain import Terrain
@@ -142,6 +143,17 @@ class World:
         self.f_true = np.zeros(12)
         self._forces = np.zeros(self.skel.getNumDofs())
         self._world_frame = dart.dynamics.Frame.World()
+        self._pv = np.zeros((2, self.skel.getNumDofs()))  # DART's positions, velocities
+        self._pv_fresh = False  # _pv holds the current state (read by joint_state)
+        self._pv_ptrs = (self._pv[0].ctypes.data, self._pv[1].ctypes.data)
+        self.physics: physics_native.PhysicsModel | None = None
+        """The compliant step's C kernel (`sim.physics_native`), None where it is not used: rigid
+        contact, no C compiler, or `VSLOCO_PHYSICS_NATIVE=0` or `VSLOCO_CONTACT_NATIVE=0`."""
+        if self.contact is not None and self.contact.native is not None:
+            fn = physics_native.load()
+            if fn is not None:
+                self.physics = physics_native.PhysicsModel(fn, self.skel, self.wheels, self.contact.centres_in,
+                                                           self.contact.spatial_in, self._forces)
 
     TERRAIN_RADIUS = (2.0, 3.0)
     """m. Rigid contact: a box takes part in collisions once its footprint comes within the first radius of
@@ -207,6 +219,7 @@ class World:
         vel = velocity_map(R) @ np.concatenate([v[:6], np.zeros(20)])
         vel[self.joint_dofs] = v[6:]
         self.skel.setVelocities(vel)
+        self._pv_fresh = False
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         pos = self.skel.getPositions()
@@ -223,8 +236,15 @@ class World:
         return q, v
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Actuated joint positions and velocities (20 each), cheaper than state()."""
-        return self.skel.getPositions()[self.joint_dofs], self.skel.getVelocities()[self.joint_dofs]
+        """Actuated joint positions and velocities (20 each), cheaper than state(). The next
+        `step` reuses this read of DART's state: change the state only through `set_state` and
+        `step` in between."""
+        pv = self._pv
+        pv[0] = self.skel.getPositions()
+        pv[1] = self.skel.getVelocities()
+        self._pv_fresh = True
+        jd = self.joint_dofs
+        return pv[0, jd], pv[1, jd]
 
     def base_rotation(self) -> np.ndarray:
         return _rotvec_to_matrix(self.skel.getPositions()[0:3])
@@ -242,10 +262,13 @@ class World:
     def step(self, tau: np.ndarray) -> None:
         """One physics step with joint torques `tau` (20, project order), exactly as applied."""
         self._forces[self.joint_dofs] = tau
-        self.skel.setForces(self._forces)
         if self.pushes:
             self._apply_pushes(self._steps * self.dt)
         self._steps += 1
+        if self.physics is not None:
+            self._step_native(tau)
+            return
+        self.skel.setForces(self._forces)
         if self.contact is not None:
             self._step_compliant(tau)
             return
@@ -268,6 +291,39 @@ class World:
         force = self.push_force(t)
         if force.any():  # DART clears external forces after every step
             self.pelvis.addExtForce(force, self.pelvis.getLocalCOM(), False, True)
+
+    def _step_native(self, tau: np.ndarray) -> None:
+        """The compliant step by the C kernel: the wheels' state from DART's generalized state,
+        the pair loop, and the contact forces as generalized forces beside the joint torques
+        (`sim.physics_native`); the Python paths of `CompliantContact` serve the steps the
+        kernel's pair loop leaves to them (the broad phase due, a centre inside a box)."""
+        ph, contact, pv = self.physics, self.contact, self._pv
+        if not self._pv_fresh:
+            pv[0] = self.skel.getPositions()
+            pv[1] = self.skel.getVelocities()
+        self._pv_fresh = False
+        args = contact._native_args
+        if args is not None and contact._touching is contact._native_touch:
+            m = ph.step(ph.ptr, ph.contact_words(args), *self._pv_ptrs)
+        else:  # the pair loop's arguments are due, or a Python path ran last
+            ph.fk(pv[0], pv[1])
+            m = -3
+        if m >= 0:
+            total = contact._native_total
+        else:
+            out = contact.contacts_native()
+            if out is None:  # a centre inside a box: the array version
+                sv = contact.spatial_in
+                total, which, force, point = contact.forces_arrays(contact.centres_in.copy(), sv[:, 3:].copy(),
+                                                                   sv[:, :3].copy(), refreshed=True)
+                total = total.reshape(-1)
+            else:
+                which, force, point, total = out
+            ph.jtf(which, force, point)
+        self.skel.setForces(ph.gen)
+        self.world.step()
+        self.tau_applied = np.array(tau, dtype=float)
+        self.f_true = np.array(total, dtype=float)
 
     def _step_compliant(self, tau: np.ndarray) -> None:
         world, wheels, contact = self._world_frame, self.wheels, self.contact

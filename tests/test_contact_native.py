@@ -74,6 +74,8 @@ def test_the_world_steps_the_same_with_and_without_the_c_loop():
     if worlds[0].contact.native is None:
         pytest.skip("no C compiler: the Python path serves")
     worlds[1].contact.native = None
+    for w in worlds:  # the step reading the wheels from DART (sim.physics_native has its own tests)
+        w.physics = None
     rng = np.random.default_rng(5)
     for w in worlds:
         w.set_state(q0, np.zeros(26))
