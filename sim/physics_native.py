@@ -303,6 +303,7 @@ class PhysicsModel:
         self._jtf.restype = ctypes.c_int
         self._jtf.argtypes = [ctypes.c_void_p, ctypes.c_int64, *[ctypes.c_void_p] * 3]
         self._contact_words = np.zeros(18, dtype=np.int64)
+        self._contact_ptr = self._contact_words.ctypes.data
         self._contact_args: tuple | None = None
 
     def fk(self, pos: np.ndarray, vel: np.ndarray) -> None:
@@ -324,4 +325,4 @@ class PhysicsModel:
         if args is not self._contact_args:
             self._contact_words[:] = args
             self._contact_args = args
-        return self._contact_words.ctypes.data
+        return self._contact_ptr

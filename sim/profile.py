@@ -22,7 +22,7 @@ import numpy as np
 SECTIONS = (
     ("physics", "DART's physics step and its state read-out"),
     ("joint_impedance", "Eq. 9 at every physics step, joint state read-out included"),
-    ("contact_model", "the compliant contact's forces, the wheels' state, applying the forces"),
+    ("contact_model", "the compliant contact's forces, the wheels' state, applying the forces (the world's step without DART's)"),
     ("estimator", "the contact estimator (400 Hz)"),
     ("planner_mpc", "the gait planner, its references and the jerk MPC (10 Hz, and the 200 Hz references)"),
     ("ik", "the whole-body IK (task stack and its QP cascade)"),

@@ -14,7 +14,9 @@ and generalized forces map as tau_pin = T^T tau_dart.
 
 Wheel contacts are either compliant (default, `vsloco.sim.contact`: the wheels' rigid collisions
 are off and the project's Hunt-Crossley and bristle-friction forces are applied every physics step
-as external forces at the contact points, so the ground-truth contact forces are those forces) or
+at the contact points, so the ground-truth contact forces are those forces; `sim.physics_native`
+computes the wheels' state and the forces' generalized forces in C, else DART's external forces
+serve, the same physics up to round-off) or
 DART's rigid contacts, whose ground-truth forces (evaluation only) are recovered every physics
 step from DART's generalized constraint forces: Jc_dart^T f = tau_constraint, solved for the 12
 foot forces.
@@ -145,7 +147,8 @@ class World:
         self._world_frame = dart.dynamics.Frame.World()
         self._pv = np.zeros((2, self.skel.getNumDofs()))  # DART's positions, velocities
         self._pv_fresh = False  # _pv holds the current state (read by joint_state)
-        self._pv_ptrs = (self._pv[0].ctypes.data, self._pv[1].ctypes.data)
+        self._pos, self._vel = self._pv  # views, cheaper to index than the 2-D array
+        self._pv_ptrs = (self._pos.ctypes.data, self._vel.ctypes.data)
         self.physics: physics_native.PhysicsModel | None = None
         """The compliant step's C kernel (`sim.physics_native`), None where it is not used: rigid
         contact, no C compiler, or `VSLOCO_PHYSICS_NATIVE=0` or `VSLOCO_CONTACT_NATIVE=0`."""
@@ -239,12 +242,12 @@ class World:
         """Actuated joint positions and velocities (20 each), cheaper than state(). The next
         `step` reuses this read of DART's state: change the state only through `set_state` and
         `step` in between."""
-        pv = self._pv
-        pv[0] = self.skel.getPositions()
-        pv[1] = self.skel.getVelocities()
+        pos, vel = self._pos, self._vel
+        pos[:] = self.skel.getPositions()
+        vel[:] = self.skel.getVelocities()
         self._pv_fresh = True
         jd = self.joint_dofs
-        return pv[0, jd], pv[1, jd]
+        return pos[jd], vel[jd]
 
     def base_rotation(self) -> np.ndarray:
         return _rotvec_to_matrix(self.skel.getPositions()[0:3])
@@ -297,16 +300,16 @@ class World:
         the pair loop, and the contact forces as generalized forces beside the joint torques
         (`sim.physics_native`); the Python paths of `CompliantContact` serve the steps the
         kernel's pair loop leaves to them (the broad phase due, a centre inside a box)."""
-        ph, contact, pv = self.physics, self.contact, self._pv
+        ph, contact = self.physics, self.contact
         if not self._pv_fresh:
-            pv[0] = self.skel.getPositions()
-            pv[1] = self.skel.getVelocities()
+            self._pos[:] = self.skel.getPositions()
+            self._vel[:] = self.skel.getVelocities()
         self._pv_fresh = False
         args = contact._native_args
         if args is not None and contact._touching is contact._native_touch:
             m = ph.step(ph.ptr, ph.contact_words(args), *self._pv_ptrs)
         else:  # the pair loop's arguments are due, or a Python path ran last
-            ph.fk(pv[0], pv[1])
+            ph.fk(self._pos, self._vel)
             m = -3
         if m >= 0:
             total = contact._native_total
