@@ -76,10 +76,19 @@ def test_a_step_with_the_kernel_is_a_step_with_dart_s_external_forces():
     rng = np.random.default_rng(3)
     for w in worlds:
         w.set_state(q0, np.zeros(26))
+    ph = worlds[0].physics
+    returns, step = [], ph.step
+    ph.step = lambda *args: returns.append(step(*args)) or returns[-1]
+    arrays, forces_arrays = [], worlds[0].contact.forces_arrays
+    worlds[0].contact.forces_arrays = lambda *args, **kw: arrays.append(1) or forces_arrays(*args, **kw)
     touching = 0
     for k in range(300):  # the legs buckle under random torques: landings, slips, lift-offs
         tau = rng.normal(0.0, 30.0, 20)
         a, b = worlds
+        if k in (100, 200):  # the base pushed down: wheel centres inside the ground (the array path)
+            q, v = a.state()
+            q[2] -= 0.12
+            a.set_state(q, v)
         # from the same state each time, so the comparison is of one step, not of a drift
         b.skel.setPositions(a.skel.getPositions())
         b.skel.setVelocities(a.skel.getVelocities())
@@ -91,6 +100,9 @@ def test_a_step_with_the_kernel_is_a_step_with_dart_s_external_forces():
         for x, y in ((a.skel.getPositions(), b.skel.getPositions()), (a.skel.getVelocities(), b.skel.getVelocities())):
             np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9 * max(np.abs(y).max(), 1.0))
     assert touching > 300  # the wheels were on the ground most of the time
+    # the kernel's pair loop served most steps, and left to the Python paths the broad phase
+    # (-2) and the centres inside a box (the array path)
+    assert len(arrays) >= 2 and -2 in returns and sum(m >= 0 for m in returns) > 150, (len(arrays), returns)
 
 
 def _walk(tmp_path, name: str) -> dict:
