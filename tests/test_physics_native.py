@@ -130,3 +130,25 @@ def test_a_walk_with_the_kernel_is_the_walk_without_it_up_to_round_off(tmp_path,
         else:
             scale = max(float(np.nanmax(np.abs(b))), 1.0)
             np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-6 * scale, err_msg=name)
+
+
+def test_the_step_reuses_joint_state_s_read_only_while_it_is_current():
+    from vsloco.controller.model import RobotModel
+    q0 = runner.build_initial_state(RobotModel(), RunConfig(), 0.0)
+    a, b = _world(), _world()
+    q1 = q0.copy()
+    q1[2] -= 0.003  # pressed into the ground
+    tau = np.full(20, 3.0)
+    for w in (a, b):
+        w.set_state(q0, np.zeros(26))
+        w.step(tau)
+    a.joint_state()  # read, then the state changes: the step must not use the read
+    for w in (a, b):
+        w.set_state(q1, np.full(26, 0.1))
+        w.step(tau)
+    a.joint_state()  # read, then stepped as the loop does
+    a.step(tau)
+    b.step(tau)
+    assert a.skel.getPositions().tobytes() == b.skel.getPositions().tobytes()
+    assert a.skel.getVelocities().tobytes() == b.skel.getVelocities().tobytes()
+    assert a.f_true.tobytes() == b.f_true.tobytes() and a.f_true.any()
