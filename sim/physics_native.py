@@ -15,8 +15,8 @@ it by round-off.
 DART's conventions, measured with dartpy 6.20 (tests/test_physics_native.py checks them at
 random states): the root FreeJoint's positions are [rotation vector, translation] of the pelvis
 (its joint transforms are identities: checked at set-up; the rotation is Rodrigues' formula,
-and I + K + K^2 / 2 below 1e-3 rad as DART's expMapRot has it), its velocities the pelvis' [angular,
-linear] velocity at its origin, world frame; a revolute joint's child transform is
+and I + K + K^2 / 2 below 1e-3 rad, as DART's expMapRot has it), its velocities the pelvis'
+[angular, linear] velocity at its origin, world frame; a revolute joint's child transform is
 T_parent * T_parent_to_joint * Rot(axis, q) * T_child_to_joint^-1, a weld joint's the same
 without the rotation.
 
@@ -296,6 +296,8 @@ class PhysicsModel:
                                ptr(base), ptr(self.gen)], dtype=np.int64)
         self.ptr = self.words.ctypes.data
         self.step = fn
+        """The C step: step(ptr, contact_words(args), positions*, velocities*) -> the pair
+        loop's result (m >= 0: `gen` written; -1, -2: only `centres` and `spatial`)."""
         lib = ctypes.CDLL(str(library_path()))
         self._fk = getattr(lib, "vsloco_fk")
         self._fk.restype, self._fk.argtypes = ctypes.c_int, [ctypes.c_void_p] * 3
@@ -307,7 +309,12 @@ class PhysicsModel:
         self._contact_args: tuple | None = None
 
     def fk(self, pos: np.ndarray, vel: np.ndarray) -> None:
-        """The wheels' centres and spatial velocities into `centres` and `spatial`."""
+        """The wheels' centres and spatial velocities into `centres` and `spatial`, from DART's
+        generalized positions and velocities."""
+        pos = np.ascontiguousarray(pos, dtype=float)
+        vel = np.ascontiguousarray(vel, dtype=float)
+        if pos.shape != (self.n_dofs,) or vel.shape != (self.n_dofs,):
+            raise ValueError(f"positions and velocities must have {self.n_dofs} entries")
         self._fk(self.ptr, pos.ctypes.data, vel.ctypes.data)
 
     def jtf(self, which, force, point) -> np.ndarray:
