@@ -240,6 +240,45 @@ def load():
                        "VSLOCO_PHYSICS_NATIVE")
 
 
+def _tree(skel) -> tuple:
+    """Per body of `skel` (DART's body order, parents first): parent body, dof (-2 the root
+    FreeJoint, -1 a weld joint), parent-to-joint transform and inverse child-to-joint
+    transform (12 each: R row major, t), revolute axis; ValueError where the kernel does not
+    take the tree."""
+    nb = skel.getNumBodyNodes()
+    parent = np.full(nb, -1, dtype=np.int64)
+    dof = np.full(nb, -1, dtype=np.int64)
+    tp = np.zeros((nb, 12))
+    tc = np.zeros((nb, 12))
+    axis = np.zeros((nb, 3))
+    for b in range(nb):
+        body = skel.getBodyNode(b)
+        joint = body.getParentJoint()
+        kind = joint.getType()
+        par = body.getParentBodyNode()
+        Tp = joint.getTransformFromParentBodyNode().matrix()
+        Tc = joint.getTransformFromChildBodyNode().matrix()
+        if kind == "FreeJoint":
+            if par is not None or b != 0 or not (np.array_equal(Tp, np.eye(4)) and np.array_equal(Tc, np.eye(4))):
+                raise ValueError("the kernel takes a FreeJoint root with identity joint transforms")
+            if [joint.getIndexInSkeleton(k) for k in range(6)] != list(range(6)):
+                raise ValueError("the root's dofs are not DART's first six")
+            dof[b] = -2
+            continue
+        if par is None or par.getIndexInSkeleton() >= b:
+            raise ValueError("bodies are not in tree order")
+        parent[b] = par.getIndexInSkeleton()
+        if kind == "RevoluteJoint":
+            dof[b] = joint.getIndexInSkeleton(0)
+            axis[b] = joint.getAxis()
+        elif kind != "WeldJoint":
+            raise ValueError(f"the kernel does not take a {kind}")
+        Tci = np.linalg.inv(Tc)
+        tp[b, :9], tp[b, 9:] = Tp[:3, :3].reshape(-1), Tp[:3, 3]
+        tc[b, :9], tc[b, 9:] = Tci[:3, :3].reshape(-1), Tci[:3, 3]
+    return parent, dof, tp, tc, axis
+
+
 class PhysicsModel:
     """DART's kinematic tree of `skel` as the kernel's arrays, and the kernel's buffers: the
     wheels' centres and spatial velocities are written into `centres` and `spatial` (the
@@ -248,38 +287,8 @@ class PhysicsModel:
 
     def __init__(self, fn, skel, wheels, centres: np.ndarray, spatial: np.ndarray,
                  base: np.ndarray) -> None:
-        nb, nd = skel.getNumBodyNodes(), skel.getNumDofs()
-        parent = np.full(nb, -1, dtype=np.int64)
-        dof = np.full(nb, -1, dtype=np.int64)
-        tp = np.zeros((nb, 12))
-        tc = np.zeros((nb, 12))
-        axis = np.zeros((nb, 3))
-        for b in range(nb):
-            body = skel.getBodyNode(b)
-            joint = body.getParentJoint()
-            kind = joint.getType()
-            par = body.getParentBodyNode()
-            Tp = joint.getTransformFromParentBodyNode().matrix()
-            Tc = joint.getTransformFromChildBodyNode().matrix()
-            if kind == "FreeJoint":
-                if par is not None or b != 0 or not (np.array_equal(Tp, np.eye(4))
-                                                     and np.array_equal(Tc, np.eye(4))):
-                    raise ValueError("the kernel takes a FreeJoint root with identity joint transforms")
-                if [joint.getIndexInSkeleton(k) for k in range(6)] != list(range(6)):
-                    raise ValueError("the root's dofs are not DART's first six")
-                dof[b] = -2
-                continue
-            if par is None or par.getIndexInSkeleton() >= b:
-                raise ValueError("bodies are not in tree order")
-            parent[b] = par.getIndexInSkeleton()
-            if kind == "RevoluteJoint":
-                dof[b] = joint.getIndexInSkeleton(0)
-                axis[b] = joint.getAxis()
-            elif kind != "WeldJoint":
-                raise ValueError(f"the kernel does not take a {kind}")
-            Tci = np.linalg.inv(Tc)
-            tp[b, :9], tp[b, 9:] = Tp[:3, :3].reshape(-1), Tp[:3, 3]
-            tc[b, :9], tc[b, 9:] = Tci[:3, :3].reshape(-1), Tci[:3, 3]
+        parent, dof, tp, tc, axis = _tree(skel)
+        nb, nd = len(parent), skel.getNumDofs()
         self.n_dofs = nd
         self.wheel_bodies = np.array([w.getIndexInSkeleton() for w in wheels], dtype=np.int64)
         self.centres, self.spatial, self.base = centres, spatial, base
