@@ -23,6 +23,7 @@ at 0.2 MB (about 3 s of gcc -O3) instead of 4 MB of differentiated SX.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -98,14 +99,16 @@ def _task_cost(params: Params, j, xd, qd):
 def nullspace_basis(j1, eps: float = 1e-9):
     """Orthonormal Z (nv x (nv - m1)) with J1 Z = 0, by Householder QR of J1^T (SX/MX/DM).
 
-    The last nv - m1 columns of the full Q of J1^T = Q R span null(J1) when J1 has full row
-    rank. Without pivoting, a (near) rank-deficient column is skipped (identity reflection,
-    ``eps``); Z then spans part of the null space: level 2 keeps J1 qd = J1 qd1* exactly but
-    has less freedom.
+    With J1^T = H_1 ... H_m1 R, the last nv - m1 columns of Q = H_1 ... H_m1 span null(J1)
+    when J1 has full row rank; they are formed by applying the reflections, last first, to
+    [0; I] (the full Q is never built). Without pivoting, a (near) rank-deficient column is
+    skipped (identity reflection, ``eps``); Z then spans part of the null space: level 2 keeps
+    J1 qd = J1 qd1* exactly but has less freedom.
     """
     m1, nv = j1.shape
     a = j1.T
-    q = ca.DM.eye(nv) if isinstance(a, ca.DM) else type(a).eye(nv)
+    kind = type(a) if not isinstance(a, ca.DM) else ca.DM
+    reflections = []
     for k in range(m1):
         x = a[k:, k]
         nx = ca.norm_2(x)
@@ -113,14 +116,30 @@ def nullspace_basis(j1, eps: float = 1e-9):
         v = ca.vertcat(x[0] + sgn * nx, x[1:])
         nv_ = ca.norm_2(v)
         v = ca.if_else(nv_ > eps, v / ca.fmax(nv_, eps), 0 * v)
-        a[k:, :] = a[k:, :] - 2 * ca.mtimes(v, ca.mtimes(v.T, a[k:, :]))
-        q[:, k:] = q[:, k:] - 2 * ca.mtimes(ca.mtimes(q[:, k:], v), v.T)
-    return q[:, m1:]
+        reflections.append(v)
+        if k + 1 < m1:  # only the columns still to be reduced
+            rest = a[k:, k + 1:]
+            a[k:, k + 1:] = rest - 2 * ca.mtimes(v, ca.mtimes(v.T, rest))
+    z = ca.vertcat(kind(m1, nv - m1), kind.eye(nv - m1))
+    for k in reversed(range(m1)):
+        v, rows = reflections[k], z[k:, :]
+        z[k:, :] = rows - 2 * ca.mtimes(v, ca.mtimes(v.T, rows))
+    return z
+
+
+@functools.lru_cache(maxsize=None)
+def nullspace_function(m1: int, nv: int) -> ca.Function:
+    """``nullspace_basis`` as a scalar (SX) casadi Function J1 -> Z: in generated C a straight
+    run of about 42,000 operations (7 us), where the matrix-valued (MX) reflections cost
+    about ten times as much in copies of slices."""
+    j1 = ca.SX.sym("J1", m1, nv)
+    return ca.Function("ik_nullspace_basis", [j1], [nullspace_basis(j1)], ["J1"], ["Z"])
 
 
 def declare(params: Params) -> tuple[QpDeclaration, QpDeclaration]:
     """The two levels (MX). Level 1: Eq. 2 + 2a over qd. Level 2: Eq. 2 + 2a + 2b, with Eq. 2b
-    eliminated by qd = qd1* + Z z (Z = nullspace_basis(J1)); its decision variable is z.
+    eliminated by qd = qd1* + Z z (Z = nullspace_basis(J1), as `nullspace_function`); its
+    decision variable is z.
 
     Both take INPUT_NAMES; level 2 also takes ``qd1_star``. ``level2_qd(decl2)`` maps z to qd.
     Why the null-space form: DAQP, given Eq. 2b as equality rows, reports infeasibility on
@@ -146,7 +165,7 @@ def declare(params: Params) -> tuple[QpDeclaration, QpDeclaration]:
     qd1_star = ca.MX.sym("qd1_star", nv)
     nz = nv - params.n_task1
     z = ca.MX.sym("z", nz)
-    zb = nullspace_basis(j1)
+    zb = nullspace_function(params.n_task1, nv)(j1)
     qd2 = qd1_star + ca.mtimes(zb, z)  # J1 qd2 = J1 qd1* (Eq. 2b)
     cost2 = _task_cost(params, j2, xd2, qd2)
     m = ca.mtimes(j2, zb)
