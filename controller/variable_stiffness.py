@@ -76,14 +76,27 @@ def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:
     pitch = np.asarray(pitch_index)
     if len(pitch) != 3 * n_feet:
         return z_stiffness_map_pinv(jc_act, pitch, n_feet)
-    a = np.zeros((n_feet, 3 * n_feet))
     native = stiffness_native.load()
-    sub = np.ascontiguousarray(jc_act[:, pitch], dtype=float)
-    if native is not None and sub.shape == (3 * n_feet, 3 * n_feet):  # the same operations in C
-        if native(n_feet, sub.ctypes.data, _RCOND_SQ, a.ctypes.data) == 0:
-            return a
+    if native is not None and jc_act.shape[0] == 3 * n_feet and jc_act.dtype == np.float64:
+        sub, a, sub_ptr, a_ptr = _native_buffers(n_feet)  # the same operations in C
+        np.take(jc_act, pitch, axis=1, out=sub)
+        if native(n_feet, sub_ptr, _RCOND_SQ, a_ptr) == 0:
+            return a.copy()
         return z_stiffness_map_pinv(jc_act, pitch, n_feet)
-    return z_stiffness_map_floats(jc_act, pitch, n_feet, a)
+    return z_stiffness_map_floats(jc_act, pitch, n_feet, np.zeros((n_feet, 3 * n_feet)))
+
+
+_BUFFERS: dict[int, tuple] = {}
+
+
+def _native_buffers(n_feet: int) -> tuple:
+    """The C kernel's input (pitch columns) and output buffers for `n_feet` legs and their
+    addresses, made once; the kernel writes every nonzero of the output, whose zeros stay."""
+    bufs = _BUFFERS.get(n_feet)
+    if bufs is None:
+        sub, a = np.zeros((3 * n_feet, 3 * n_feet)), np.zeros((n_feet, 3 * n_feet))
+        bufs = _BUFFERS[n_feet] = (sub, a, sub.ctypes.data, a.ctypes.data)
+    return bufs
 
 
 def z_stiffness_map_floats(jc_act: np.ndarray, pitch: np.ndarray, n_feet: int, a: np.ndarray) -> np.ndarray:
@@ -246,9 +259,25 @@ class VariableStiffness:
         treats a limb as a chain of its own)."""
         n, npl = self.p.n_feet, len(self.p.pitch_joints)
         m_blocks = mass_matrix[self._block_rows, self._block_cols]       # (n, npl, npl)
-        qd = qd_err.reshape(n, npl)
-        kinetic = 0.5 * np.einsum("li,lij,lj->l", qd, m_blocks, qd)
-        return kinetic + 0.5 * np.sum((self.kp * q_err ** 2).reshape(n, npl), axis=1)
+        if npl >= 8:  # numpy sums eight or more terms pairwise
+            qd = qd_err.reshape(n, npl)
+            kinetic = 0.5 * np.einsum("li,lij,lj->l", qd, m_blocks, qd)
+            return kinetic + 0.5 * np.sum((self.kp * q_err ** 2).reshape(n, npl), axis=1)
+        # In floats, in the order of the array version's operations (einsum's sum of products
+        # and a short row's sum run left to right): the same numbers, a fraction of the time.
+        blocks, qd, q, kp = m_blocks.tolist(), qd_err.tolist(), q_err.tolist(), self.kp.tolist()
+        out = []
+        for leg in range(n):
+            o, m = leg * npl, blocks[leg]
+            kinetic = 0.0
+            for i in range(npl):
+                for j in range(npl):
+                    kinetic += qd[o + i] * m[i][j] * qd[o + j]
+            potential = kp[o] * (q[o] * q[o])
+            for j in range(o + 1, o + npl):
+                potential = potential + kp[j] * (q[j] * q[j])
+            out.append(0.5 * kinetic + 0.5 * potential)
+        return np.array(out)
 
     def step(self, force_inputs: dict, jc_act: np.ndarray, h_act: np.ndarray, mass_matrix: np.ndarray,
              q_err: np.ndarray, qd_err: np.ndarray, swing_leg: int, swing_progress: float) -> StiffnessStep:

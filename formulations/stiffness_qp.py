@@ -306,9 +306,24 @@ def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float, floo
     """
     e = np.asarray(e_tank, float)
     n = e.shape[0]
-    q, qd, kd_, kpd = (np.asarray(v, float).reshape(n, -1) for v in (q_err, qd_err, kd, kp_dot))
-    e0 = e + dt * (np.sum(kd_ * qd ** 2, axis=1) - 0.5 * np.sum(kpd * q ** 2, axis=1))
-    return np.clip(e0, floor, e_max)
+    q, qd, kd_, kpd = (np.asarray(v, float).ravel() for v in (q_err, qd_err, kd, kp_dot))
+    npl = q.size // n
+    if npl >= 8:  # numpy sums eight or more terms pairwise
+        q, qd, kd_, kpd = (v.reshape(n, npl) for v in (q, qd, kd_, kpd))
+        e0 = e + dt * (np.sum(kd_ * qd ** 2, axis=1) - 0.5 * np.sum(kpd * q ** 2, axis=1))
+        return np.clip(e0, floor, e_max)
+    # In floats, numpy's operations in numpy's order (a short row sums left to right): the
+    # same numbers in a fraction of the time of a dozen small array operations.
+    q, qd, kd_, kpd = q.tolist(), qd.tolist(), kd_.tolist(), kpd.tolist()
+    out = e.tolist()
+    for i in range(n):
+        j = i * npl
+        damping, rate = kd_[j] * (qd[j] * qd[j]), kpd[j] * (q[j] * q[j])
+        for j in range(j + 1, j + npl):
+            damping, rate = damping + kd_[j] * (qd[j] * qd[j]), rate + kpd[j] * (q[j] * q[j])
+        e0 = out[i] + dt * (damping - 0.5 * rate)
+        out[i] = e0 if e0 != e0 else min(max(e0, floor), e_max)  # NaN stays NaN, as in np.clip
+    return np.array(out)
 
 
 def random_instance(rng: np.random.Generator, params: Params) -> dict[str, np.ndarray]:
