@@ -141,7 +141,9 @@ def declare(params: Params) -> tuple[QpDeclaration, QpDeclaration]:
     eliminated by qd = qd1* + Z z (Z = nullspace_basis(J1), as `nullspace_function`); its
     decision variable is z.
 
-    Both take INPUT_NAMES; level 2 also takes ``qd1_star``. ``level2_qd(decl2)`` maps z to qd.
+    Both take INPUT_NAMES; level 2 also takes ``qd1_star`` and ``z_basis``, the null-space basis
+    Z of J1 (`nullspace_function`), a parameter so that one evaluation serves the level's data
+    and its map from z to qd (`build`). ``level2_qd(decl2)`` maps z to qd.
     Why the null-space form: DAQP, given Eq. 2b as equality rows, reports infeasibility on
     about 1% of random instances where level 1 ends with more than nv - m1 active joint
     bounds (a degenerate vertex: 18 equalities plus > 8 bounds on 26 variables); over z the
@@ -165,14 +167,14 @@ def declare(params: Params) -> tuple[QpDeclaration, QpDeclaration]:
     qd1_star = ca.MX.sym("qd1_star", nv)
     nz = nv - params.n_task1
     z = ca.MX.sym("z", nz)
-    zb = nullspace_function(params.n_task1, nv)(j1)
+    zb = ca.MX.sym("z_basis", nv, nz)  # nullspace_basis(J1)
     qd2 = qd1_star + ca.mtimes(zb, z)  # J1 qd2 = J1 qd1* (Eq. 2b)
     cost2 = _task_cost(params, j2, xd2, qd2)
     m = ca.mtimes(j2, zb)
     r0 = ca.mtimes(j2, qd1_star) - xd2  # level-2 task residual at z = 0
     free = -np.inf * ca.DM.ones(nz), np.inf * ca.DM.ones(nz)
     level2 = QpDeclaration(
-        x=z, p=dict(p, qd1_star=qd1_star), f=cost2, g=qd2[nb:], lbg=lbx[nb:], ubg=ubx[nb:],
+        x=z, p=dict(p, qd1_star=qd1_star, z_basis=zb), f=cost2, g=qd2[nb:], lbg=lbx[nb:], ubg=ubx[nb:],
         lbx=free[0], ubx=free[1], terms={"cost2": cost2}, outputs={"qd": qd2},
         data={"h": 2 * (ca.mtimes(m.T, m) + lam * ca.mtimes(zb.T, zb)),
               "c": 2 * (ca.mtimes(m.T, r0) + lam * ca.mtimes(zb.T, qd1_star)),
@@ -197,7 +199,8 @@ def build(params: Params, solver: str = "daqp", solver_options: dict | None = No
     p_mx = {name: ca.MX.sym(name, *shapes[name]) for name in INPUT_NAMES}
     r1 = qp_build.solve_declared(level1, NAME + "_level1", list(p_mx.values()), solver,
                                  solver_options)
-    p2 = list(p_mx.values()) + [r1.x]
+    z_basis = nullspace_function(params.n_task1, params.nv)(p_mx["J1"])  # once for both uses
+    p2 = list(p_mx.values()) + [r1.x, z_basis]
     r2 = qp_build.solve_declared(level2, NAME + "_level2", p2, solver, solver_options)
     qd1 = r1.x
     qd = level2_qd(level2)(r2.x, *p2)

@@ -269,7 +269,8 @@ def solve_ipopt_ik_cascade(params: ik_cascade.Params, instance: dict) -> dict[st
     inst = ik_cascade.check_instance(params, instance)
     level1, level2 = _ipopt_solvers(ik_cascade.NAME, params)
     qd1, f1 = _ipopt(level1, inst)
-    p2 = {**inst, "qd1_star": qd1}
+    p2 = {**inst, "qd1_star": qd1,
+          "z_basis": np.array(ik_cascade.nullspace_function(params.n_task1, params.nv)(inst["J1"]))}
     z, f2 = _ipopt(level2, p2)
     d2 = level2[0]
     qd = np.array(ik_cascade.level2_qd(d2)(z, *[p2[k] for k in d2.p_names()])).ravel()

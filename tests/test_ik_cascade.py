@@ -115,6 +115,15 @@ def test_joint_bounds_on_both_levels(params, solved):
             assert np.all(q_next >= inst["q_min"] - 1e-11) and np.all(q_next <= inst["q_max"] + 1e-11)
 
 
+def test_nullspace_function_is_nullspace_basis():
+    rng = np.random.default_rng(6)
+    j1 = rng.normal(size=(22, 26))
+    z = np.array(ik_cascade.nullspace_function(22, 26)(j1))
+    np.testing.assert_array_equal(z, np.array(ik_cascade.nullspace_basis(ca.DM(j1))))
+    np.testing.assert_allclose(j1 @ z, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z, np.eye(4), atol=1e-12)
+
+
 def test_nullspace_basis():
     rng = np.random.default_rng(5)
     j1 = rng.normal(size=(18, 26))
@@ -133,6 +142,7 @@ def test_explicit_qp_data_equals_differentiated(params):
     rng = np.random.default_rng(7)
     inst = ik_cascade.random_instance(rng, params)
     inst["qd1_star"] = rng.normal(size=params.nv)
+    inst["z_basis"] = np.array(ik_cascade.nullspace_function(params.n_task1, params.nv)(inst["J1"]))
     for decl in ik_cascade.declare(params):
         assert_explicit_data_matches_ad(decl, inst)
 
