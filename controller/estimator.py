@@ -55,7 +55,7 @@ class ContactEstimator:
         """f_i = J_i^{T+} r_i for the four legs (12) at the model's state: J_i (3x5) leg i's
         contact Jacobian on its own joints, r_i the residual on those joints; by the normal
         equations (J_i J_i^T) f_i = J_i r_i, one batched solve."""
-        J = self.model.contact_jacobian()[self._block_rows, self._block_cols]   # (4, 3, 5)
+        J = self.model.contact_jacobian(copy=False)[self._block_rows, self._block_cols]   # (4, 3, 5)
         rhs = (J @ r[self._cols][:, :, None])                                    # (4, 3, 1)
         return np.linalg.solve(J @ J.transpose(0, 2, 1), rhs).reshape(12)
 

@@ -123,7 +123,7 @@ class IKTaskStack:
             J1[18 + i] = a @ m.wheel_angular_jacobian(i)
             xd1[18 + i] = a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom_T[i])
         xd1[18:] *= g.shank
-        J1[:3], J1[3:6], J1[6:18] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian()
+        J1[:3], J1[3:6], J1[6:18] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(copy=False)
         xd1[:3] = com_vel_ref + g.com * (com_pos_ref - m.com())
         xd1[3:6] = g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T)
         xd1[6:18] = (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel()

@@ -84,13 +84,15 @@ class RobotModel:
         self._state, self._cache = None, {}
 
     # -- dynamics ---------------------------------------------------------------------------
-    def mass_matrix(self) -> np.ndarray:
+    def mass_matrix(self, copy: bool = True) -> np.ndarray:
+        """M(q), 26x26. With ``copy`` False, the array kept for this state, which the caller must
+        not modify."""
         M = self._cache.get("M")
         if M is None:  # the upper triangle as computed, mirrored (and -0.0 as +0.0, as triu + triu.T gave)
             M = self.data.M + 0.0
             np.copyto(M, M.T, where=self._lower_mask)  # numpy copies the overlapping source first
             self._cache["M"] = M
-        return M.copy()
+        return M.copy() if copy else M
 
     def nonlinear_effects(self) -> np.ndarray:
         """h = C(q, v) v + g(q)."""
@@ -104,7 +106,10 @@ class RobotModel:
 
     def wheel_centres(self) -> np.ndarray:
         """4x3 wheel-centre positions (world)."""
-        return np.array([self.data.oMf[f].translation for f in self.foot_frames])
+        oMf, p = self.data.oMf, np.empty((4, 3))
+        for i, f in enumerate(self.foot_frames):
+            p[i] = oMf[f].translation
+        return p
 
     def feet_positions(self) -> np.ndarray:
         """4x3 contact-point positions (world): the lowest point of each wheel sphere."""
@@ -114,12 +119,7 @@ class RobotModel:
 
     def foot_jacobian(self, leg: int) -> np.ndarray:
         """3x26 Jacobian of leg `leg`'s contact-point velocity in the world frame."""
-        key = ("Jfoot", leg)
-        J = self._cache.get(key)
-        if J is None:
-            J6 = self._wheel_jacobian(leg)
-            J = self._cache[key] = J6[:3] - self._skew_contact @ J6[3:]
-        return J.copy()
+        return self._contact_jacobian()[3 * leg:3 * leg + 3].copy()
 
     def _wheel_jacobian(self, leg: int) -> np.ndarray:
         """6x26 Jacobian of leg `leg`'s wheel frame (LOCAL_WORLD_ALIGNED), kept per state (the
@@ -142,12 +142,21 @@ class RobotModel:
         """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""
         return self.data.oMi[self._hip_pitch[leg]].rotation[:, 2].copy()
 
-    def contact_jacobian(self) -> np.ndarray:
-        """Jc, 12x26: the four feet stacked LF, RF, LB, RB."""
+    def contact_jacobian(self, copy: bool = True) -> np.ndarray:
+        """Jc, 12x26: the four feet stacked LF, RF, LB, RB. With ``copy`` False, the array kept
+        for this state, which the caller must not modify."""
+        return self._contact_jacobian().copy() if copy else self._contact_jacobian()
+
+    def _contact_jacobian(self) -> np.ndarray:
+        """Jc kept per state (the estimator and the controller tick both read it at one state).
+        Not to be modified."""
         Jc = self._cache.get("Jc")
-        if Jc is None:  # the estimator and the controller tick both read it at one state
-            Jc = self._cache["Jc"] = np.vstack([self.foot_jacobian(i) for i in range(4)])
-        return Jc.copy()
+        if Jc is None:
+            Jc = self._cache["Jc"] = np.empty((12, self.model.nv))
+            for leg in range(4):
+                J6 = self._wheel_jacobian(leg)
+                Jc[3 * leg:3 * leg + 3] = J6[:3] - self._skew_contact @ J6[3:]
+        return Jc
 
     def com(self) -> np.ndarray:
         return self.data.com[0].copy()

@@ -107,12 +107,12 @@ class WalkController:
             self.ik.resync(q)
         # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
         com_measured = self.com_measured = m.com()
-        jc_act = m.contact_jacobian()[:, 6:]
+        jc_act = m.contact_jacobian(copy=False)[:, 6:]  # read only
         h = m.nonlinear_effects()
         com_ref = self.com.reference(t)
         inputs = force_inputs(m.mass, measured_feet, com_measured, com_ref[:, 2], self.planner.contact_mask)
         variable = isinstance(ff, VariableFeedforward)
-        mass_matrix = m.mass_matrix() if variable else None
+        mass_matrix = m.mass_matrix(copy=False) if variable else None  # read only
         f = None if variable else ff.forces(inputs, jc_act)
         feet_ref, feet_vel = self.planner.feet_reference(t)
         qd_cmd, com_pos_ref = self.ik.step(com_ref, self.planner.feet[:, 2].mean() + self.com.com_height,
