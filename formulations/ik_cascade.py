@@ -18,8 +18,10 @@ Eq. 2b is imposed by parametrizing level 2 over the null space of J1 (qd = qd1* 
 the equality form; qd1* is feasible for level 2 (z = 0), so level 2 is feasible whenever
 level 1 is. One casadi Function solves both levels (two conic calls in one graph). The
 verification model (studies/reference_motion.py) keeps Eq. 2b as written. Each level's QP
-data are written out in matrix form (``declare(...)[i].data``), which keeps the generated C
-at 0.2 MB (about 3 s of gcc -O3) instead of 4 MB of differentiated SX.
+data are written out in matrix form (``declare(...)[i].data``) instead of 4 MB of
+differentiated SX; the null-space basis is one scalar (SX) function, evaluated once per call
+(`nullspace_function`): the generated C is 0.9 MB, about 9 s of gcc -O3, and its evaluation
+a third of the matrix-valued form's (36 against 108 us on recorded walk inputs).
 """
 from __future__ import annotations
 

@@ -115,6 +115,29 @@ def test_joint_bounds_on_both_levels(params, solved):
             assert np.all(q_next >= inst["q_min"] - 1e-11) and np.all(q_next <= inst["q_max"] + 1e-11)
 
 
+def _nullspace_full_q(j1, eps=1e-9):
+    """The earlier form of `nullspace_basis`: the full Q accumulated, its last columns kept."""
+    m1, nv = j1.shape
+    a, q = j1.T.copy(), np.eye(nv)
+    for k in range(m1):
+        x = a[k:, k]
+        v = x.copy()
+        v[0] += (1.0 if x[0] >= 0 else -1.0) * np.linalg.norm(x)
+        n = np.linalg.norm(v)
+        v = v / n if n > eps else 0 * v
+        a[k:, :] -= 2 * np.outer(v, v @ a[k:, :])
+        q[:, k:] -= 2 * np.outer(q[:, k:] @ v, v)
+    return q[:, m1:]
+
+
+def test_nullspace_basis_agrees_with_the_full_q_form():
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        j1 = rng.normal(size=(22, 26)) * rng.uniform(0.1, 10.0, size=(22, 1))
+        z = np.array(ik_cascade.nullspace_function(22, 26)(j1))
+        np.testing.assert_allclose(z, _nullspace_full_q(j1), rtol=0, atol=1e-13)
+
+
 def test_nullspace_function_is_nullspace_basis():
     rng = np.random.default_rng(6)
     j1 = rng.normal(size=(22, 26))
