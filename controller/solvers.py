@@ -13,6 +13,8 @@ import numpy as np
 
 from vsloco.formulations.runtime import FastCall
 
+_sum = np.add.reduce
+
 
 class Outputs(Mapping):
     """A solve's outputs by name, read lazily from the solver's buffers: each access returns a
@@ -39,9 +41,15 @@ class Outputs(Mapping):
         """Whether the named outputs are all finite, read in place (their nonzeros: a sparse
         output's structural zeros are finite)."""
         for n in names:
-            if not np.isfinite(self._raw[n]).all():
+            raw = self._raw[n]
+            total = float(_sum(raw))  # finite, so is every term; an overflow checks one by one
+            if not (total - total == 0.0 or np.isfinite(raw).all()):
                 return False
         return True
+
+    def flag(self, name: str) -> float:
+        """The first entry of output `name` (a flag such as ``success``), without a copy."""
+        return float(self._raw[name][0])
 
     def __contains__(self, name) -> bool:  # Mapping's would copy the output to test for it
         return name in self._shape
@@ -110,10 +118,12 @@ def _copy_inputs(inputs: dict) -> dict[str, np.ndarray]:
 
 def solved(out: dict | None, *names: str) -> bool:
     """The call returned, reported success, and the named outputs are finite."""
-    if out is None or "success" in out and not float(np.ravel(out["success"])[0]) > 0.5:
+    if out is None:
         return False
     if isinstance(out, Outputs):
-        return out.all_finite(names)
+        return not ("success" in out and not out.flag("success") > 0.5) and out.all_finite(names)
+    if "success" in out and not float(np.ravel(out["success"])[0]) > 0.5:
+        return False
     for n in names:
         if not np.isfinite(out[n]).all():
             return False
