@@ -91,7 +91,9 @@ _BUFFERS: dict[int, tuple] = {}
 
 def _native_buffers(n_feet: int) -> tuple:
     """The C kernel's input (pitch columns) and output buffers for `n_feet` legs and their
-    addresses, made once; the kernel writes every nonzero of the output, whose zeros stay."""
+    addresses, made once per process (so `z_stiffness_map` is not reentrant across threads;
+    the project runs in processes); the kernel writes every nonzero of the output, whose zeros
+    stay, and callers get a copy."""
     bufs = _BUFFERS.get(n_feet)
     if bufs is None:
         sub, a = np.zeros((3 * n_feet, 3 * n_feet)), np.zeros((n_feet, 3 * n_feet))

@@ -62,10 +62,20 @@ def load_kernel(stem: str, source: str, cflags: tuple[str, ...], symbol: str, ar
         fn = None
         if os.environ.get(env_switch, "1") != "0":
             try:
-                fn = getattr(ctypes.CDLL(str(compile_kernel(stem, source, cflags))), symbol)
+                lib = ctypes.CDLL(str(compile_kernel(stem, source, cflags)))
+                fn = getattr(lib, symbol)
                 fn.restype = ctypes.c_int
                 fn.argtypes = argtypes
+                _libraries[stem] = lib
             except (RuntimeError, OSError, AttributeError):
                 fn = None
         _loaded[stem] = fn
     return _loaded[stem]
+
+
+_libraries: dict[str, ctypes.CDLL] = {}
+
+
+def loaded_library(stem: str) -> ctypes.CDLL | None:
+    """The library `load_kernel` loaded for `stem` in this process (its other functions), or None."""
+    return _libraries.get(stem)

@@ -307,7 +307,11 @@ def tank_update(e_tank, q_err, qd_err, kp_dot, kd, dt: float, e_max: float, floo
     e = np.asarray(e_tank, float)
     n = e.shape[0]
     q, qd, kd_, kpd = (np.asarray(v, float).ravel() for v in (q_err, qd_err, kd, kp_dot))
-    npl = q.size // n
+    npl = q.size // n if n else 0
+    if not (npl > 0 and q.size == qd.size == kd_.size == kpd.size == n * npl):
+        raise ValueError(f"tank_update: q_err, qd_err, kd and kp_dot need the same number of "
+                         f"entries, a positive multiple of the {n} tanks; got {q.size}, {qd.size}, "
+                         f"{kd_.size}, {kpd.size}")
     if npl >= 8:  # numpy sums eight or more terms pairwise
         q, qd, kd_, kpd = (v.reshape(n, npl) for v in (q, qd, kd_, kpd))
         e0 = e + dt * (np.sum(kd_ * qd ** 2, axis=1) - 0.5 * np.sum(kpd * q ** 2, axis=1))

@@ -29,7 +29,7 @@ import ctypes
 
 import numpy as np
 
-from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path, load_kernel
+from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path, load_kernel, loaded_library
 from vsloco.sim import contact_native
 
 _KERNEL = r"""
@@ -296,9 +296,11 @@ class PhysicsModel:
         """N, Nm. The generalized forces of the last step (DART's dof order)."""
         self.ws = np.zeros((nb, 24))
         self._keep = (parent, dof, tp, tc, axis)
-        for a in (centres, spatial, base):
-            if not (a.flags.c_contiguous and a.dtype == np.float64):
-                raise ValueError("buffers must be C-contiguous float64")
+        nw = len(wheels)
+        for a, shape in ((centres, (nw, 3)), (spatial, (nw, 6)), (base, (nd,))):
+            if not (a.flags.c_contiguous and a.dtype == np.float64 and a.shape == shape):
+                raise ValueError(f"buffers must be C-contiguous float64 of shapes (n_wheels, 3), "
+                                 f"(n_wheels, 6) and (n_dofs,); got {a.shape}")
         ptr = lambda a: a.ctypes.data  # noqa: E731
         self.words = np.array([nb, len(wheels), nd, ptr(parent), ptr(dof), ptr(tp), ptr(tc), ptr(axis),
                                ptr(self.wheel_bodies), ptr(self.ws), ptr(centres), ptr(spatial),
@@ -307,7 +309,9 @@ class PhysicsModel:
         self.step = fn
         """The C step: step(ptr, contact_words(args), positions*, velocities*) -> the pair
         loop's result (m >= 0: `gen` written; -1, -2: only `centres` and `spatial`)."""
-        lib = ctypes.CDLL(str(library_path()))
+        lib = loaded_library(_STEM)  # the library `fn` came from
+        if lib is None:
+            raise ValueError("the physics kernel's library is not loaded (physics_native.load)")
         self._fk = getattr(lib, "vsloco_fk")
         self._fk.restype, self._fk.argtypes = ctypes.c_int, [ctypes.c_void_p] * 3
         self._jtf = getattr(lib, "vsloco_jtf")
@@ -329,9 +333,14 @@ class PhysicsModel:
     def jtf(self, which, force, point) -> np.ndarray:
         """`gen` = `base` + the contact forces' generalized forces at the state of the last `fk`
         (or step): forces (m, 3) at world points (m, 3) on the wheels `which` (m,)."""
-        which = np.ascontiguousarray(which, dtype=np.int64)
-        force = np.ascontiguousarray(force, dtype=float).reshape(-1, 3)
-        point = np.ascontiguousarray(point, dtype=float).reshape(-1, 3)
+        which = np.ascontiguousarray(which, dtype=np.int64).reshape(-1)
+        force = np.ascontiguousarray(force, dtype=float)
+        point = np.ascontiguousarray(point, dtype=float)
+        m = len(which)
+        if force.shape != (m, 3) or point.shape != (m, 3):
+            raise ValueError(f"force and point must be ({m}, 3) for {m} contacts")
+        if m and not (0 <= which.min() and which.max() < len(self.wheel_bodies)):
+            raise ValueError(f"wheel indices must lie in [0, {len(self.wheel_bodies)})")
         self._jtf(self.ptr, len(which), which.ctypes.data, force.ctypes.data, point.ctypes.data)
         return self.gen
 
@@ -339,6 +348,10 @@ class PhysicsModel:
         """The address of the pair loop's arguments `args` (`CompliantContact._native_args`)
         packed as int64 words, repacked when they change."""
         if args is not self._contact_args:
+            # the pair loop must read the buffers the kinematics write, for these wheels
+            if (args[5], args[6], args[11]) != (self.centres.ctypes.data, self.spatial.ctypes.data,
+                                                len(self.wheel_bodies)):
+                raise ValueError("the contact's buffers are not the kernel's")
             self._contact_words[:] = args
             self._contact_args = args
         return self._contact_ptr

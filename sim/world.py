@@ -23,6 +23,8 @@ foot forces.
 """
 from __future__ import annotations
 
+import warnings
+
 import dartpy as dart
 import numpy as np
 
@@ -147,16 +149,25 @@ class World:
         self._world_frame = dart.dynamics.Frame.World()
         self._pv = np.zeros((2, self.skel.getNumDofs()))  # DART's positions, velocities
         self._pv_fresh = False  # _pv holds the current state (read by joint_state)
+        self._pv_time = -1.0  # DART's time at that read
         self._pos, self._vel = self._pv  # views, cheaper to index than the 2-D array
         self._pv_ptrs = (self._pos.ctypes.data, self._vel.ctypes.data)
-        self.physics: physics_native.PhysicsModel | None = None
+        self.physics = self._physics_kernel()
         """The compliant step's C kernel (`sim.physics_native`), None where it is not used: rigid
         contact, no C compiler, or `VSLOCO_PHYSICS_NATIVE=0` or `VSLOCO_CONTACT_NATIVE=0`."""
-        if self.contact is not None and self.contact.native is not None:
-            fn = physics_native.load()
-            if fn is not None:
-                self.physics = physics_native.PhysicsModel(fn, self.skel, self.wheels, self.contact.centres_in,
-                                                           self.contact.spatial_in, self._forces)
+
+    def _physics_kernel(self) -> physics_native.PhysicsModel | None:
+        if self.contact is None or self.contact.native is None:
+            return None
+        fn = physics_native.load()
+        if fn is None:
+            return None
+        try:
+            return physics_native.PhysicsModel(fn, self.skel, self.wheels, self.contact.centres_in,
+                                               self.contact.spatial_in, self._forces)
+        except ValueError as exc:  # a tree the kernel does not take: DART's own path serves
+            warnings.warn(f"physics kernel not used: {exc}", RuntimeWarning, stacklevel=3)
+            return None
 
     TERRAIN_RADIUS = (2.0, 3.0)
     """m. Rigid contact: a box takes part in collisions once its footprint comes within the first radius of
@@ -245,7 +256,7 @@ class World:
         pos, vel = self._pos, self._vel
         pos[:] = self.skel.getPositions()
         vel[:] = self.skel.getVelocities()
-        self._pv_fresh = True
+        self._pv_fresh, self._pv_time = True, self.world.getTime()
         jd = self.joint_dofs
         return pos[jd], vel[jd]
 
@@ -271,6 +282,7 @@ class World:
         if self.physics is not None:
             self._step_native(tau)
             return
+        self._pv_fresh = False
         self.skel.setForces(self._forces)
         if self.contact is not None:
             self._step_compliant(tau)
@@ -301,7 +313,7 @@ class World:
         (`sim.physics_native`); the Python paths of `CompliantContact` serve the steps the
         kernel's pair loop leaves to them (the broad phase due, a centre inside a box)."""
         ph, contact = self.physics, self.contact
-        if not self._pv_fresh:
+        if not (self._pv_fresh and self._pv_time == self.world.getTime()):  # else the read is this state's
             self._pos[:] = self.skel.getPositions()
             self._vel[:] = self.skel.getVelocities()
         self._pv_fresh = False

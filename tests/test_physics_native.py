@@ -152,3 +152,33 @@ def test_the_step_reuses_joint_state_s_read_only_while_it_is_current():
     assert a.skel.getPositions().tobytes() == b.skel.getPositions().tobytes()
     assert a.skel.getVelocities().tobytes() == b.skel.getVelocities().tobytes()
     assert a.f_true.tobytes() == b.f_true.tobytes() and a.f_true.any()
+
+
+def test_a_read_left_stale_by_a_direct_dart_step_is_not_reused():
+    from vsloco.controller.model import RobotModel
+    q0 = runner.build_initial_state(RobotModel(), RunConfig(), 0.0)
+    a, b = _world(), _world()
+    tau = np.full(20, 3.0)
+    for w in (a, b):
+        w.set_state(q0, np.zeros(26))
+        w.step(tau)
+    a.joint_state()  # read, then DART steps on its own: the read is of an earlier time
+    for w in (a, b):
+        w.world.step()
+    a.step(tau)
+    b.step(tau)
+    assert a.skel.getPositions().tobytes() == b.skel.getPositions().tobytes()
+
+
+def test_bad_contact_arrays_are_refused_before_the_c_code_reads_them():
+    ph = _world().physics
+    with pytest.raises(ValueError, match=r"\(2, 3\)"):
+        ph.jtf([0, 1], [[0.0, 0.0, 100.0]], [[0.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="wheel indices"):
+        ph.jtf([4], [[0.0, 0.0, 100.0]], [[0.0, 0.0, 0.0]])
+
+
+def test_a_cache_moved_after_the_first_world_does_not_break_the_next(monkeypatch, tmp_path):
+    _world()
+    monkeypatch.setenv("VSLOCO_CACHE", str(tmp_path / "elsewhere"))
+    assert World(get_terrain("flat")).physics is not None  # the library loaded once serves
