@@ -150,6 +150,7 @@ class World:
         self._pv = np.zeros((2, self.skel.getNumDofs()))  # DART's positions, velocities
         self._pv_fresh = False  # _pv holds the current state (read by joint_state)
         self._pv_time = -1.0  # DART's time at that read
+        self._dart_time = self.world.getTime
         self._pos, self._vel = self._pv  # views, cheaper to index than the 2-D array
         self._pv_ptrs = (self._pos.ctypes.data, self._vel.ctypes.data)
         self.physics = self._physics_kernel()
@@ -256,7 +257,7 @@ class World:
         pos, vel = self._pos, self._vel
         pos[:] = self.skel.getPositions()
         vel[:] = self.skel.getVelocities()
-        self._pv_fresh, self._pv_time = True, self.world.getTime()
+        self._pv_fresh, self._pv_time = True, self._dart_time()
         jd = self.joint_dofs
         return pos[jd], vel[jd]
 
@@ -313,7 +314,7 @@ class World:
         (`sim.physics_native`); the Python paths of `CompliantContact` serve the steps the
         kernel's pair loop leaves to them (the broad phase due, a centre inside a box)."""
         ph, contact = self.physics, self.contact
-        if not (self._pv_fresh and self._pv_time == self.world.getTime()):  # else the read is this state's
+        if not (self._pv_fresh and self._pv_time == self._dart_time()):  # else the read is this state's
             self._pos[:] = self.skel.getPositions()
             self._vel[:] = self.skel.getVelocities()
         self._pv_fresh = False
