@@ -12,8 +12,7 @@ from vsloco.controller.params import EstimatorParams
 from vsloco.controller.variable_stiffness import z_stiffness_map, z_stiffness_map_pinv
 from vsloco.sim import runner
 from vsloco.sim.config import RunConfig
-
-DISCRETE = ("contact", "phase", "swing_leg", "solver_failures", "t", "kc_z_des", "kd")
+from walk_compare import assert_walks_agree, walk_log
 
 
 def _bent_states(n: int, seed: int = 0):
@@ -54,26 +53,9 @@ def test_leg_forces_agree_with_the_svd_least_squares():
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10 * np.abs(b).max())
 
 
-def _walk(tmp_path, name: str) -> dict:
-    runner.run(RunConfig(scenario="walk", terrain="steps", duration=2.0, mode="variable"), tmp_path / name,
-               progress=False)
-    with np.load(tmp_path / name / "log.npz") as data:
-        return {k: data[k] for k in data.files if k not in ("meta", "schema")}
-
-
 def test_a_walk_with_the_closed_forms_stays_within_solver_tolerance_of_the_svd_walk(tmp_path, monkeypatch):
-    new = _walk(tmp_path, "closed")
+    new = walk_log(tmp_path, "closed", 2.0)
     monkeypatch.setattr(variable_stiffness, "z_stiffness_map", z_stiffness_map_pinv)
     monkeypatch.setattr(feedforward, "z_stiffness_map", z_stiffness_map_pinv)
     monkeypatch.setattr(ContactEstimator, "leg_forces", ContactEstimator.leg_forces_lstsq)
-    old = _walk(tmp_path, "svd")
-    assert sorted(new) == sorted(old)
-    assert not all(np.array_equal(new[k], old[k]) for k in new)  # the two paths did run
-    for name in sorted(new):
-        a, b = new[name], old[name]
-        assert a.shape == b.shape, name
-        if name in DISCRETE:
-            np.testing.assert_array_equal(a, b, err_msg=name)
-        else:  # DAQP's tolerances are 1e-6 and finer; the walks differ by round-off, grown
-            scale = max(float(np.nanmax(np.abs(b))), 1.0)
-            np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-6 * scale, err_msg=name)
+    assert_walks_agree(new, walk_log(tmp_path, "svd", 2.0))

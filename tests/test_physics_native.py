@@ -12,9 +12,9 @@ from vsloco.sim import runner
 from vsloco.sim.config import RunConfig
 from vsloco.sim.terrain import get_terrain
 from vsloco.sim.world import World
+from walk_compare import assert_walks_agree, walk_log
 
 WORLD = dart.dynamics.Frame.World()
-DISCRETE = ("contact", "phase", "swing_leg", "solver_failures", "t", "kc_z_des", "kd")
 
 
 def _world():
@@ -105,31 +105,14 @@ def test_a_step_with_the_kernel_is_a_step_with_dart_s_external_forces():
     assert len(arrays) >= 2 and -2 in returns and sum(m >= 0 for m in returns) > 150, (len(arrays), returns)
 
 
-def _walk(tmp_path, name: str) -> dict:
-    runner.run(RunConfig(scenario="walk", terrain="steps", duration=1.5, mode="variable"), tmp_path / name,
-               progress=False)
-    with np.load(tmp_path / name / "log.npz") as data:
-        return {k: data[k] for k in data.files if k not in ("meta", "schema")}
-
-
 def test_a_walk_with_the_kernel_is_the_walk_without_it_up_to_round_off(tmp_path, monkeypatch):
     if _world().physics is None:
         pytest.skip("no C compiler")
-    new = _walk(tmp_path, "kernel")
+    new = walk_log(tmp_path, "kernel", 1.5)
     monkeypatch.setenv("VSLOCO_PHYSICS_NATIVE", "0")
     monkeypatch.delitem(native._loaded, "physics_native")  # the loader caches per process
     assert World(get_terrain("flat")).physics is None
-    old = _walk(tmp_path, "dart")
-    assert sorted(new) == sorted(old)
-    assert not all(np.array_equal(new[k], old[k]) for k in new)  # the two paths did run
-    for name in sorted(new):
-        a, b = new[name], old[name]
-        assert a.shape == b.shape, name
-        if name in DISCRETE:
-            np.testing.assert_array_equal(a, b, err_msg=name)
-        else:
-            scale = max(float(np.nanmax(np.abs(b))), 1.0)
-            np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-6 * scale, err_msg=name)
+    assert_walks_agree(new, walk_log(tmp_path, "dart", 1.5))
 
 
 def test_the_step_reuses_joint_state_s_read_only_while_it_is_current():
