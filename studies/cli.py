@@ -192,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--n", type=_positive_int, default=None, metavar="N",
                        help="population study: runs per mode (default 20)")
     study.add_argument("--quick", action="store_true",
-                       help="population study: a smoke test (a few short runs)")
+                       help="population study: a smoke test (a few short runs); tank study: two "
+                            "push phases instead of eight")
     study.add_argument("--modes", default=None, metavar="LABELS",
                        help="population study: comma-separated mode labels to run (default all: "
                             "variable,high,low,variable_no_adaptation)")
@@ -592,8 +593,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.replay:
         _replay("rerun_module")
     from vsloco.studies.sweep import SweepError, SweepOptions
-    if args.name != "population" and (args.n is not None or args.quick or args.modes or args.reference):
-        return _fail(f"--n/--quick/--modes/--reference: only the population study takes them, not {args.name!r}")
+    if args.name != "population" and (args.n is not None or args.modes or args.reference):
+        return _fail(f"--n/--modes/--reference: only the population study takes them, not {args.name!r}")
+    if args.quick and args.name not in ("population", "tank"):
+        return _fail(f"--quick: only the population and tank studies take it, not {args.name!r}")
     runner, fixed_keys = _study(args.name)
     base = study_config(args, fixed_keys)
     if args.address is not None and args.engine != "ray":
@@ -618,6 +621,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         except PopulationError as exc:
             return _fail(str(exc))
         extra = {"n": args.n, "quick": args.quick, "modes": modes, "reference": args.reference}
+    elif args.name == "tank":
+        extra = {"quick": args.quick}
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
     if _is_sweep_folder(out_dir):  # resumed on purpose: the sweep skips the runs it already holds
         pass

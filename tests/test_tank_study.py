@@ -72,31 +72,70 @@ def test_leg_metrics_show_the_injection_without_the_rows_and_the_bound_with_them
         assert held[leg]["min_tank_J"] == E_MAX
 
 
-def test_tank_study_runs_both_variants_under_the_disturbances(tmp_path, monkeypatch):
+def test_tank_study_runs_both_variants_at_every_push_phase(tmp_path, monkeypatch):
     from vsloco.sim import runner
     monkeypatch.setattr(runner, "run", fake_run)
     lines = []
     out = tank_study.run_tank_study(RunConfig(duration=6.0), tmp_path, log=lines.append, progress=False)
-    rows = out["rows"]
-    assert list(rows) == ["tank", "no_tank"]
-    for label, rows_on in (("tank", True), ("no_tank", False)):
-        cfg = load_config(tmp_path / label / "config.toml")
-        assert (cfg.scenario, cfg.mode, cfg.terrain, cfg.duration) == ("walk", "variable", "flat", 6.0)
-        assert cfg.stiffness_qp.tank_rows is rows_on
-        assert [p.t_s for p in cfg.sim.pushes] == [2.0, 4.0]  # each ends a second before the run
-        assert [p.force_N[1] for p in cfg.sim.pushes] == [tank_study.PUSH_FORCE_N, -tank_study.PUSH_FORCE_N]
-        assert cfg.controller.cartesian_stiffness.switch_period_s == tank_study.SWITCH_PERIOD_S
-    assert rows["tank"]["upright"] is True and rows["no_tank"]["upright"] is False
-    assert rows["no_tank"]["fell_at_s"] == 1.5 and rows["tank"]["fell_at_s"] is None
-    assert rows["no_tank"]["worst_window_injected_J"] == pytest.approx(200.0)
-    assert rows["tank"]["eq16_with_tank_failed_ticks"] == 0 and rows["no_tank"]["eq16_with_tank_failed_ticks"] > 0
+    rows, phases = out["rows"], tank_study.PUSH_PHASES_S
+    assert list(rows) == [f"{v}-p{p:.2f}" for p in phases for v in ("tank", "no_tank")]
+    assert "tank-p2.25" in rows and "no_tank-p3.75" in rows
+    for phase in phases:
+        for variant, rows_on in (("tank", True), ("no_tank", False)):
+            label = f"{variant}-p{phase:.2f}"
+            cfg = load_config(tmp_path / label / "config.toml")
+            assert (cfg.scenario, cfg.mode, cfg.terrain, cfg.duration) == ("walk", "variable", "flat", 6.0)
+            assert cfg.stiffness_qp.tank_rows is rows_on
+            # every 2 s from the phase, each ending (after 0.3 s) a second before the run does
+            times = [phase, phase + 2.0] if phase + 2.3 <= 5.0 else [phase]
+            assert [p.t_s for p in cfg.sim.pushes] == times
+            assert [p.force_N[1] for p in cfg.sim.pushes] == [tank_study.PUSH_FORCE_N, -tank_study.PUSH_FORCE_N][:len(times)]
+            assert cfg.controller.cartesian_stiffness.switch_period_s == tank_study.SWITCH_PERIOD_S
+            assert (rows[label]["variant"], rows[label]["phase_s"]) == (variant, phase)
+            assert rows[label]["push_times_s"] == times
+        assert rows[f"tank-p{phase:.2f}"]["upright"] is True and rows[f"no_tank-p{phase:.2f}"]["upright"] is False
+    one = rows["no_tank-p2.50"]
+    assert one["fell_at_s"] == 1.5 and rows["tank-p2.50"]["fell_at_s"] is None
+    assert one["worst_window_injected_J"] == pytest.approx(200.0)
+    summary = out["summary"]
+    n = len(phases)
+    assert summary["tank"]["runs"] == summary["no_tank"]["runs"] == n
+    assert summary["tank"]["errors"] == summary["no_tank"]["errors"] == 0
+    assert (summary["tank"]["upright"], summary["no_tank"]["upright"]) == (n, 0)
+    assert (summary["tank"]["phases_eq16_with_tank_fails"], summary["no_tank"]["phases_eq16_with_tank_fails"]) == (0, n)
+    assert summary["no_tank"]["eq16_with_tank_failed_ticks_total"] == n * 295
+    assert summary["tank"]["eq16_with_tank_failed_ticks_total"] == 0
+    assert summary["no_tank"]["worst_window_injected_median_J"] == pytest.approx(200.0)
+    assert summary["tank"]["worst_window_injected_max_J"] == pytest.approx(E_MAX)
+    assert summary["no_tank"]["min_tank_J"] == pytest.approx(E_MAX - 200.0)
     md = (tmp_path / "tank.md").read_text()
-    assert "| no_tank | LF | -200.00 | -200.00 | -195.00 | 295 | 200.00 | 200.00 | -195.00 |" in md
+    assert "| no_tank | 8 | 0 | 0 of 8 | 8 of 8 | 200.00 | 200.00 | 2360 | -195.00 |" in md
+    assert "| tank | 8 | 0 | 8 of 8 | 0 of 8 | 5.00 | 5.00 | 0 | 0.00 |" in md
+    assert "| no_tank-p2.50 | 2.50 | no | ok | no | 1.50 |" in md
+    assert "| no_tank-p3.25 | LF | -200.00 | -200.00 | -195.00 | 295 | 200.00 | 200.00 | -195.00 |" in md
     data = json.loads((tmp_path / "tank.json").read_text())
-    assert data["e_max_J"] == 5.0 and len(data["pushes"]) == 2
-    assert data["runs"]["tank"]["legs"]["LF"]["eq16_with_tank_failed_ticks"] == 0
-    assert [p.name for p in out["files"]] == ["tank.md", "tank.json", "results.csv", "tank.png"]
-    assert (tmp_path / "tank.png").stat().st_size > 1000
+    assert data["e_max_J"] == 5.0 and data["phases_s"] == list(phases)
+    assert len(data["runs"]) == 2 * n and data["summary"]["no_tank"]["phases_eq16_with_tank_fails"] == n
+    assert data["runs"]["tank-p3.00"]["legs"]["LF"]["eq16_with_tank_failed_ticks"] == 0
+    assert data["figure_phase_s"] in phases
+    assert [p.name for p in out["files"]] == ["tank.md", "tank.json", "results.csv", "tank.png", "tank_phases.png"]
+    assert all((tmp_path / name).stat().st_size > 1000 for name in ("tank.png", "tank_phases.png"))
+
+
+def test_the_figure_shows_the_phase_of_the_largest_no_tank_injection():
+    rows = {"no_tank-p2.00": {"variant": "no_tank", "phase_s": 2.0, "legs": {"LF": {}}, "worst_window_injected_J": 3.0},
+            "tank-p2.50": {"variant": "tank", "phase_s": 2.5, "legs": {"LF": {}}, "worst_window_injected_J": 9.0},
+            "no_tank-p2.50": {"variant": "no_tank", "phase_s": 2.5, "legs": None, "worst_window_injected_J": None},
+            "no_tank-p3.00": {"variant": "no_tank", "phase_s": 3.0, "legs": {"LF": {}}, "worst_window_injected_J": 7.0}}
+    assert tank_study.figure_phase(rows) == 3.0
+
+
+def test_quick_and_short_walks_run_fewer_phases():
+    assert list(tank_study.study_configs(RunConfig(), tank_study.QUICK_PHASES_S)) == [
+        "tank-p2.00", "no_tank-p2.00", "tank-p3.00", "no_tank-p3.00"]
+    # a 4.5 s walk: a first push must end by 3.5 s
+    assert tank_study.study_phases(RunConfig(duration=4.5)) == (2.0, 2.25, 2.5, 2.75, 3.0)
+    assert tank_study.study_phases(RunConfig(duration=2.0)) == (2.0,)  # none fits: one pushless phase
 
 
 def test_the_configuration_keeps_its_own_disturbances():
@@ -106,6 +145,9 @@ def test_the_configuration_keeps_its_own_disturbances():
                               "controller.cartesian_stiffness.switch_kz": 2e4})
     cfg = tank_study.disturbed(base)
     assert cfg.sim.pushes == (Push(0.5, 0.1, (10.0, 0.0, 0.0)),)
+    configs = tank_study.study_configs(base)  # one phase: its own pushes
+    assert list(configs) == ["tank", "no_tank"]
+    assert all(c.sim.pushes == cfg.sim.pushes for c in configs.values())
     cs = cfg.controller.cartesian_stiffness
     assert (cs.switch_period_s, cs.switch_kz, cfg.duration) == (0.5, 2e4, tank_study.DURATION_S)
 
@@ -114,6 +156,8 @@ def test_tank_study_refuses_its_swept_keys(capsys):
     from vsloco.studies import cli
     assert cli.main(["study", "tank", "--set", "stiffness_qp.tank_rows=false"]) == 2
     assert "stiffness_qp.tank_rows" in capsys.readouterr().err
+    assert cli.main(["study", "tank", "--n", "3"]) == 2
+    assert "--n" in capsys.readouterr().err
 
 
 def test_a_short_real_study_keeps_eq16_with_the_tank(tmp_path):
