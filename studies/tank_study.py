@@ -6,10 +6,9 @@ never bind, and the would-be tank keeps being tracked with its deficit), for eac
 push phases: the first push starts at each time of `PUSH_PHASES_S` (2 to 3.75 s in steps of
 0.25 s, one push period), the later ones every `PUSH_EVERY_S` after it. Several phases because
 the crawl is chaotic: how much energy the stiffness variation injects depends strongly on
-where in the gait the pushes land (on the same code, a no-tank run's worst window ranged from
-below E_max, where the rows never bind and both variants are identical, to several times
-E_max, from one phase to the next), so one disturbance set shows the tank at work or not by
-chance. All runs are one sweep, each in its own folder out_dir/<variant>-p<phase>/ (e.g.
+where in the gait the pushes land (over these eight phases, the no-tank runs' worst-window
+injection ranged from 2.8 J, below E_max, where the rows never bind and both variants are the
+same run, to 27.5 J), so one disturbance set shows the tank at work or not by chance. All runs are one sweep, each in its own folder out_dir/<variant>-p<phase>/ (e.g.
 `no_tank-p2.25`). From each log, per leg, the passivity audit (`vsloco.sim.passivity`) gives:
 
 - Eq. 16's margin: the smallest M_i(0, k) over the ticks (the audit's `eq16_margin_J`, from

@@ -158,6 +158,19 @@ def test_tank_study_refuses_its_swept_keys(capsys):
     assert "stiffness_qp.tank_rows" in capsys.readouterr().err
     assert cli.main(["study", "tank", "--n", "3"]) == 2
     assert "--n" in capsys.readouterr().err
+    assert cli.main(["study", "paper", "--quick"]) == 2
+    assert "--quick" in capsys.readouterr().err
+
+
+def test_quick_from_the_cli_runs_two_phases(tmp_path, monkeypatch):
+    from vsloco.sim import runner
+    from vsloco.studies import cli
+    monkeypatch.setattr(runner, "run", fake_run)
+    out = tmp_path / "study"
+    assert cli.main(["study", "tank", "--quick", "--duration", "6", "--out", str(out), "--no-progress"]) == 0
+    data = json.loads((out / "tank.json").read_text())
+    assert list(data["runs"]) == ["tank-p2.00", "no_tank-p2.00", "tank-p3.00", "no_tank-p3.00"]
+    assert data["phases_s"] == list(tank_study.QUICK_PHASES_S) and (out / "tank_phases.png").exists()
 
 
 def test_a_short_real_study_keeps_eq16_with_the_tank(tmp_path):
