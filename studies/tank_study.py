@@ -77,7 +77,7 @@ PUSH_S = 0.3
 """s. Duration of each push."""
 PUSH_PHASES_S = (2.0, 2.25, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75)
 """s. Start of the first push, one phase of the study each (the walk is under way by 2 s); the
-phases span one push period in steps of a little more than a tenth of the crawl's cycle."""
+phases span one push period (`PUSH_EVERY_S`) in steps of 0.25 s."""
 QUICK_PHASES_S = (2.0, 3.0)
 """s. The phases of `--quick` (a smoke test: four runs)."""
 PUSH_EVERY_S = 2.0
