@@ -363,12 +363,15 @@ def _run_row(variant: str, phase: float | None, cfg: RunConfig, sweep_row: dict,
 
 
 def figure_phase(rows: dict[str, dict]) -> float | None:
-    """The phase whose no-tank run injected the most over its worst window (the first phase
-    when no no-tank run left a log)."""
+    """The phase whose no-tank run injected the most over its worst window, among the phases
+    where both variants stayed upright (a fall's own injection is not the tank's case), else
+    among all; the first phase when no no-tank run left a log."""
     logged = [r for r in rows.values() if r["variant"] == "no_tank" and r["legs"]]
     if not logged:
         return next(iter(rows.values()))["phase_s"]
-    return max(logged, key=lambda r: r["worst_window_injected_J"])["phase_s"]
+    fell = {r["phase_s"] for r in rows.values() if r.get("upright") is False}
+    upright = [r for r in logged if r["phase_s"] not in fell]
+    return max(upright or logged, key=lambda r: r["worst_window_injected_J"])["phase_s"]
 
 
 def _figures(rows: dict[str, dict], plan: dict, out_dir: Path) -> list[Path]:

@@ -191,3 +191,14 @@ def test_a_short_real_study_keeps_eq16_with_the_tank(tmp_path):
     for label in rows:
         assert (tmp_path / label / LOG_NAME).exists() and (tmp_path / label / "summary.json").exists()
     assert (tmp_path / "tank.png").exists()
+
+
+def test_the_figure_prefers_a_phase_where_both_variants_stayed_upright():
+    def row(variant, phase, injected, upright):
+        return {"variant": variant, "phase_s": phase, "legs": {"LF": {}}, "worst_window_injected_J": injected,
+                "upright": upright}
+    rows = {"tank-p2.25": row("tank", 2.25, 5.0, False), "no_tank-p2.25": row("no_tank", 2.25, 27.5, False),
+            "tank-p3.50": row("tank", 3.5, 5.0, True), "no_tank-p3.50": row("no_tank", 3.5, 17.5, True)}
+    assert tank_study.figure_phase(rows) == 3.5
+    rows["tank-p3.50"]["upright"] = False  # no phase with both upright: the largest of all
+    assert tank_study.figure_phase(rows) == 2.25
