@@ -54,7 +54,6 @@ class RobotModel:
         self.S = np.hstack([np.zeros((N_JOINTS, 6)), np.eye(N_JOINTS)])
         self.leg_names = LEG_NAMES
         self._hip_pitch = [self.model.getJointId(f"hip_pitch_{leg + 1}") for leg in range(4)]
-        self._lower = np.tril_indices(self.model.nv, -1)
         self._lower_mask = np.tri(self.model.nv, k=-1, dtype=bool)
         self._state: tuple[bytes, bytes] | None = None
         self._cache: dict = {}

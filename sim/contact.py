@@ -284,6 +284,18 @@ class CompliantContact:
             return None
         return self._native_which[:m].tolist(), self._native_force[:m], self._native_point[:m], self._native_total
 
+    def contacts_buffered(self):
+        """The contacts of the spheres' states in `centres_in` and `spatial_in`: the C pair loop
+        (`contacts_native`), else, with a centre inside a box, the array version. (which, force,
+        point, total), which a list, total flat (3 n)."""
+        out = self.contacts_native()
+        if out is not None:
+            return out
+        sv = self.spatial_in
+        total, which, force, point = self.forces_arrays(self.centres_in.copy(), sv[:, 3:].copy(), sv[:, :3].copy(),
+                                                        refreshed=True)
+        return which.tolist(), force, point, total.reshape(-1)
+
     def _native_setup(self) -> tuple:
         """The C function's arguments for the current pairs (rebuilt after `_refresh`)."""
         n_pairs = len(self._pairs_s)

@@ -10,9 +10,8 @@ generated solvers use; without a compiler `load` returns None and the Python pat
 from __future__ import annotations
 
 import ctypes
-from pathlib import Path
 
-from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path, load_kernel
+from vsloco.formulations.native import CFLAGS, load_kernel
 
 SOURCE = r"""
 #include <math.h>
@@ -130,15 +129,6 @@ int vsloco_contacts(int64_t n_pairs, const int64_t *ps, const int64_t *pb, const
 """
 
 _CFLAGS = CFLAGS
-
-
-def library_path(cache_dir: Path | None = None) -> Path:
-    return kernel_path("contact_native", SOURCE, _CFLAGS, cache_dir)
-
-
-def build(cache_dir: Path | None = None) -> Path:
-    """Compile the C source into the cache (once per source); RuntimeError if it cannot."""
-    return compile_kernel("contact_native", SOURCE, _CFLAGS, cache_dir)
 
 
 def load():

@@ -29,7 +29,7 @@ import ctypes
 
 import numpy as np
 
-from vsloco.formulations.native import CFLAGS, compile_kernel, kernel_path, load_kernel, loaded_library
+from vsloco.formulations.native import CFLAGS, load_kernel, loaded_library
 from vsloco.sim import contact_native
 
 _KERNEL = r"""
@@ -222,15 +222,6 @@ int vsloco_physics(const int64_t *model, const int64_t *c, const double *pos, co
 SOURCE = contact_native.SOURCE + _KERNEL
 _CFLAGS = CFLAGS
 _STEM = "physics_native"
-
-
-def library_path(cache_dir=None):
-    return kernel_path(_STEM, SOURCE, _CFLAGS, cache_dir)
-
-
-def build(cache_dir=None):
-    """Compile the C source into the cache (once per source); RuntimeError if it cannot."""
-    return compile_kernel(_STEM, SOURCE, _CFLAGS, cache_dir)
 
 
 def load():

@@ -147,11 +147,10 @@ class World:
         self.f_true = np.zeros(12)
         self._forces = np.zeros(self.skel.getNumDofs())
         self._world_frame = dart.dynamics.Frame.World()
-        self._pv = np.zeros((2, self.skel.getNumDofs()))  # DART's positions, velocities
-        self._pv_fresh = False  # _pv holds the current state (read by joint_state)
-        self._pv_time = -1.0  # DART's time at that read
+        self._pos, self._vel = np.zeros(self.skel.getNumDofs()), np.zeros(self.skel.getNumDofs())
+        """DART's positions and velocities as `joint_state` last read them."""
+        self._pv_time: float | None = None  # DART's time at that read; None once the state moved
         self._dart_time = self.world.getTime
-        self._pos, self._vel = self._pv  # views, cheaper to index than the 2-D array
         self._pv_ptrs = (self._pos.ctypes.data, self._vel.ctypes.data)
         self.physics = self._physics_kernel()
         """The compliant step's C kernel (`sim.physics_native`), None where it is not used: rigid
@@ -234,7 +233,7 @@ class World:
         vel = velocity_map(R) @ np.concatenate([v[:6], np.zeros(20)])
         vel[self.joint_dofs] = v[6:]
         self.skel.setVelocities(vel)
-        self._pv_fresh = False
+        self._pv_time = None
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         pos = self.skel.getPositions()
@@ -257,7 +256,7 @@ class World:
         pos, vel = self._pos, self._vel
         pos[:] = self.skel.getPositions()
         vel[:] = self.skel.getVelocities()
-        self._pv_fresh, self._pv_time = True, self._dart_time()
+        self._pv_time = self._dart_time()
         jd = self.joint_dofs
         return pos[jd], vel[jd]
 
@@ -283,7 +282,7 @@ class World:
         if self.physics is not None:
             self._step_native(tau)
             return
-        self._pv_fresh = False
+        self._pv_time = None
         self.skel.setForces(self._forces)
         if self.contact is not None:
             self._step_compliant(tau)
@@ -314,10 +313,10 @@ class World:
         (`sim.physics_native`); the Python paths of `CompliantContact` serve the steps the
         kernel's pair loop leaves to them (the broad phase due, a centre inside a box)."""
         ph, contact = self.physics, self.contact
-        if not (self._pv_fresh and self._pv_time == self._dart_time()):  # else the read is this state's
+        if self._pv_time != self._dart_time():  # else joint_state's read is of this state
             self._pos[:] = self.skel.getPositions()
             self._vel[:] = self.skel.getVelocities()
-        self._pv_fresh = False
+        self._pv_time = None
         args = contact._native_args
         if args is not None and contact._touching is contact._native_touch:
             m = ph.step(ph.ptr, ph.contact_words(args), *self._pv_ptrs)
@@ -327,14 +326,7 @@ class World:
         if m >= 0:
             total = contact._native_total
         else:
-            out = contact.contacts_native()
-            if out is None:  # a centre inside a box: the array version
-                sv = contact.spatial_in
-                total, which, force, point = contact.forces_arrays(contact.centres_in.copy(), sv[:, 3:].copy(),
-                                                                   sv[:, :3].copy(), refreshed=True)
-                total = total.reshape(-1)
-            else:
-                which, force, point, total = out
+            which, force, point, total = contact.contacts_buffered()
             ph.jtf(which, force, point)
         self.skel.setForces(ph.gen)
         self.world.step()
@@ -346,24 +338,21 @@ class World:
         # getTransform() is DART's world transform, read without the copy getWorldTransform makes;
         # the spatial velocity is [angular, linear], both at the wheel centre, world frame.
         if contact.native is not None:
-            centres, spatial = contact.centres_in, contact.spatial_in
             for i, wheel in enumerate(wheels):
-                centres[i] = wheel.getTransform().translation()
-                spatial[i] = wheel.getSpatialVelocity(world, world)
-            out = contact.contacts_native()
-            if out is None:
-                centres, spatial = centres.tolist(), spatial.tolist()
+                contact.centres_in[i] = wheel.getTransform().translation()
+                contact.spatial_in[i] = wheel.getSpatialVelocity(world, world)
+            which, force, point, total = contact.contacts_buffered()
         else:
             centres = [wheel.getTransform().translation().tolist() for wheel in wheels]
             spatial = [wheel.getSpatialVelocity(world, world).tolist() for wheel in wheels]
             out = contact.contacts(centres, spatial)
-        if out is None:  # a centre inside a box: the array version
-            sv = np.array(spatial)
-            total, which, force, point = contact.forces_arrays(np.array(centres), sv[:, 3:], sv[:, :3],
-                                                               refreshed=True)
-            which, total = which.tolist(), total.reshape(-1)
-        else:
-            which, force, point, total = out
+            if out is None:  # a centre inside a box: the array version
+                sv = np.array(spatial)
+                total, which, force, point = contact.forces_arrays(np.array(centres), sv[:, 3:], sv[:, :3],
+                                                                   refreshed=True)
+                which, total = which.tolist(), total.reshape(-1)
+            else:
+                which, force, point, total = out
         for i, f, p in zip(which, force, point):
             wheels[i].addExtForce(f, p, False, False)
         self.world.step()

@@ -19,8 +19,11 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from vsloco.controller.robot_description import LEG_NAMES
 from vsloco.sim.config import RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, run_sweep
+from vsloco.sim.runlog import JOINTS
+from vsloco.studies.log_analysis import PITCH
+from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, markdown_table, run_sweep
 
 VARIANTS = ("paper", "high_gain_shape")
 """Nullspace targets compared (`stiffness_qp.Params.null_space_target`)."""
@@ -34,8 +37,6 @@ FIXED_KEYS = ("scenario", "mode", "terrain", "stiffness_qp.null_space_target")
 COLUMNS = ("success", "fell", "peak_landing_force_N", "landing_force_median_N", "joint_tracking_rms_rad",
            "min_tank_energy_J", "passivity_ok", "solver_failures")
 """Per-run columns of allocation.md: summary.json keys."""
-LEG_NAMES = ("LF", "RF", "LB", "RB")
-JOINT_NAMES = ("hip", "knee", "ankle")
 
 
 def study_configs(base: RunConfig) -> dict[str, RunConfig]:
@@ -66,13 +67,13 @@ def allocation_drift(t: np.ndarray, kp_pitch: np.ndarray, early=EARLY_WINDOW_S,
 def allocation_markdown(rows: Mapping[str, Mapping[str, Any]], settings: str) -> str:
     heads = ["run", "status", *COLUMNS, "largest change of a joint's mean stiffness"]
     lines = ["# Stiffness allocation over the pitch joints (vsloco study allocation, steps, variable)", "",
-             f"Stance target: {settings}.", "",
-             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+             f"Stance target: {settings}."]
+    body = []
     for label, row in rows.items():
         d = row["drift"]
         change = "-" if d["max_abs_change"] is None else f"{100 * d['max_abs_change']:.0f}%"
-        lines.append("| " + " | ".join([label, row["status"] or "-", *(markdown_cell(row.get(k)) for k in COLUMNS),
-                                        change]) + " |")
+        body.append([label, row["status"] or "-", *(markdown_cell(row.get(k)) for k in COLUMNS), change])
+    lines += ["", *markdown_table(heads, body)]
     lines += ["", f"Mean stiffness per joint [Nm/rad], early window {EARLY_WINDOW_S[0]:g}-{EARLY_WINDOW_S[1]:g} s "
               f"-> last {LATE_WINDOW_S:g} s of the run (change), and the late ankle/hip ratio:", "",
               "| run | leg | hip | knee | ankle | ankle/hip late |", "|---|---|---|---|---|---|"]
@@ -102,8 +103,8 @@ def allocation_figure(logs: Mapping[str, Mapping[str, Any]], out_dir: Path, dpi:
         for leg in range(4):
             ax = axes[r, leg]
             shade(ax, swing_spans(log, leg))
-            for j, name in enumerate(JOINT_NAMES):
-                ax.plot(log["t"], kp[:, 3 * leg + j], lw=1.0, color=f"C{j}", label=f"{name} pitch")
+            for j, joint in enumerate(PITCH):
+                ax.plot(log["t"], kp[:, 3 * leg + j], lw=1.0, color=f"C{j}", label=JOINTS[joint])
             ax.set_title(f"{label}: {LEG_NAMES[leg]}")
         axes[r, 0].set_ylabel("k_p [Nm/rad]")
     axes[0, 0].legend(loc="best", fontsize="small")

@@ -592,7 +592,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
     if args.replay:
         _replay("rerun_module")
-    from vsloco.studies.sweep import SweepError, SweepOptions
+    from vsloco.studies.sweep import StudyInputError, SweepError, SweepOptions
     if args.name != "population" and (args.n is not None or args.modes or args.reference):
         return _fail(f"--n/--modes/--reference: only the population study takes them, not {args.name!r}")
     if args.quick and args.name not in ("population", "tank"):
@@ -632,15 +632,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print,
                sweep=sweep, **{k: v for k, v in extra.items() if v is not None})
-    except SweepError as exc:  # Ray missing or unreachable
+    except (SweepError, StudyInputError) as exc:  # Ray missing or unreachable; a --reference that does not fit
         return _fail(str(exc))
     except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
         raise BadInput(str(exc)) from None
-    except ValueError as exc:
-        from vsloco.studies.population_study import PopulationError
-        if isinstance(exc, PopulationError):  # a --reference that does not fit
-            return _fail(str(exc))
-        raise
     except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return _interrupt_status(exc)

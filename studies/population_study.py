@@ -34,7 +34,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
+from vsloco.sim.runlog import SUMMARY_NAME
+from vsloco.studies.sweep import StudyInputError, SweepOptions, SweepRun, run_sweep
 
 MODES: dict[str, dict[str, Any]] = {
     "variable": {"mode": "variable", "touchdown_adaptation": True},
@@ -389,7 +390,7 @@ def population_figures(by_mode: Mapping[str, Sequence[Mapping]], stats: Mapping[
     return files
 
 
-class PopulationError(ValueError):
+class PopulationError(StudyInputError):
     """A --modes or --reference the study cannot use (one line)."""
 
 
@@ -417,7 +418,7 @@ def reference_rows(reference: Path | str, runs: Sequence[SweepRun], n: int, fami
                               f"this study has n {n} and seed {family_seed}")
     rows = []
     for run in runs:
-        path = reference / run.label / "summary.json"
+        path = reference / run.label / SUMMARY_NAME
         summary = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
         rows.append({**(summary or {}), **run.tags, "status": "ok" if summary else "missing",
                      "from_reference": str(reference)})

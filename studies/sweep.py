@@ -66,6 +66,11 @@ class SweepError(ValueError):
     """A sweep that cannot start (bad engine, Ray missing or unreachable); one-line message."""
 
 
+class StudyInputError(ValueError):
+    """A study's own input that does not fit (e.g. a `--reference` folder of other terrains);
+    one-line message, exit status 2 at the CLI."""
+
+
 @dataclass(frozen=True)
 class SweepRun:
     """One run of a sweep."""
@@ -442,6 +447,12 @@ def markdown_cell(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
     return str(value)
+
+
+def markdown_table(heads, body) -> list[str]:
+    """The lines of a markdown table: the header `heads`, its rule, one row per list of cells."""
+    return ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads),
+            *("| " + " | ".join(cells) + " |" for cells in body)]
 
 
 def _cell(value: Any) -> Any:

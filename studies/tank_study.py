@@ -62,7 +62,7 @@ import numpy as np
 
 from vsloco.controller.robot_description import LEG_NAMES
 from vsloco.sim.config import Push, RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, run_sweep
+from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, markdown_table, run_sweep
 
 VARIANTS = {"tank": True, "no_tank": False}
 """Variant -> stiffness_qp.tank_rows."""
@@ -220,11 +220,6 @@ def variant_summary(rows: dict[str, dict]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _table(heads: tuple[str, ...], body: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads),
-            *("| " + " | ".join(cells) + " |" for cells in body)]
-
-
 def _setting(cfg: RunConfig, phases: list[float | None]) -> str:
     """The paragraph under the title: the walk, the pushes of the phases, the switching target."""
     push, cs = cfg.sim.pushes, cfg.controller.cartesian_stiffness
@@ -245,7 +240,7 @@ def _summary_lines(summary: dict[str, dict]) -> list[str]:
              f"{s['phases_eq16_with_tank_fails']} of {s['phases_with_log']}",
              _f(s["worst_window_injected_median_J"]), _f(s["worst_window_injected_max_J"]),
              _f(s["eq16_with_tank_failed_ticks_total"]), _f(s["min_tank_J"])] for variant, s in summary.items()]
-    return ["Over the phases (one run per variant and phase):", "", *_table(SUMMARY_HEADS, body)]
+    return ["Over the phases (one run per variant and phase):", "", *markdown_table(SUMMARY_HEADS, body)]
 
 
 def tank_markdown(rows: dict[str, dict], cfg: RunConfig, summary: dict[str, dict] | None = None) -> str:
@@ -254,11 +249,11 @@ def tank_markdown(rows: dict[str, dict], cfg: RunConfig, summary: dict[str, dict
     phases = list(dict.fromkeys(r["phase_s"] for r in rows.values()))
     lines = ["# The tank's guarantee (vsloco study tank)", "", _setting(cfg, phases), "",
              *_summary_lines(summary), "", "Per run:", "",
-             *_table(RUN_HEADS, [[label, *(_f(row.get(k)) for k in RUN_COLUMNS)] for label, row in rows.items()]),
+             *markdown_table(RUN_HEADS, [[label, *(_f(row.get(k)) for k in RUN_COLUMNS)] for label, row in rows.items()]),
              "", "Per leg:", ""]
     legs = [[label, leg, *(_f(m[k]) for k in LEG_COLUMNS)]
             for label, row in rows.items() for leg, m in (row.get("legs") or {}).items()]
-    lines += _table(("run", "leg", *LEG_HEADS), legs)
+    lines += markdown_table(("run", "leg", *LEG_HEADS), legs)
     lines += ["", "Eq. 16's margin: the smallest M_i(s, k) = -(net energy the stiffness variation injected "
               "into the leg over [t_s, t_k]), over the windows from t = 0 and over all windows; the tank "
               "bounds it below by what it held (>= -E_max). Eq. 16 with the tank: min over ticks of "
@@ -272,8 +267,9 @@ def tank_markdown(rows: dict[str, dict], cfg: RunConfig, summary: dict[str, dict
 def tank_figure(series: dict[str, dict[str, np.ndarray]], cfg: RunConfig, out_dir: Path, note: str = "") -> Path:
     """tank.png: per leg (columns) against time, the worst-window injection (with E_max), Eq. 16's
     margin with the tank and the tank, one line per run; pushes shaded; `note` ends the title."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+
+    from vsloco.studies.plotting import save
 
     fig = Figure(figsize=(14, 8), layout="constrained")
     axes = fig.subplots(3, len(LEG_NAMES), sharex=True, sharey="row")
@@ -296,17 +292,15 @@ def tank_figure(series: dict[str, dict[str, np.ndarray]], cfg: RunConfig, out_di
                 ax.set_xlabel("t [s]")
     axes[0, 0].legend(loc="upper left", fontsize=8)
     fig.suptitle(f"Tank study{note}: dashed lines E_max = {e_max:g} J and 0; grey: pushes on the pelvis")
-    FigureCanvasAgg(fig)
-    path = out_dir / "tank.png"
-    fig.savefig(path, dpi=90)
-    return path
+    return save(fig, out_dir / "tank.png", 90)
 
 
 def phases_figure(rows: dict[str, dict], e_max: float, out_dir: Path) -> Path:
     """tank_phases.png: the worst-window injection of every run against its first push's time,
     one marker series per variant (hollow: the run fell), with E_max."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+
+    from vsloco.studies.plotting import save
 
     fig = Figure(figsize=(7, 3.5), layout="constrained")
     ax = fig.subplots()
@@ -322,10 +316,7 @@ def phases_figure(rows: dict[str, dict], e_max: float, out_dir: Path) -> Path:
     ax.set_xlabel("first push [s]")
     ax.set_ylabel("net injected, worst window [J]\n(max over legs)")
     ax.legend(fontsize=8)
-    FigureCanvasAgg(fig)
-    path = out_dir / "tank_phases.png"
-    fig.savefig(path, dpi=90)
-    return path
+    return save(fig, out_dir / "tank_phases.png", 90)
 
 
 def _over_legs(legs: dict | None) -> dict[str, Any]:
