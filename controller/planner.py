@@ -368,10 +368,10 @@ class CrawlPlanner:
                     support = np.delete(feet, leg, axis=0)
                     entry = (support, feet.copy(), support.mean(axis=0))
                 else:
-                    # all four in contact (the live array: the footholds where the horizon
-                    # ends); the reference moves toward the next triangle
+                    # all four in contact, on this step's own footholds (a copy: later steps
+                    # of the horizon move `feet`); the reference moves toward the next triangle
                     support_next = np.delete(feet, key[2], axis=0)
-                    entry = (feet, feet.copy(), support_next.mean(axis=0))
+                    entry = (feet.copy(), feet.copy(), support_next.mean(axis=0))
                 entries[key] = entry
             out.append(entry)
         return out

@@ -249,3 +249,20 @@ def test_an_early_touchdown_near_the_lift_off_height_is_no_step_up():
             return c
         run_until(planner, t, t + p.t_swing, contact)
         assert planner.touchdowns[0]["kind"] == kind
+
+
+def test_each_horizon_step_holds_its_own_footholds():
+    """An all-stance step of the horizon is supported by the footholds of that step, not by
+    the ones where the horizon ends (the supports once aliased the planner's working array)."""
+    planner = CrawlPlanner(PlannerParams(), FEET, goal_x=10.0)
+    steps = planner.horizon_support(0.0, 0.1, 60)
+    first_support, first_feet, _ = steps[0]
+    np.testing.assert_array_equal(first_support, FEET[:, :2])  # all stance now, nothing moved yet
+    np.testing.assert_array_equal(first_feet, FEET[:, :2])
+    # later steps carry the landed footholds: LF, the first to swing, is ahead by then
+    last_feet = steps[-1][1]
+    assert last_feet[0, 0] > FEET[0, 0] + 0.1
+    # every all-stance step's support equals that step's feet (4 rows, the same footholds)
+    for support, feet, _ in steps:
+        if len(support) == 4:
+            np.testing.assert_array_equal(support, feet)
