@@ -2,7 +2,14 @@
 retries, and the CoM reference between planner ticks.
 
 At every planner tick the jerk MPC is solved over the planner's support schedule from the
-reference CoM state; between ticks the CoM reference is the MPC's triple integrator evaluated at
+reference CoM state, anchored to the robot (`anchored`, our addition): its position is pulled back
+to within `planner.com_anchor_radius` of the measured CoM when the two diverge. The paper plans
+from the reference alone; a reference that the robot does not follow (a stall against a riser,
+a push, a body that sank) then runs away, and every later plan starts from a point the robot is
+not at. The measured state alone would feed the IK's tracking error and the landings' jolts
+(about 1 cm at 10 Hz) into every plan, so only the position is pulled, and only as far as the
+radius: in a steady crawl the plan is the paper's, and a pushed or sunk robot is replanned from
+where it is. Between ticks the CoM reference is the MPC's triple integrator evaluated at
 the control time (`reference`). The polygon margin (Eq. 1a) shrinks each support polygon, but
 never by more than half the centroid's distance to its nearest edge: a thin triangle (feet that
 landed inward) would otherwise vanish and leave the MPC infeasible.
@@ -106,9 +113,22 @@ class CoMPlan:
             out.append(({**args, "x0": x0, "polygon_a": A2, "polygon_b": b2}, 0.0, False))
         return out
 
+    @staticmethod
+    def anchored(x0: np.ndarray, com_measured_xy: np.ndarray, radius: float) -> np.ndarray:
+        """The initial state `x0` (2x3, per axis [pos, vel, acc]) with its position pulled back to
+        within `radius` of the measured CoM (module docstring); velocity and acceleration kept."""
+        gap = x0[:, 0] - com_measured_xy
+        dist = float(np.hypot(gap[0], gap[1]))
+        if not dist > radius:
+            return x0
+        out = x0.copy()
+        out[:, 0] = com_measured_xy + gap * (radius / dist)
+        return out
+
     def replan(self, t: float, planner: CrawlPlanner, com_measured: np.ndarray) -> None:
         """Solve Eq. 1 at t, with the retries if needed; keep the previous plan if all fail."""
         args = self.inputs(t, planner)
+        args["x0"] = self.anchored(args["x0"], com_measured[:2], planner.p.com_anchor_radius)
         out = self.solver(**args)
         if not solved(out, "jerk"):
             for attempt, grow, reanchored in self.retry_inputs(args, com_measured):

@@ -22,6 +22,10 @@ LIMIT_MARGIN = 1e-3
 """rad. The IK's reference is kept this far inside its joint ranges: with six joints 1e-4 rad
 from their limits DAQP still failed the level-2 QP, at 1e-3 it solves it."""
 
+REACH_DOWN_TAU = 0.05
+"""s. Time constant with which the reach limit lowers the CoM height reference: within a few
+ticks, smoothly enough for the IK's CoM task (gain 20/s)."""
+
 N_TASK1 = IK_LEVEL1_ROWS
 """Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
 
@@ -42,6 +46,19 @@ class WalkGains:
     feet: float = 50.0
     shank: float = 20.0
     posture: float = 2.0
+    reach_limit: bool = True
+    """Lower the CoM height reference while a leg's hip-to-ankle distance would exceed its reach
+    (our addition, `IKTaskStack.reach_drop`): a body moving forward over a hind foot far behind,
+    or astride a step down, otherwise stretches that leg onto its straight-knee bound, where it
+    can no longer push and unloads. Default true; off, the height is the paper's (the footholds'
+    mean plus the nominal height)."""
+    reach_knee: float = 0.6
+    """rad. Knee bend at which a leg counts as at its reach: 0.25 rad more than knee_min_bend,
+    0.479 m from hip to ankle on CENTAURO against 0.493 m at the bound and 0.366 m in the nominal
+    stance. Default 0.6."""
+    reach_tau: float = 0.3
+    """s. Time constant with which the height reference comes back up once the legs are inside
+    their reach (it goes down at once). Default 0.3."""
     terrain_pitch_tau: float = 0.5
     """s. Time constant with which the base pitch reference follows the slope of the footholds
     (front feet against back feet): on a step, a level base would leave the lower legs short of
@@ -70,6 +87,17 @@ def ik_limits(model: RobotModel, q0: np.ndarray, g: WalkGains) -> tuple[np.ndarr
     return lo, hi
 
 
+def leg_reach(model: RobotModel, q0: np.ndarray, knee: float) -> tuple[float, np.ndarray]:
+    """(hip-to-ankle distance of leg 0 with its knee bent by `knee` rad on the side of q0's
+    bend [m], the ankle above the contact point in q0's stance, a vertical shank [m, 3])."""
+    q = q0.copy()
+    q[7 + 2] = np.copysign(knee, q0[7 + 2])
+    model.update(q, np.zeros(model.model.nv))
+    reach = float(np.linalg.norm(model.hip_positions()[0] - model.ankle_positions()[0]))
+    model.update(q0, np.zeros(model.model.nv))
+    return reach, model.ankle_positions()[0] - model.feet_positions()[0]
+
+
 class IKTaskStack:
     """The reference model q_ref and one IK step per control tick. `solver`: the IK cascade by
     input name; `q0`: the nominal stance (posture target and knee bend sides)."""
@@ -91,6 +119,10 @@ class IKTaskStack:
         """rad. Base pitch reference (rotation about world y; negative is nose up)."""
         self.J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])  # posture task: the joints
         self.failures = 0
+        self.reach, self.ankle_above_foot = leg_reach(model, q0, gains.reach_knee)
+        self.drop = 0.0
+        """m. The CoM height reference's current lowering by the reach limit."""
+        self.drop_max = 0.0
 
     def resync(self, q: np.ndarray) -> None:
         """Re-sync the internal model with the measured configuration (Sec. 2.1.1)."""
@@ -129,12 +161,31 @@ class IKTaskStack:
         xd1[6:18] = (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel()
         return J1, xd1
 
+    def reach_drop(self, feet_ref: np.ndarray, com_z_ref: float) -> float:
+        """m. How far the CoM height reference `com_z_ref` must come down for every leg's hip to
+        be within `reach` of its ankle's target (the shank vertical above the foot reference).
+        The hips are the model's (q_ref) moved with the body to that height. Filtered: down
+        within a few ticks, back up with `reach_tau`."""
+        hips = self.model.hip_positions()
+        hips[:, 2] += com_z_ref - self.model.com()[2]
+        ankles = feet_ref + self.ankle_above_foot
+        need = 0.0
+        for hip, ankle in zip(hips.tolist(), ankles.tolist()):
+            dx, dy, dz = hip[0] - ankle[0], hip[1] - ankle[1], hip[2] - ankle[2]
+            need = max(need, dz - np.sqrt(max(self.reach * self.reach - dx * dx - dy * dy, 0.0)))
+        tau = REACH_DOWN_TAU if need > self.drop else self.gains.reach_tau
+        self.drop += min(self.dt / tau, 1.0) * (need - self.drop)
+        self.drop_max = max(self.drop_max, self.drop)
+        return self.drop
+
     def step(self, com: np.ndarray, com_z_ref: float, feet_ref: np.ndarray, feet_vel: np.ndarray,
              footholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One IK step: `com` the planar CoM reference [pos, vel, acc] (2x3), `com_z_ref` its
         height; returns (qd, the CoM position reference) and advances q_ref by dt qd."""
         m = self.model
         m.update(self.q_ref, np.zeros(26))
+        if self.gains.reach_limit:
+            com_z_ref = com_z_ref - self.reach_drop(feet_ref, com_z_ref)
         com_pos_ref = np.array([com[0, 0], com[1, 0], com_z_ref])
         com_vel_ref = np.array([com[0, 1], com[1, 1], 0.0])
         J1, xd1 = self.level1(com_pos_ref, com_vel_ref, feet_ref, feet_vel, footholds)

@@ -54,6 +54,7 @@ class RobotModel:
         self.S = np.hstack([np.zeros((N_JOINTS, 6)), np.eye(N_JOINTS)])
         self.leg_names = LEG_NAMES
         self._hip_pitch = [self.model.getJointId(f"hip_pitch_{leg + 1}") for leg in range(4)]
+        self._ankle_pitch = [self.model.getJointId(f"ankle_pitch_{leg + 1}") for leg in range(4)]
         self._lower_mask = np.tri(self.model.nv, k=-1, dtype=bool)
         self._state: tuple[bytes, bytes] | None = None
         self._cache: dict = {}
@@ -102,6 +103,20 @@ class RobotModel:
         """Base position (3) and rotation matrix (3x3) in the world."""
         oMb = self.data.oMf[self.base_frame]
         return oMb.translation.copy(), oMb.rotation.copy()
+
+    def hip_positions(self) -> np.ndarray:
+        """4x3 hip-pitch joint positions (world): where each leg's reach is measured from."""
+        oMi, p = self.data.oMi, np.empty((4, 3))
+        for i, j in enumerate(self._hip_pitch):
+            p[i] = oMi[j].translation
+        return p
+
+    def ankle_positions(self) -> np.ndarray:
+        """4x3 ankle-pitch joint positions (world): the end of the thigh and shin."""
+        oMi, p = self.data.oMi, np.empty((4, 3))
+        for i, j in enumerate(self._ankle_pitch):
+            p[i] = oMi[j].translation
+        return p
 
     def wheel_centres(self) -> np.ndarray:
         """4x3 wheel-centre positions (world)."""

@@ -51,6 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsloco.controller.footholds import StanceFootholds
+
 SWING_ORDER = (0, 3, 1, 2)
 """LF, RB, RF, LB (Sec. 2.1) as leg indices (LF 0, RF 1, LB 2, RB 3)."""
 
@@ -91,6 +93,11 @@ class PlannerParams:
     segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5."""
     polygon_margin: float = 0.04
     """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04."""
+    com_anchor_radius: float = 0.03
+    """m. The jerk MPC's initial CoM position is the reference's, pulled back to within this
+    distance of the measured CoM when they diverge (our addition, `vsloco.controller.com_plan`).
+    Default 0.03: above the 1 to 2 cm the CoM lags its plan in a steady crawl, far below the
+    5 to 20 cm a runaway plan reached. Infinite: the paper's plan from its own reference state."""
     step_up_reflex: bool = True
     """Place the foot once more after an early touchdown above the lift-off height (see the
     module doc). Default true; off, the FSM is the paper's."""
@@ -107,6 +114,33 @@ class PlannerParams:
     height from the first one's contact, not from the lift-off). Default 1."""
     step_up_time: float = 0.6
     """s. Duration of the reflex's swing. Default 0.6."""
+    corner_reflex: bool = True
+    """Place the foot once more after a late touchdown a little below the lift-off height, the
+    mark of a wheel on the corner of a step down (our addition, see the module doc). Default true."""
+    corner_drop_min: float = 0.005
+    """m. Least drop below the lift-off height of a late touchdown that triggers the corner
+    reflex. Default 0.005 (touchdowns on flat ground stay within 5 mm)."""
+    corner_drop_max: float = 0.03
+    """m. Largest drop of a late touchdown taken for a corner. Default 0.03: a wheel of radius
+    7.8 cm whose centre is 5.4 cm past an edge touches it 2.2 cm below the tread, and one
+    further past it falls off the corner at once."""
+    corner_lift: float = 0.03
+    """m. Lift of the corner reflex's swing above the contact: the wheel, past the edge, only has
+    to leave the corner. Default 0.03."""
+    corner_advance: float = 0.08
+    """m. Forward move of the corner reflex's swing; at least the wheel radius (0.078 m), so the
+    wheel clears the corner. Default 0.08."""
+    search_hold: float = 0.5
+    """s. The MPC's horizon takes the swing foot to land this long from now at the earliest (in
+    a swing's late part and in a contact search), so the plan keeps the CoM over the three feet
+    on the ground until the foot is down, instead of moving it toward the next support triangle
+    ahead of a touchdown that may come late (our addition). A reflex or a late touchdown that
+    extends a swing otherwise finds the CoM already moving across the support's edge, and the
+    unstable LIP (time constant 0.26 s) can then only be caught by a lunge. 0 gives the nominal
+    schedule. Default 0.5."""
+    search_depth: float = 0.25
+    """m. Deepest a late touchdown's search goes below the planned foothold (the leg's reach
+    below the nominal stance with the knee bent); the reference stops there. Default 0.25."""
     support_guard: bool = True
     """Wait for, and abort swings on, support feet without contact (module doc). Default true."""
     support_wait: float = 1.0
@@ -117,6 +151,21 @@ class PlannerParams:
     """m/s. Descent speed of an aborted swing's foot. Default 0.15."""
     touchdown_adaptation: bool = True
     """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
+    foothold_tracking: bool = True
+    """Stance footholds follow settled feet, a stance foot without contact searches downward, and
+    a swing waits for settled supports (our addition, `vsloco.controller.footholds`). Default
+    true; off (or without touchdown adaptation), footholds change only at touchdowns, as in the
+    paper."""
+    foothold_drift: float = 0.015
+    """m. A settled stance foot this far from its foothold gets a new foothold. Default 0.015:
+    above the few millimetres a loaded wheel moves on flat ground, below the 2 to 7 cm of a wheel
+    that rolled off a step's corner."""
+    settle_time: float = 0.15
+    """s. Time a stance foot with contact must stay still (within 5 mm) to count as settled.
+    Default 0.15 (a landing's transient is over within about 0.1 s)."""
+    stance_search_depth: float = 0.15
+    """m. Deepest a stance foot without contact searches below its foothold. Default 0.15: about
+    the depth the legs reach below the nominal stance with the knee kept bent."""
 
     def __post_init__(self) -> None:
         for name in ("t_all_stance", "t_swing", "step_length", "swing_apex", "search_speed"):
@@ -129,9 +178,15 @@ class PlannerParams:
         if not 0.0 <= self.contact_window < 1.0:
             raise ValueError(f"planner.contact_window: must be in [0, 1), got {self.contact_window}")
         for name in ("step_up_height", "step_up_lift", "step_up_advance", "step_up_time", "step_up_max",
-                     "support_wait", "support_loss_time", "abort_speed"):
+                     "support_wait", "support_loss_time", "abort_speed", "foothold_drift", "settle_time",
+                     "stance_search_depth", "corner_drop_min", "corner_drop_max", "corner_lift",
+                     "corner_advance", "search_depth"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
+        if not self.com_anchor_radius > 0:
+            raise ValueError(f"planner.com_anchor_radius: must be positive, got {self.com_anchor_radius}")
+        if self.search_hold < 0:
+            raise ValueError(f"planner.search_hold: must be non-negative, got {self.search_hold}")
         if self.polygon_margin < 0:
             raise ValueError(f"planner.polygon_margin: must be non-negative, got {self.polygon_margin}")
 
@@ -206,7 +261,11 @@ class CrawlPlanner:
         self._swing_shape = (params.swing_apex, params.t_swing, params.lift_first, 0.0)
         """This swing's apex, duration, lift_first and land_vertical (see swing_reference)."""
         self._replacing = 0  # step-up reflexes so far in this step
+        self._cornered = False  # a corner reflex in this step already
         self._lost_since = None  # when a support foot lost its contact in this swing
+        self.stance = StanceFootholds(params, self.feet)
+        """The stance footholds' tracking (`vsloco.controller.footholds`)."""
+        self._t_prev: float | None = None
 
     # -- gait schedule ----------------------------------------------------------------------
     @property
@@ -233,6 +292,11 @@ class CrawlPlanner:
         p = self.p
         if base_x is not None:
             self._lag = self.feet[:, 0].mean() - base_x
+        tracking = p.touchdown_adaptation and p.foothold_tracking
+        if tracking and self.phase != DONE:
+            dt = 0.0 if self._t_prev is None else t - self._t_prev
+            self.stance.update(t, dt, contact, measured_feet, self.swing_leg)
+        self._t_prev = t
         tau = t - self.phase_t0
         if self.phase == ALL_STANCE and tau >= p.t_all_stance:
             if self.feet[:, 0].mean() - self._lag + 1e-9 >= self.goal_x:
@@ -240,14 +304,16 @@ class CrawlPlanner:
                 return
             leg = self.next_leg
             support = [i for i in range(4) if i != leg]
-            if (p.touchdown_adaptation and p.support_guard and not all(contact[support])
-                    and tau < p.t_all_stance + p.support_wait):
-                return  # wait for the support feet
+            waiting = p.touchdown_adaptation and tau < p.t_all_stance + p.support_wait
+            if waiting and ((p.support_guard and not all(contact[support]))
+                            or (tracking and not self.stance.ready(support, t, contact))):
+                return  # wait for the support feet (in contact, settled)
             self._lost_since, self._aborted = None, False
             self.swing_leg = leg
             self.swing_p0 = self.feet[leg].copy()
             self.swing_p1 = self._target(leg, self.swing_p0)
             self._swing_shape, self._replacing = (p.swing_apex, p.t_swing, p.lift_first, 0.0), 0
+            self._cornered = False
             self.phase, self.phase_t0 = SWING, t
             self.contact_mask = np.ones(4, dtype=bool)
             self.contact_mask[leg] = False
@@ -279,7 +345,24 @@ class CrawlPlanner:
         if self.phase == CONTACT_SEARCH:
             leg = self.swing_leg
             if contact[leg]:
-                self._touchdown(t, leg, measured_feet[leg], "abort" if self._aborted else "late")
+                foot = measured_feet[leg]
+                drop = self.swing_p1[2] - foot[2]
+                if (p.corner_reflex and not self._aborted and not self._cornered
+                        and p.corner_drop_min < drop < p.corner_drop_max):
+                    self._corner(t, leg, foot)
+                else:
+                    self._touchdown(t, leg, foot, "abort" if self._aborted else "late")
+
+    def _corner(self, t: float, leg: int, foot: np.ndarray) -> None:
+        """The corner reflex (module doc): a short swing from the contact, up a little and
+        forward past the corner, then the contact search goes on from there."""
+        p = self.p
+        self.touchdowns.append({"t": t, "leg": leg, "kind": "corner", "pos": np.array(foot)})
+        self.swing_p0 = np.array(foot, dtype=float)
+        self.swing_p1 = self.swing_p0 + np.array([p.corner_advance, 0.0, 0.0])
+        self._swing_shape = (p.corner_lift, p.step_up_time, STEP_UP_LIFT_FIRST, STEP_UP_LAND_VERTICAL)
+        self._cornered = True
+        self.phase, self.phase_t0, self._lost_since = SWING, t, None
 
     def _abort(self, t: float) -> None:
         """Support guard (module doc): the swing foot comes straight down from where its
@@ -302,6 +385,7 @@ class CrawlPlanner:
 
     def _touchdown(self, t: float, leg: int, foothold: np.ndarray, kind: str) -> None:
         self.feet[leg] = foothold
+        self.stance.restart(leg, t, self.feet[leg])
         self.touchdowns.append({"t": t, "leg": leg, "kind": kind, "pos": np.array(foothold)})
         self.order_index += 1
         self.phase, self.phase_t0 = ALL_STANCE, t
@@ -318,8 +402,11 @@ class CrawlPlanner:
                 self.swing_p0, self.swing_p1, apex, t_s, t - self.phase_t0, lift_first, land_vertical)
         elif self.phase == CONTACT_SEARCH:
             speed = self.p.abort_speed if self._aborted else self.p.search_speed
-            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, speed * (t - self.phase_t0)])
-            vel[self.swing_leg] = [0.0, 0.0, -speed]
+            depth = speed * (t - self.phase_t0)
+            if depth < self.p.search_depth:
+                vel[self.swing_leg] = [0.0, 0.0, -speed]
+            depth = min(depth, self.p.search_depth)  # the leg's reach: the reference stops
+            pos[self.swing_leg] = self.swing_p1 - np.array([0.0, 0.0, depth])
         return pos, vel
 
     def swing_progress(self, t: float) -> float:
@@ -339,6 +426,8 @@ class CrawlPlanner:
         phase, t0, idx, leg = self.phase, self.phase_t0, self.order_index, self.swing_leg
         target = self.swing_p1[:2].copy() if leg >= 0 else None
         t_swing = self._swing_shape[1] if phase == SWING else p.t_swing  # a step-up swing is short
+        if phase in (SWING, CONTACT_SEARCH):  # the foot lands search_hold from now at the
+            t_swing = max(t_swing, t - t0 + p.search_hold)  # earliest: the CoM stays over the three
         out = []
         # Steps with the same footholds and the same leg up share one entry (made once);
         # `landed` counts the footholds' changes.

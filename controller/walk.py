@@ -145,6 +145,7 @@ class WalkController:
     def report(self) -> Report:
         summary = {"solver_failures": self.total_solver_failures(),
                    "solver_failures_by_name": self.failures_by_name(), "mpc_retries": self.com.retries,
-                   "mpc_reanchors": self.com.reanchors, "mpc_polygon_growth_max_m": self.com.growth_max}
+                   "mpc_reanchors": self.com.reanchors, "mpc_polygon_growth_max_m": self.com.growth_max,
+                   **self.planner.stance.counts()}
         return Report(summary=summary, touchdowns=self.events.touchdowns(), solvers=self.solvers,
                       goal_x=self.goal_x)

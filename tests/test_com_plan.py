@@ -16,9 +16,9 @@ SQUARE = np.array([[0.3, 0.2], [0.3, -0.2], [-0.3, 0.2], [-0.3, -0.2]])
 THIN = np.array([[0.3, 0.01], [-0.3, 0.01], [0.0, -0.01]])   # centroid 1.3 cm from its edges at most
 
 
-def planner(support, margin=0.02):
+def planner(support, margin=0.02, anchor=np.inf):
     """A stand-in planner with the same support polygon at every MPC step."""
-    return SimpleNamespace(p=SimpleNamespace(polygon_margin=margin),
+    return SimpleNamespace(p=SimpleNamespace(polygon_margin=margin, com_anchor_radius=anchor),
                            horizon_support=lambda t, dt, n: [(support, SQUARE, support.mean(axis=0))] * n)
 
 
@@ -79,3 +79,22 @@ def test_an_accepted_reanchor_is_counted_with_its_growth():
     assert (c.retries, c.reanchors, c.failures) == (n_grow + 2, 1, 0)
     assert c.growth_max == com_plan.RETRY_GROWTH[0]
     np.testing.assert_array_equal(c.state[:, 0], [0.05, -0.02])
+
+
+def test_a_pushed_or_sunk_robot_is_replanned_from_where_it_is():
+    """The reference ran 10 cm ahead of the robot (a push, a stall): the next plan starts within
+    the anchor radius of the measured CoM, on the line toward the reference, with the
+    reference's velocity and acceleration; within the radius the reference is kept as it is."""
+    calls = Solver(ok(jerk=np.zeros((6, 2))))
+    c = plan(calls)
+    c.state[:] = [[0.10, 0.2, 0.5], [0.0, -0.1, 0.0]]   # reference [pos, vel, acc] per axis
+    measured = np.array([0.0, 0.0, 0.8])
+    c.replan(0.0, planner(SQUARE, anchor=0.03), measured)
+    x0 = calls.calls[-1]["x0"]
+    np.testing.assert_allclose(x0[:, 0], [0.03, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(x0[:, 1:], [[0.2, 0.5], [-0.1, 0.0]])
+    np.testing.assert_array_equal(c.state, x0)        # the plan now starts there
+    near = plan(Solver(ok(jerk=np.zeros((6, 2)))))
+    near.state[:] = [[0.02, 0.2, 0.5], [0.01, -0.1, 0.0]]
+    near.replan(0.0, planner(SQUARE, anchor=0.03), measured)
+    np.testing.assert_array_equal(near.solver.calls[-1]["x0"], [[0.02, 0.2, 0.5], [0.01, -0.1, 0.0]])

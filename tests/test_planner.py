@@ -102,7 +102,7 @@ def test_early_touchdown_truncates_the_swing_at_the_contact():
 
 
 def test_late_touchdown_searches_downward_at_constant_speed():
-    p = PlannerParams()
+    p = PlannerParams(corner_reflex=False)  # the paper's late touchdown (the reflex: below)
     planner = CrawlPlanner(p, FEET, goal_x=5.0)
     t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
     leg = planner.swing_leg
@@ -204,7 +204,7 @@ def test_no_step_up_reflex_on_flat_ground_or_without_adaptation():
 
 
 def test_support_guard_waits_for_the_support_feet_before_a_swing():
-    p = PlannerParams()
+    p = PlannerParams(foothold_tracking=False)  # the guard alone (tracking: tests below)
     planner = CrawlPlanner(p, FEET, goal_x=5.0)
     leg = SWING_ORDER[0]
     other = SWING_ORDER[1]
@@ -266,3 +266,110 @@ def test_each_horizon_step_holds_its_own_footholds():
     for support, feet, _ in steps:
         if len(support) == 4:
             np.testing.assert_array_equal(support, feet)
+
+
+def stance_params(**kw):
+    return PlannerParams(**kw)
+
+
+def test_a_stance_foot_that_rolled_off_gets_its_new_foothold_once_settled():
+    """A stance wheel that moves 5 cm down and 3 cm forward (rolled off a corner) is re-synced
+    once it has stayed still for settle_time, and not before; the next swing waits for it."""
+    p = stance_params()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    moved = FEET.copy()
+    moved[1] += [0.03, 0.0, -0.05]
+    t_roll, t_still = 0.2, 0.35   # RF rolls between these times, then stays
+    def feet(t):
+        f = FEET.copy()
+        s = min(max((t - t_roll) / (t_still - t_roll), 0.0), 1.0)
+        f[1] = FEET[1] + s * (moved[1] - FEET[1])
+        return f
+    t = run_until(planner, 0.0, t_still + 0.5 * p.settle_time, lambda t: np.ones(4, bool), feet)
+    np.testing.assert_array_equal(planner.feet[1], FEET[1])          # still moving or settling
+    t = run_until(planner, t, t_still + p.settle_time + 2 * DT, lambda t: np.ones(4, bool), feet)
+    np.testing.assert_allclose(planner.feet[1], moved[1], atol=1e-12)  # re-synced
+    assert [e["kind"] for e in planner.stance.events] == ["resync"]
+    assert all(np.array_equal(planner.feet[i], FEET[i]) for i in (0, 2, 3))  # the others untouched
+
+
+def test_the_next_swing_waits_for_a_support_foot_to_settle():
+    p = stance_params()
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    jiggle = lambda t: FEET + np.where(np.arange(4)[:, None] == 3, [0.0, 0.0, 0.01 * np.sin(40 * t)], 0.0)
+    t = run_until(planner, 0.0, p.t_all_stance + 0.5 * p.support_wait, lambda t: np.ones(4, bool), jiggle)
+    assert planner.phase == ALL_STANCE                       # RB (a support of LF's swing) never still
+    t = run_until(planner, t, t + p.settle_time + 2 * DT, lambda t: np.ones(4, bool))
+    assert planner.phase == SWING and planner.swing_leg == SWING_ORDER[0]
+
+
+def test_a_stance_foot_without_contact_searches_down_to_its_depth_then_resyncs():
+    p = stance_params(support_wait=10.0)  # no swing while RF searches
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    no_rf = lambda t: np.array([True, False, True, True])
+    t = run_until(planner, 0.0, 0.5, no_rf, lambda t: FEET)
+    # lowered at search_speed after support_loss_time
+    expected = FEET[1, 2] - p.abort_speed * (0.5 - p.support_loss_time)
+    assert abs(planner.feet[1, 2] - expected) < 2 * p.abort_speed * DT
+    t = run_until(planner, t, 5.0, no_rf, lambda t: FEET)
+    assert np.isclose(planner.feet[1, 2], FEET[1, 2] - p.stance_search_depth)   # never deeper
+    assert planner.phase == ALL_STANCE                                          # no swing meanwhile
+    found = FEET.copy()
+    found[1, 2] = -0.07
+    run_until(planner, t, t + p.settle_time + 2 * DT, lambda t: np.ones(4, bool), lambda t: found)
+    np.testing.assert_allclose(planner.feet[1], found[1])
+    assert planner.stance.events[-1]["kind"] == "search"
+
+
+def test_without_tracking_or_adaptation_stance_footholds_stay_where_they_landed():
+    moved = FEET.copy()
+    moved[1, 2] = -0.05
+    for params in (PlannerParams(foothold_tracking=False), PlannerParams(touchdown_adaptation=False)):
+        planner = CrawlPlanner(params, FEET, goal_x=5.0)
+        run_until(planner, 0.0, 0.7, lambda t: np.ones(4, bool), lambda t: moved)
+        np.testing.assert_array_equal(planner.feet, FEET)
+        assert planner.stance.events == []
+
+
+def start_search(p):
+    """A planner whose first swing found no ground by t_s: in contact search."""
+    planner = CrawlPlanner(p, FEET, goal_x=5.0)
+    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
+    leg = planner.swing_leg
+    no_contact = lambda t: np.array([i != leg for i in range(4)])
+    t = run_until(planner, t, p.t_all_stance + p.t_swing + 0.3, no_contact)
+    assert planner.phase == CONTACT_SEARCH
+    return planner, t, leg, no_contact
+
+
+def test_a_late_touchdown_just_below_the_lift_off_height_is_a_corner_and_is_placed_again():
+    """1 cm below the lift-off height: a wheel on a step-down's corner. The foot is placed
+    once more, a wheel radius forward, and the search goes on there down to the lower tread."""
+    p = PlannerParams()
+    planner, t, leg, no_contact = start_search(p)
+    corner = planner.feet_reference(t)[0].copy()
+    corner[leg, 2] = -0.01
+    planner.step(t, np.ones(4, bool), corner)
+    assert planner.touchdowns[-1]["kind"] == "corner" and planner.phase == SWING
+    np.testing.assert_allclose(planner.swing_p1, corner[leg] + [p.corner_advance, 0.0, 0.0])
+    t = run_until(planner, t + DT, t + p.step_up_time + 0.5, no_contact)
+    assert planner.phase == CONTACT_SEARCH                       # no ground there yet: searching on
+    low = planner.feet_reference(t)[0].copy()
+    low[leg, 2] = -0.08
+    planner.step(t, np.ones(4, bool), low)
+    assert planner.touchdowns[-1]["kind"] == "late" and planner.phase == ALL_STANCE
+    np.testing.assert_allclose(planner.feet[leg], low[leg])
+    # a deep late touchdown is the lower tread itself: no reflex
+    deep, t, leg, _ = start_search(p)
+    found = deep.feet_reference(t)[0].copy()
+    found[leg, 2] = -0.06
+    deep.step(t, np.ones(4, bool), found)
+    assert deep.touchdowns[-1]["kind"] == "late"
+
+
+def test_a_late_touchdown_search_stops_at_the_legs_reach():
+    p = PlannerParams(search_depth=0.1)
+    planner, t, leg, no_contact = start_search(p)
+    t = run_until(planner, t, t + 3.0, no_contact)
+    pos, vel = planner.feet_reference(t)
+    assert np.isclose(pos[leg, 2], planner.swing_p1[2] - 0.1) and vel[leg, 2] == 0.0
