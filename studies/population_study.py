@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -35,6 +34,7 @@ import numpy as np
 
 from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import SUMMARY_NAME
+from vsloco.studies.statistics import BOOTSTRAP_SAMPLES, bootstrap_interval, wilson_interval
 from vsloco.studies.sweep import StudyInputError, SweepOptions, SweepRun, run_sweep
 
 MODES: dict[str, dict[str, Any]] = {
@@ -69,14 +69,12 @@ and the length of the top tread (the built-in steps': 3.0 - 1.4)."""
 GOAL_PAST_RISER2_M = 0.6
 """m. The walk's goal: base x this far past the second riser (2.0 - 1.4 on the built-in steps)."""
 
-CONFIDENCE = 0.95
-BOOTSTRAP_SAMPLES = 2000
-Z95 = 1.959963984540054
-
 FIXED_KEYS = ("scenario", "mode", "terrain", "distance", "planner.touchdown_adaptation",
               "sim.friction", "sim.torque_noise_std")
 """Configuration keys the study sets per run (a --set of them is refused); --seed picks the
 terrain family."""
+CLI_FLAGS = ("n", "quick", "modes", "reference")
+"""The study-specific flags of `vsloco study` this study takes."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,35 +183,6 @@ def landing_post(run_dir: Path) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- statistics
-
-
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float | None, float | None]:
-    """Wilson score interval of a binomial proportion (None, None) for n = 0."""
-    if n <= 0:
-        return None, None
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def bootstrap_interval(groups: Sequence[Sequence[float]], statistic: Callable[[np.ndarray], float],
-                       seed: int = 0, samples: int = BOOTSTRAP_SAMPLES) -> tuple[float | None, ...]:
-    """(estimate, low, high): `statistic` of the pooled values of `groups`, and its percentile
-    bootstrap 95% interval resampling whole groups (runs) with replacement. None without values."""
-    groups = [np.asarray(g, dtype=float) for g in groups if len(g)]
-    if not groups:
-        return None, None, None
-    estimate = float(statistic(np.concatenate(groups)))
-    rng = np.random.default_rng(seed)
-    stats = np.empty(samples)
-    for b in range(samples):
-        pick = rng.integers(0, len(groups), len(groups))
-        stats[b] = statistic(np.concatenate([groups[i] for i in pick]))
-    alpha = (1.0 - CONFIDENCE) / 2
-    low, high = np.quantile(stats, (alpha, 1.0 - alpha))
-    return estimate, float(low), float(high)
 
 
 def _p95(x: np.ndarray) -> float:
@@ -402,6 +371,11 @@ def check_modes(modes: Sequence[str] | None) -> tuple[str, ...]:
     if unknown:
         raise PopulationError(f"--modes {','.join(unknown)}: unknown (known: {', '.join(MODES)})")
     return tuple(dict.fromkeys(modes))
+
+
+def check_cli(modes: Sequence[str] | None = None, **_: Any) -> None:
+    """The CLI's check before anything runs (PopulationError)."""
+    check_modes(modes)
 
 
 def reference_rows(reference: Path | str, runs: Sequence[SweepRun], n: int, family_seed: int) -> list[dict]:

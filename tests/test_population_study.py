@@ -12,6 +12,7 @@ from test_late_swing_study import landing_log
 from vsloco.sim.runlog import LOG_NAME
 from vsloco.studies import cli, population_study as pop
 from vsloco.studies.config_io import load_config
+from vsloco.studies.statistics import wilson_interval
 
 
 def test_terrain_family_spans_the_ranges_and_is_reproducible():
@@ -42,19 +43,6 @@ def test_terrain_file_has_the_sampled_risers_and_levels(tmp_path):
     for x, z in ((-0.5, 0.0), (0.0, 0.0), (r1 - 0.01, 0.0), (r1 + 0.01, -0.07), (r2 - 0.01, -0.07),
                  (r2 + 0.01, -0.03), (r2 + 1.5, -0.03)):
         assert terrain.height_at(x, 0.3) == pytest.approx(z), x
-
-
-def test_wilson_and_bootstrap_intervals():
-    assert pop.wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
-    low, high = pop.wilson_interval(0, 10)
-    assert low == 0.0 and high == pytest.approx(0.2775, abs=1e-4)
-    assert pop.wilson_interval(0, 0) == (None, None)
-    groups = [[100.0, 110.0], [300.0], [200.0, 210.0, 190.0]]
-    est, lo, hi = pop.bootstrap_interval(groups, np.median)
-    assert est == 195.0 and lo <= est <= hi and lo >= 100.0 and hi <= 300.0 and hi > lo
-    assert pop.bootstrap_interval(groups, np.median) == (est, lo, hi)  # seeded
-    assert pop.bootstrap_interval([[5.0], [5.0]], np.median) == (5.0, 5.0, 5.0)
-    assert pop.bootstrap_interval([[], []], np.median) == (None, None, None)
 
 
 def test_paired_differences_use_the_same_terrains():
@@ -110,7 +98,7 @@ def test_population_study_writes_its_table_statistics_and_figures(tmp_path, monk
     assert stats["high"]["successes"] == 4 and stats["low"]["successes"] == 0
     ups = sum(t["terrain.rise1_m"] > 0 for t in data["terrains"])
     assert stats["variable"]["successes"] == ups
-    assert stats["high"]["success_rate_ci"] == pytest.approx(list(pop.wilson_interval(4, 4)))
+    assert stats["high"]["success_rate_ci"] == pytest.approx(list(wilson_interval(4, 4)))
     assert stats["high"]["landings"] == 4  # one landing per stand-in log (the step-up contact left out)
     frictions = [t["terrain.friction"] for t in data["terrains"]]
     assert stats["high"]["landing_force_median_N"]["value"] == pytest.approx(500.0 + 100.0 * np.median(frictions))
