@@ -7,8 +7,8 @@
     vsloco replay RUN_DIR [--out FILE] [--spawn]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N] [--sweep | --closed-loop]
     vsloco profile [--mode M] [--terrain T] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--json FILE]
-    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness|allocation|tank [--out DIR]
-                 [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures]
+    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness|allocation|tank|step-height
+                 [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures]
                  [--figures] [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
                  [--modes LABELS] [--reference DIR] [--replay]
 
@@ -164,10 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
     study = sub.add_parser("study", help="run a named study as a sweep: 'paper' (Sec. 4.2 comparison on "
                            "the steps), 'steps-offsets' (the steps shifted along x), 'late-swing', "
                            "'population' (the comparison over a terrain family), 'contact-stiffness', "
-                           "'allocation' (the variable mode's nullspace targets) or 'tank' (variable mode "
-                           "with and without the tank rows under pushes)")
+                           "'allocation' (the variable mode's nullspace targets), 'tank' (variable mode "
+                           "with and without the tank rows under pushes) or 'step-height' (success "
+                           "against the height of one step up or down)")
     study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets, late-swing, "
-                       "population, contact-stiffness, allocation or tank")
+                       "population, contact-stiffness, allocation, tank or step-height (by default 480 "
+                       "runs: 8 heights x up/down x 5 riser shifts x 2 seeds x 3 modes, about 30 s of "
+                       "CPU per successful run and up to 85 s per stalled one, 4 to 11 CPU-hours in all)")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -193,10 +196,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="population study: runs per mode (default 20)")
     study.add_argument("--quick", action="store_true",
                        help="population study: a smoke test (a few short runs); tank study: two "
-                            "push phases instead of eight")
+                            "push phases instead of eight; step-height study: a smoke test (4 and "
+                            "12 cm up and down, one shift, one seed, mode high, runs stopped at 3 s)")
     study.add_argument("--modes", default=None, metavar="LABELS",
-                       help="population study: comma-separated mode labels to run (default all: "
-                            "variable,high,low,variable_no_adaptation)")
+                       help="population and step-height studies: comma-separated mode labels to run "
+                            "(of variable,high,low,variable_no_adaptation; default all for the "
+                            "population, high,low,variable for step-height)")
     study.add_argument("--reference", type=Path, default=None, metavar="DIR",
                        help="population study: take the modes not run from this earlier population "
                             "folder (same --n and --seed), to compare a variant with runs already made")
@@ -540,17 +545,27 @@ STUDIES = {
     "contact-stiffness": ("contact_stiffness_study", "run_contact_stiffness"),
     "allocation": ("allocation_study", "run_allocation"),
     "tank": ("tank_study", "run_tank_study"),
+    "step-height": ("step_height_study", "run_step_height"),
 }
-"""Study name -> (module of vsloco.studies, its runner); modules are imported when run."""
+"""Study name -> (module of vsloco.studies, its runner); modules are imported when run. A module
+declares FIXED_KEYS (the configuration keys it sets itself), and may declare CLI_FLAGS (which of
+STUDY_FLAGS it takes, passed to its runner as keyword arguments) and check_cli(**flags) (raises
+StudyInputError before anything runs)."""
 STUDY_NAMES = tuple(STUDIES)
 """Known studies, listed here so bad names fail fast."""
+STUDY_FLAGS = ("n", "quick", "modes", "reference")
+"""`vsloco study` flags that only some studies take."""
 
 
-def _study(name: str):
-    """(runner, configuration keys the study sets itself) of a study."""
-    module_name, runner = STUDIES[name]
-    module = importlib.import_module(f"vsloco.studies.{module_name}")
-    return getattr(module, runner), module.FIXED_KEYS
+def _study(name: str) -> ModuleType:
+    return importlib.import_module(f"vsloco.studies.{STUDIES[name][0]}")
+
+
+def _study_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The study-specific flags given (STUDY_FLAGS; --modes split at commas)."""
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()] if args.modes else None
+    given = {"n": args.n, "quick": args.quick or None, "modes": modes, "reference": args.reference}
+    return {flag: value for flag, value in given.items() if value is not None}
 
 
 def _set_value(text: str) -> Any:
@@ -593,12 +608,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.replay:
         _replay("rerun_module")
     from vsloco.studies.sweep import StudyInputError, SweepError, SweepOptions
-    if args.name != "population" and (args.n is not None or args.modes or args.reference):
-        return _fail(f"--n/--modes/--reference: only the population study takes them, not {args.name!r}")
-    if args.quick and args.name not in ("population", "tank"):
-        return _fail(f"--quick: only the population and tank studies take it, not {args.name!r}")
-    runner, fixed_keys = _study(args.name)
-    base = study_config(args, fixed_keys)
+    module = _study(args.name)
+    extra = _study_flags(args)
+    for flag in extra:
+        if flag not in getattr(module, "CLI_FLAGS", ()):
+            takers = [n for n in STUDY_NAMES if flag in getattr(_study(n), "CLI_FLAGS", ())]
+            return _fail(f"--{flag}: the {args.name} study does not take it (only {', '.join(takers)})")
+    try:
+        getattr(module, "check_cli", lambda **_: None)(**extra)
+    except StudyInputError as exc:
+        return _fail(str(exc))
+    base = study_config(args, module.FIXED_KEYS)
     if args.address is not None and args.engine != "ray":
         return _fail("--address: only with --engine ray")
     try:
@@ -612,17 +632,6 @@ def cmd_study(args: argparse.Namespace) -> int:
             sim_runner.check_start_state(base)
         except sim_runner.SetupError as exc:
             raise BadInput(f"config: {exc}") from None
-    extra = {}
-    if args.name == "population":
-        from vsloco.studies.population_study import PopulationError, check_modes
-        modes = [m.strip() for m in args.modes.split(",") if m.strip()] if args.modes else None
-        try:
-            check_modes(modes)
-        except PopulationError as exc:
-            return _fail(str(exc))
-        extra = {"n": args.n, "quick": args.quick, "modes": modes, "reference": args.reference}
-    elif args.name == "tank":
-        extra = {"quick": args.quick}
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
     if _is_sweep_folder(out_dir):  # resumed on purpose: the sweep skips the runs it already holds
         pass
@@ -630,8 +639,9 @@ def cmd_study(args: argparse.Namespace) -> int:
         out_dir = fresh_out_dir(out_dir)
     from vsloco.studies.config_io import ConfigError
     try:
+        runner = getattr(module, STUDIES[args.name][1])
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print,
-               sweep=sweep, **{k: v for k, v in extra.items() if v is not None})
+               sweep=sweep, **extra)
     except (SweepError, StudyInputError) as exc:  # Ray missing or unreachable; a --reference that does not fit
         return _fail(str(exc))
     except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused

@@ -68,6 +68,8 @@ VARIANTS = {"tank": True, "no_tank": False}
 """Variant -> stiffness_qp.tank_rows."""
 FIXED_KEYS = ("scenario", "mode", "terrain", "stiffness_qp.tank_rows")
 """Configuration keys the study sets per run."""
+CLI_FLAGS = ("quick",)
+"""The study-specific flags of `vsloco study` this study takes."""
 TERRAIN = "flat"
 DURATION_S = 12.0
 """s. Simulated time of each walk (about 60 ticks of switching per push)."""
