@@ -319,13 +319,13 @@ def command_line(plan: Plan, base: RunConfig, quick: bool) -> str:
         parts.append(f"--modes {','.join(plan.modes)}")
     if plan.seeds and plan.seeds[0] != 0:
         parts.append(f"--seed {plan.seeds[0]}")
-    return " ".join(parts) + f" (runs stopped at {base.duration:g} s; each run's config.toml holds the rest)"
+    return " ".join(parts)
 
 
 def step_height_markdown(stats: Mapping[str, Any], plan: Plan, meta: Mapping[str, Any]) -> str:
     leg = meta["leg_length_m"]
     lines = ["# Success against step height (vsloco study step-height)", "",
-             f"Command: `{meta['command']}`.", "",
+             f"Command: `{meta['command']}` (with --config and --set as each run's config.toml records).", "",
              f"One step of height h, up and down, h {', '.join(f'{100 * h:g}' for h in plan.heights_m)} cm; "
              f"riser at x = {RISER_X_M:.2f} m plus {len(plan.shifts_m)} shift(s) "
              f"({', '.join(f'{100 * s:g}' for s in plan.shifts_m)} cm, over one step length of "
@@ -415,9 +415,9 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
     plan = study_plan(base, modes, quick)
     runs = study_runs(base, out_dir, plan)
     leg = leg_length_m(base)
-    log(f"step-height: {plan.n_runs} runs ({len(plan.modes)} modes x {len(DIRECTIONS)} directions x "
-        f"{len(plan.heights_m)} heights x {len(plan.shifts_m)} shifts x {len(plan.seeds)} seeds), "
-        f"up to {base.duration:g} s each; leg length {leg:.3f} m")
+    log(f"step-height: {plan.n_runs} runs (modes {', '.join(plan.modes)}; up and down; heights "
+        f"{', '.join(f'{100 * h:g}' for h in plan.heights_m)} cm; {len(plan.shifts_m)} riser shift(s); "
+        f"{len(plan.seeds)} seed(s)), up to {base.duration:g} s each; leg length {leg:.3f} m")
 
     def describe(label: str, summary: dict, row: dict) -> str:
         run = by_label[label]

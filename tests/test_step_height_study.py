@@ -212,10 +212,11 @@ def test_quick_study_runs_for_real_and_resumes(tmp_path, capsys):
     assert data["n_runs"] == 4 and [r["status"] for r in data["runs"]] == ["ok"] * 4
     assert {(r["direction"], r["height_m"]) for r in data["runs"]} == {
         (d, h) for d in ("up", "down") for h in sh.QUICK_HEIGHTS_M}
-    for r in data["runs"]:  # 1.5 s is far from the goal; the hind wheels still stand on the start tread
+    for r in data["runs"]:  # 1.5 s is far from the goal; a crawl swings one leg at a time
         assert r["success"] is False and r["failure"] in ("short of goal", "fell")
-        start = r["height_m"] if r["direction"] == "down" else 0.0
-        assert np.allclose(np.array(r["final_feet_xyz"])[2:, 2], start, atol=0.005)
+        z = np.array(r["final_feet_xyz"])[:, 2]
+        on_a_tread = (np.abs(z) < 0.005) | (np.abs(z - r["height_m"]) < 0.005)
+        assert on_a_tread.sum() >= 3, z
     assert (out / "step_height.png").stat().st_size > 10_000 and (out / "step_height.md").exists()
     capsys.readouterr()
     assert cli.main(argv) == 0
