@@ -419,6 +419,8 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
         f"{', '.join(f'{100 * h:g}' for h in plan.heights_m)} cm; {len(plan.shifts_m)} riser shift(s); "
         f"{len(plan.seeds)} seed(s)), up to {base.duration:g} s each; leg length {leg:.3f} m")
 
+    by_label = {r.label: r for r in runs}
+
     def describe(label: str, summary: dict, row: dict) -> str:
         run = by_label[label]
         out = run_outcome(summary, run.tags["riser_x_m"], _far_level(run.tags))
@@ -426,7 +428,6 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
         return (f"{what} | base x {(summary.get('base_final_xyz') or [0])[0]:.2f} m of goal "
                 f"{summary.get('goal_x') or 0:.2f} m | {row.get('wall_s') or 0:.0f} s wall")
 
-    by_label = {r.label: r for r in runs}
     options = dataclasses.replace(sweep or SweepOptions(), progress=progress)
     result = run_sweep(runs, out_dir, options, post=final_feet_post, describe=describe, log=log)
     rows = []
