@@ -152,10 +152,6 @@ class RobotModel:
         """3x26 map from v to the wheel's (hence the shank's) angular velocity, world frame."""
         return self._wheel_jacobian(leg)[3:].copy()
 
-    def hip_pitch_positions(self) -> np.ndarray:
-        """4x3 world positions of the hip-pitch joints' origins (where each leg's pitch chain starts)."""
-        return np.array([self.data.oMi[j].translation for j in self._hip_pitch])
-
     def pitch_axis(self, leg: int) -> np.ndarray:
         """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""
         return self.data.oMi[self._hip_pitch[leg]].rotation[:, 2].copy()

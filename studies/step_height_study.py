@@ -207,7 +207,7 @@ def leg_length_m(base: RunConfig) -> float:
     c = base.controller
     model = RobotModel(base.sim.robot)
     nominal_stance(model, c.stand_height, feet_xy=np.array(c.stance_feet_xy()))  # leaves the model there
-    return float(np.mean(np.linalg.norm(model.wheel_centres() - model.hip_pitch_positions(), axis=1)))
+    return float(np.mean(np.linalg.norm(model.wheel_centres() - model.hip_positions(), axis=1)))
 
 
 def final_feet_post(run_dir: Path) -> dict[str, Any]:
