@@ -299,59 +299,66 @@ class CrawlPlanner:
         self._t_prev = t
         tau = t - self.phase_t0
         if self.phase == ALL_STANCE and tau >= p.t_all_stance:
-            if self.feet[:, 0].mean() - self._lag + 1e-9 >= self.goal_x:
-                self.phase = DONE
+            self._all_stance_step(t, tau, contact, tracking)
+        elif self.phase == SWING:
+            self._swing_step(t, tau, contact, measured_feet)
+        elif self.phase == CONTACT_SEARCH and contact[self.swing_leg]:
+            leg, foot = self.swing_leg, measured_feet[self.swing_leg]
+            drop = self.swing_p1[2] - foot[2]
+            if (p.corner_reflex and not self._aborted and not self._cornered
+                    and p.corner_drop_min < drop < p.corner_drop_max):
+                self._corner(t, leg, foot)
+            else:
+                self._touchdown(t, leg, foot, "abort" if self._aborted else "late")
+
+    def _all_stance_step(self, t: float, tau: float, contact: np.ndarray, tracking: bool) -> None:
+        """The end of an all-stance phase: done at the goal, else the next swing once its
+        support feet are in contact (and settled, with foothold tracking), or after waiting."""
+        p = self.p
+        if self.feet[:, 0].mean() - self._lag + 1e-9 >= self.goal_x:
+            self.phase = DONE
+            return
+        leg = self.next_leg
+        support = [i for i in range(4) if i != leg]
+        waiting = p.touchdown_adaptation and tau < p.t_all_stance + p.support_wait
+        if waiting and ((p.support_guard and not all(contact[support]))
+                        or (tracking and not self.stance.ready(support, t, contact))):
+            return  # wait for the support feet (in contact, settled)
+        self._lost_since, self._aborted = None, False
+        self.swing_leg = leg
+        self.swing_p0 = self.feet[leg].copy()
+        self.swing_p1 = self._target(leg, self.swing_p0)
+        self._swing_shape, self._replacing = (p.swing_apex, p.t_swing, p.lift_first, 0.0), 0
+        self._cornered = False
+        self.phase, self.phase_t0 = SWING, t
+        self.contact_mask = np.ones(4, dtype=bool)
+        self.contact_mask[leg] = False
+
+    def _swing_step(self, t: float, tau: float, contact: np.ndarray, measured_feet: np.ndarray) -> None:
+        """A swing: the support guard, early touchdowns and step-up reflexes, the late search."""
+        p = self.p
+        leg = self.swing_leg
+        t_s = self._swing_shape[1]
+        if p.touchdown_adaptation and p.support_guard and tau < 0.5 * t_s:
+            if all(contact[i] for i in range(4) if i != leg):
+                self._lost_since = None
+            elif self._lost_since is None:
+                self._lost_since = t
+            elif t - self._lost_since >= p.support_loss_time - 1e-9:
+                self._abort(t)
                 return
-            leg = self.next_leg
-            support = [i for i in range(4) if i != leg]
-            waiting = p.touchdown_adaptation and tau < p.t_all_stance + p.support_wait
-            if waiting and ((p.support_guard and not all(contact[support]))
-                            or (tracking and not self.stance.ready(support, t, contact))):
-                return  # wait for the support feet (in contact, settled)
-            self._lost_since, self._aborted = None, False
-            self.swing_leg = leg
-            self.swing_p0 = self.feet[leg].copy()
-            self.swing_p1 = self._target(leg, self.swing_p0)
-            self._swing_shape, self._replacing = (p.swing_apex, p.t_swing, p.lift_first, 0.0), 0
-            self._cornered = False
-            self.phase, self.phase_t0 = SWING, t
-            self.contact_mask = np.ones(4, dtype=bool)
-            self.contact_mask[leg] = False
-            return
-        if self.phase == SWING:
-            leg = self.swing_leg
-            t_s = self._swing_shape[1]
-            if p.touchdown_adaptation and p.support_guard and tau < 0.5 * t_s:
-                if all(contact[i] for i in range(4) if i != leg):
-                    self._lost_since = None
-                elif self._lost_since is None:
-                    self._lost_since = t
-                elif t - self._lost_since >= p.support_loss_time - 1e-9:
-                    self._abort(t)
-                    return
-            if p.touchdown_adaptation and tau >= p.contact_window * t_s and contact[leg]:
-                foot = measured_feet[leg]
-                if (p.step_up_reflex and self._replacing < p.step_up_max and tau < t_s
-                        and foot[2] - self.swing_p0[2] > p.step_up_height):
-                    self._step_up(t, leg, foot)
-                else:
-                    self._touchdown(t, leg, foot, "early" if tau < t_s else "nominal")
-            elif tau >= t_s:
-                if p.touchdown_adaptation:
-                    self.phase, self.phase_t0 = CONTACT_SEARCH, t
-                else:
-                    self._touchdown(t, leg, self.swing_p1, "blind")
-            return
-        if self.phase == CONTACT_SEARCH:
-            leg = self.swing_leg
-            if contact[leg]:
-                foot = measured_feet[leg]
-                drop = self.swing_p1[2] - foot[2]
-                if (p.corner_reflex and not self._aborted and not self._cornered
-                        and p.corner_drop_min < drop < p.corner_drop_max):
-                    self._corner(t, leg, foot)
-                else:
-                    self._touchdown(t, leg, foot, "abort" if self._aborted else "late")
+        if p.touchdown_adaptation and tau >= p.contact_window * t_s and contact[leg]:
+            foot = measured_feet[leg]
+            if (p.step_up_reflex and self._replacing < p.step_up_max and tau < t_s
+                    and foot[2] - self.swing_p0[2] > p.step_up_height):
+                self._step_up(t, leg, foot)
+            else:
+                self._touchdown(t, leg, foot, "early" if tau < t_s else "nominal")
+        elif tau >= t_s:
+            if p.touchdown_adaptation:
+                self.phase, self.phase_t0 = CONTACT_SEARCH, t
+            else:
+                self._touchdown(t, leg, self.swing_p1, "blind")
 
     def _corner(self, t: float, leg: int, foot: np.ndarray) -> None:
         """The corner reflex (module doc): a short swing from the contact, up a little and
