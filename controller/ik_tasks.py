@@ -56,6 +56,10 @@ class WalkGains:
     """rad. Knee bend at which a leg counts as at its reach: 0.25 rad more than knee_min_bend,
     0.479 m from hip to ankle on CENTAURO against 0.493 m at the bound and 0.366 m in the nominal
     stance. Default 0.6."""
+    reach_drop_max: float = 0.05
+    """m. Most the reach limit lowers the CoM height reference: a leg reaching far behind (or
+    ahead) is helped little by a lower body, and a crouch deeper than this bends the other legs'
+    knees to their bound. Default 0.05."""
     reach_tau: float = 0.3
     """s. Time constant with which the height reference comes back up once the legs are inside
     their reach (it goes down at once). Default 0.3."""
@@ -173,6 +177,7 @@ class IKTaskStack:
         for hip, ankle in zip(hips.tolist(), ankles.tolist()):
             dx, dy, dz = hip[0] - ankle[0], hip[1] - ankle[1], hip[2] - ankle[2]
             need = max(need, dz - np.sqrt(max(self.reach * self.reach - dx * dx - dy * dy, 0.0)))
+        need = min(need, self.gains.reach_drop_max)
         tau = REACH_DOWN_TAU if need > self.drop else self.gains.reach_tau
         self.drop += min(self.dt / tau, 1.0) * (need - self.drop)
         self.drop_max = max(self.drop_max, self.drop)
