@@ -18,6 +18,22 @@ touchdown rules. On a genuine tread this only moves the foothold a few centimetr
 it puts the wheel on the tread. The first contact is kept as a touchdown of kind "step-up" (its
 impact counts) but does not end the step.
 
+Corner reflex (our addition, `corner_reflex`): a blind wheel whose centre passes the edge of a
+step down touches the corner, a centimetre or two below the tread, which looks like an ordinary
+late touchdown; loaded, it rolls off later. A late touchdown between `corner_drop_min` and
+`corner_drop_max` below the planned height is taken for a corner: the foot lifts by `corner_lift`,
+moves `corner_advance` (at least a wheel radius) forward and the search goes on from there, once
+per step (on a genuine low tread this moves the foothold a few centimetres). A late touchdown's
+search stops at `search_depth` below the planned foothold (the leg's reach).
+
+Stance footholds (our addition, `foothold_tracking`, `vsloco.controller.footholds`): a stance foot
+that moved (rolled off a corner, sank) gets its measured position as foothold once it has settled
+under load, a stance foot without contact searches down, and a swing waits for settled supports.
+
+The MPC's horizon takes the swing foot to land `search_hold` from now at the earliest (our
+addition), so the plan does not move the CoM toward the next support triangle ahead of a touchdown
+that may come late.
+
 Support guard (our addition, `support_guard`): a swing does not start while one of the three
 feet that are to hold the robot shows no contact (the all-stance phase waits, at most
 `support_wait`), and a swing in its first half is aborted when one of them loses its contact for

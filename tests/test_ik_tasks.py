@@ -40,7 +40,7 @@ def test_an_ik_step_integrates_the_reference_model_and_resync_replaces_it(robot)
     qd = np.zeros((26, 1))
     qd[0] = 0.2  # base x velocity
     solver = Solver(ok(qd=qd))
-    ik = IKTaskStack(model, solver, q0, 0.005)
+    ik = IKTaskStack(model, solver, q0, 0.005, WalkGains(reach_limit=False))  # 0.8 m: past reach
     com = np.zeros((2, 3))
     feet = model.feet_positions()
     qd_out, com_ref = ik.step(com, 0.8, feet, np.zeros((4, 3)), feet)
@@ -65,3 +65,29 @@ def test_the_base_pitch_reference_follows_the_footholds_slope(robot):
     slope = np.arctan2(0.1, feet[:2, 0].mean() - feet[2:, 0].mean())
     assert ik.base_pitch_ref == pytest.approx(-slope, rel=1e-3)
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+def test_the_reach_limit_lowers_the_body_while_a_leg_is_stretched_and_lets_it_back_up(robot):
+    """A hind foot reference 0.25 m further behind puts its hip-to-ankle distance past the
+    reach (at 0.6 rad of knee bend): the CoM height reference comes down, by no more than
+    reach_drop_max; in the nominal stance it is the reference as given, and once the foot is
+    back the lowering decays with reach_tau."""
+    from vsloco.controller.ik_tasks import leg_reach
+    model, q0 = robot
+    g = WalkGains()
+    reach, ankle_above = leg_reach(model, q0, g.reach_knee)
+    model.update(q0, np.zeros(26))
+    assert 0.47 < reach < 0.49 and abs(float(np.linalg.norm(model.hip_positions()[0] - model.ankle_positions()[0])) - 0.366) < 0.01
+    ik = IKTaskStack(model, Solver(ok(qd=np.zeros((26, 1)))), q0, 0.005)
+    feet = model.feet_positions()
+    z = model.com()[2]
+    assert ik.step(np.zeros((2, 3)), z, feet, np.zeros((4, 3)), feet)[1][2] == pytest.approx(z, abs=1e-12)
+    far = feet.copy()
+    far[2, 0] -= 0.25
+    for _ in range(40):
+        _, com_ref = ik.step(np.zeros((2, 3)), z, far, np.zeros((4, 3)), far)
+    assert z - g.reach_drop_max - 1e-9 <= com_ref[2] < z - 0.02
+    low = com_ref[2]
+    for _ in range(int(g.reach_tau / 0.005)):   # one time constant back in the stance
+        _, com_ref = ik.step(np.zeros((2, 3)), z, feet, np.zeros((4, 3)), feet)
+    assert low < com_ref[2] < z and (z - com_ref[2]) == pytest.approx((z - low) * np.exp(-1), rel=0.1)
