@@ -12,7 +12,9 @@ repr, solver, solver options, casadi version, source text of the formulation's m
 this file). When no generated library can be had (a solver whose casadi interface cannot be
 code-generated, no compiler, a compile error, ``build=False`` and an empty cache) it warns
 ONCE per formulation and reason and returns the interpreted Function: never silently.
-Errors of the three steps themselves raise :class:`CodegenError` with one line.
+Errors of the three steps themselves raise :class:`CodegenError` with one line. A cached
+library is checked before it is loaded and rebuilt when damaged, as the hand-written kernels
+are (`formulations.native`: one loader for both).
 
 Default cache directory: ``$VSLOCO_CACHE`` or ``~/.cache/vsloco`` (never inside the repo).
 """
@@ -23,7 +25,6 @@ import inspect
 import os
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import tempfile
@@ -33,6 +34,7 @@ from types import ModuleType
 
 import casadi as ca
 
+from .native import LibraryError, default_cache_dir, ensure, install, library_problem, temp_name
 from .qp_build import CODEGEN_SOLVERS
 
 # Link flags of the solver libraries that ship in the casadi wheel.
@@ -48,10 +50,6 @@ class CodegenError(RuntimeError):
 
 class CodegenFallbackWarning(UserWarning):
     """A formulation runs on its interpreted casadi Function instead of generated C."""
-
-
-def default_cache_dir() -> Path:
-    return Path(os.environ.get("VSLOCO_CACHE") or Path.home() / ".cache" / "vsloco")
 
 
 def casadi_dir() -> Path:
@@ -94,7 +92,7 @@ def compile_shared(c_path: Path, plugin: str) -> Path:
     cc = compiler()
     cdir = casadi_dir()
     so_path = c_path.with_suffix(".so")
-    tmp_so = c_path.with_suffix(f".{os.getpid()}.tmp.so")
+    tmp_so = temp_name(so_path, ".tmp.so")  # unique per process and call
     cmd = [cc, *_CFLAGS, str(c_path), "-o", str(tmp_so), f"-I{cdir / 'include'}"]
     if plugin == "osqp":
         cmd.append(f"-I{cdir / 'include' / 'osqp'}")
@@ -123,51 +121,12 @@ def compile_shared(c_path: Path, plugin: str) -> Path:
                      err.strip().splitlines()[0] if err.strip() else "unknown error")
         tmp_so.unlink(missing_ok=True)
         raise CodegenError(f"compile {c_path.name} failed: {first.strip()} (log: {log_path})")
-    os.replace(tmp_so, so_path)
-    return so_path
-
-
-def _elf_machine(path: Path) -> int | None:
     try:
-        with open(path, "rb") as fh:
-            head = fh.read(20)
-    except OSError:
-        return None
-    if len(head) < 20 or head[:4] != b"\x7fELF":
-        return None
-    return struct.unpack_from("<H" if head[5] == 1 else ">H", head, 18)[0]
-
-
-def library_problem(so_path: Path) -> str | None:
-    """Why the file cannot be a complete shared library for this machine, or None. Loading a
-    truncated library kills the process (SIGBUS) where no exception can catch it, so the cache
-    is checked first: an ELF header, the machine of the running Python, and every program
-    segment and the section table inside the file."""
-    so_path = Path(so_path)
-    try:
-        data = so_path.read_bytes()
+        install(tmp_so, so_path)  # renamed into place, its size and sha256 recorded
     except OSError as exc:
-        return f"unreadable ({exc.strerror or exc})"
-    if not data:
-        return "empty"
-    if len(data) < 64 or data[:4] != b"\x7fELF" or data[4] != 2:
-        return "not a 64-bit ELF shared library"
-    end = "<" if data[5] == 1 else ">"
-    machine = struct.unpack_from(end + "H", data, 18)[0]
-    host = _elf_machine(Path(sys.executable).resolve())
-    if host is not None and machine != host:
-        return f"built for another machine (ELF machine {machine}, this one {host})"
-    phoff, shoff = struct.unpack_from(end + "QQ", data, 32)
-    phentsize, phnum, shentsize, shnum = struct.unpack_from(end + "HHHH", data, 54)
-    if shoff + shnum * shentsize > len(data) or phoff + phnum * phentsize > len(data):
-        return f"truncated ({len(data)} bytes)"
-    for i in range(phnum):
-        if phoff + i * phentsize + 56 > len(data):
-            return f"truncated ({len(data)} bytes)"
-        _type, _flags, offset, _vaddr, _paddr, filesz = struct.unpack_from(end + "IIQQQQ", data, phoff + i * phentsize)
-        if offset + filesz > len(data):
-            return f"truncated ({len(data)} bytes, a segment ends at {offset + filesz})"
-    return None
+        tmp_so.unlink(missing_ok=True)
+        raise CodegenError(f"compile {c_path.name}: cannot install {so_path} ({exc.strerror or exc})") from None
+    return so_path
 
 
 def load(so_path: Path, name: str) -> ca.Function:
@@ -231,9 +190,13 @@ def build_library(formulation, params=None, solver: str = "daqp", solver_options
     module = _formulation(formulation)
     params = params if params is not None else module.Params()
     so = library_path(module, params, solver, solver_options, cache_dir)
-    if so.is_file() and not force:
-        log(f"[{module.NAME}] cached: {so}")
-        return so
+    if not force:
+        problem = library_problem(so)
+        if problem is None:
+            log(f"[{module.NAME}] cached: {so}")
+            return so
+        if problem != "missing":
+            log(f"[{module.NAME}] cached {so} is {problem}: rebuilding it")
     if solver not in CODEGEN_SOLVERS:
         raise CodegenError(f"{module.NAME}: solver {solver!r} cannot be code-generated "
                            f"(use one of {', '.join(CODEGEN_SOLVERS)})")
@@ -267,26 +230,12 @@ def get_solver(formulation, params=None, cache_dir: Path | None = None, *, solve
         _warn_once(module.NAME, f"solver {solver!r} cannot be code-generated")
         return module.build(params, solver=solver, solver_options=solver_options), "interpreted"
     so = library_path(module, params, solver, solver_options, cache_dir)
-    try:
-        problem = library_problem(so) if so.is_file() else None
-        if problem and build:  # a damaged cache entry is rebuilt in place (atomic rename)
-            log(f"[{module.NAME}] cached {so} is {problem}: rebuilding it")
-            build_library(module, params, solver, solver_options, cache_dir, log=log, force=True)
-        elif not so.is_file():
-            if not build:
-                raise CodegenError(f"no generated library {so.name} (run `vsloco generate`)")
-            build_library(module, params, solver, solver_options, cache_dir, log=log)
-        try:
-            fun = load(so, module.NAME)
-        except CodegenError as exc:
-            if not build:
-                raise
-            # a foreign library (another formulation's, another casadi's) under this name
-            log(f"[{module.NAME}] cached {so} does not load as {module.NAME}: rebuilding it")
-            build_library(module, params, solver, solver_options, cache_dir, log=log, force=True)
-            fun = load(so, module.NAME)
+    try:  # checked before it is loaded; a damaged cache entry is rebuilt (formulations.native)
+        ensure(so, lambda: build_library(module, params, solver, solver_options, cache_dir, log=log,
+                                         force=True), module.NAME, log=log, may_build=build)
+        fun = load(so, module.NAME)
         log(f"[{module.NAME}] load: {so}")
         return fun, "generated"
-    except (CodegenError, OSError) as exc:  # OSError: an unwritable or unreadable cache
+    except (LibraryError, CodegenError, OSError) as exc:  # OSError: an unwritable or unreadable cache
         _warn_once(module.NAME, " ".join(str(exc).split()))
         return module.build(params, solver=solver, solver_options=solver_options), "interpreted"

@@ -4,7 +4,7 @@ The C function does what `CompliantContact._pair_geometry`, the bristle reset an
 `_pair_forces` do in Python floats, with the same operations in the same order, compiled with
 `-ffp-contract=off` (no fused multiply-add), so its forces, points, totals and bristles are bit
 for bit those of the Python path (tests/test_contact_native.py). It is compiled once per source
-into the solver cache (`formulations.codegen.default_cache_dir`) with the C compiler the
+into the solver cache (`formulations.native`, checked before every load) with the C compiler the
 generated solvers use; without a compiler `load` returns None and the Python path serves.
 """
 from __future__ import annotations

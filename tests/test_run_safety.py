@@ -121,7 +121,7 @@ def test_a_damaged_cached_library_is_rebuilt(tmp_path):
     from vsloco.formulations import codegen, force_qp, ik_cascade
     other = codegen.build_library(ik_cascade, cache_dir=tmp_path, log=lambda m: None).read_bytes()
     cases = (("truncated", lambda good: good[: len(good) // 2]), ("empty", lambda good: b""),
-             ("not a 64-bit ELF", lambda good: b"not a library"), ("does not load as force_qp", lambda good: other))
+             ("not a 64-bit ELF", lambda good: b"not a library"), ("not the library built here", lambda good: other))
     for k, (words, damage) in enumerate(cases):
         # a library of its own per case: the dynamic loader reuses a path it has loaded once
         params = force_qp.Params(mu=0.6 + 0.01 * k)
