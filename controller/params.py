@@ -52,18 +52,24 @@ class GainParams:
     """Joint impedance gains, Eq. 9. Pitch-joint triples are [hip pitch, knee pitch, ankle pitch]."""
 
     kp_high: tuple[float, float, float] = (2000.0, 2000.0, 1000.0)
-    """Nm/rad. Fixed high stiffness of the pitch joints (Sec. 4.2.2.1). Default (2000, 2000, 1000)."""
+    """Nm/rad. Fixed high stiffness of the pitch joints (Sec. 4.2.2.1). Default (2000, 2000, 1000).
+    Range [0, 1e5]: fifty times the paper's high gain: 1 mrad of error then asks 100 Nm, a third of
+    the peak torque."""
     kp_low: tuple[float, float, float] = (600.0, 600.0, 300.0)
-    """Nm/rad. Fixed low stiffness of the pitch joints (Sec. 4.2.2.2). Default (600, 600, 300)."""
+    """Nm/rad. Fixed low stiffness of the pitch joints (Sec. 4.2.2.2). Default (600, 600, 300).
+    Range [0, 1e5]: as kp_high."""
     kd_pitch: tuple[float, float, float] = (40.0, 40.0, 20.0)
-    """Nms/rad. Damping of the pitch joints, constant in every mode (Sec. 4.1). Default (40, 40, 20)."""
+    """Nms/rad. Damping of the pitch joints, constant in every mode (Sec. 4.1). Default (40, 40,
+    20). Range [0, 1e3]: 25 times the paper's damping: at the joints' speeds (up to 8.8 rad/s) it
+    saturates every joint."""
     kp_yaw: tuple[float, float] = (1000.0, 50.0)
     """Nm/rad. Fixed stiffness of [hip yaw, ankle yaw]; the paper does not give them (our choice:
     hip yaw as stiff as the hip pitch half-way, ankle yaw soft, it carries almost no load).
-    Default (1000, 50)."""
+    Default (1000, 50). Range [0, 1e5]: as kp_high."""
     kd_yaw: tuple[float, float] = (20.0, 1.0)
     """Nms/rad. Damping of [hip yaw, ankle yaw]. Ankle yaw stays below 5 Nms/rad: explicit PD at a
-    1 kHz step diverges above that (reference README, measured). Default (20, 1)."""
+    1 kHz step diverges above that (reference README, measured). Default (20, 1). Range [0, 1e3]: as
+    kd_pitch."""
 
     def __post_init__(self) -> None:
         check_non_negative("gains.kp_high", self.kp_high)
@@ -91,28 +97,30 @@ class CartesianStiffnessParams:
 
     kz_stance: float = 3.0e4
     """N/m. Desired z-stiffness of a leg except in the second half of its swing, with target
-    "absolute" (Sec. 4.2.1). Default 3e4."""
+    "absolute" (Sec. 4.2.1). Default 3e4. Range [0, 1e7]: 160 times the high gains' z-stiffness at
+    the nominal stance (6.25e4 N/m), which bounds what the joints can make."""
     kz_late_swing: float = 1.0e4
     """N/m. Desired z-stiffness in the second half of a swing, with target "absolute" (Sec. 4.2.1).
-    Default 1e4."""
+    Default 1e4. Range [0, 1e7]: as kz_stance."""
     switch_period_s: float = 0.0
     """s. Period of a fast-switching target: every leg but the swing leg wants `switch_kz` in
     the second half of each period, so the stiffness QP keeps changing kp. A disturbance that
     makes stiffness variation inject energy (`vsloco study tank`), not the paper's pattern.
-    0 turns it off. Default 0."""
+    0 turns it off. Default 0. Range [0, 3600]: within the longest run (`duration`)."""
     switch_kz: float = 1.0e4
     """N/m. The value the switching target alternates to from the pattern's (`switch_period_s`).
-    Default 1e4 (kz_late_swing's)."""
+    Default 1e4 (kz_late_swing's). Range [0, 1e7]: as kz_stance."""
     target: str = "absolute"
     """How the pattern is given: "absolute" (kz_stance, kz_late_swing in N/m, the paper's numbers)
     or "relative" (kz_stance_ratio, kz_late_swing_ratio times the high gains' z-stiffness of each
     leg at the nominal stance). Default "absolute"."""
     kz_stance_ratio: float = 1.0
     """-. Stance target over the high gains' nominal z-stiffness, with target "relative" (the
-    paper's claim that variable tracks like high). Default 1."""
+    paper's claim that variable tracks like high). Default 1. Range [0, 10]: ten times the high
+    gains' stiffness, far past what the joints' limits allow."""
     kz_late_swing_ratio: float = 1.0 / 3.0
     """-. Late-swing target over the high gains' nominal z-stiffness, with target "relative" (the
-    paper's 1e4 / 3e4). Default 1/3."""
+    paper's 1e4 / 3e4). Default 1/3. Range [0, 10]: as kz_stance_ratio."""
 
     def __post_init__(self) -> None:
         check_positive("cartesian_stiffness.kz_stance", self.kz_stance)
@@ -131,9 +139,12 @@ class EstimatorParams:
     """Contact-force estimation, Eq. 10 (Sec. 2.4)."""
 
     cutoff_hz: float = 20.0
-    """Hz. First-order low-pass cut-off on the estimated forces (Sec. 2.4). Default 20."""
+    """Hz. First-order low-pass cut-off on the estimated forces (Sec. 2.4). Default 20.
+    Range [0.1, 5000]: a filter slower than 0.1 Hz (1.6 s) lags a whole swing; it must also lie
+    below half the estimator rate (at most 10 kHz)."""
     f_up: float = 50.0
-    """N. Vertical force above which a swing foot is in contact (Sec. 2.1.1, Table 2). Default 50."""
+    """N. Vertical force above which a swing foot is in contact (Sec. 2.1.1, Table 2). Default 50.
+    Range [0, 2000]: no foot carries more than the robot's weight (1115 N) in a crawl."""
 
     def __post_init__(self) -> None:
         check_positive("estimator.cutoff_hz", self.cutoff_hz)
@@ -148,21 +159,25 @@ class ControllerParams:
     cartesian_stiffness: CartesianStiffnessParams = field(default_factory=CartesianStiffnessParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     control_dt: float = 0.005
-    """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005."""
+    """s. Servo period of the controller, Delta T in Table 2 (200 Hz, Sec. 2.2). Default 0.005.
+    Range [1e-4, 0.1]: 1 / sim.control_rate_hz, whose range is [10, 10000] Hz."""
     stand_height: float = 0.74
     """m. Nominal pelvis height of the bent-knee stance (our choice: the straight-leg height is
     0.934 m): on the steps a back foot still on the ground, 0.6 m behind the CoM while the front
-    feet stand 10 cm higher, needs the knee's range that a higher stance uses up. Default 0.74."""
+    feet stand 10 cm higher, needs the knee's range that a higher stance uses up. Default 0.74.
+    Range [0.5, 0.9]: heights the legs reach with bent knees (straight legs: 0.934 m)."""
 
     stance_foot_x: float = 0.45
     """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 20 cm
     ahead of the front hips and behind the back hips. CENTAURO has no hip roll: the body moves
     sideways over fixed feet only by turning the hip yaws, and a shift of d needs a yaw of about
     atan(d / 0.2 m) here; with the feet right under the hips it cannot move sideways at all).
-    Default 0.45."""
+    Default 0.45. Range [0, 0.7]: feet within the legs' reach ahead of the front hips and behind the
+    back hips (hips at 0.25 m, legs 0.6 m long)."""
     stance_foot_y: float = 0.2224
     """m. Contact points' |y| in the nominal stance: in each leg's pitch plane at zero hip yaw
-    (reference description). Default 0.2224."""
+    (reference description). Default 0.2224. Range [0.1, 0.5]: feet within the legs' sideways reach
+    around the hips at 0.125 m."""
 
     def stance_feet_xy(self):
         x, y = self.stance_foot_x, self.stance_foot_y

@@ -68,53 +68,71 @@ class PlannerParams:
     """The crawl's timing and geometry. The paper gives no values; ours are documented choices."""
 
     t_all_stance: float = 0.8
-    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.8."""
+    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.8.
+    Range [0, 10]: a crawl cycle of four phases then lasts at most a minute or so; longer phases
+    make the MPC's horizon (a cycle) too long to solve."""
     t_swing: float = 1.0
-    """s. Nominal swing duration t_s (Figure 3). Default 1.0."""
+    """s. Nominal swing duration t_s (Figure 3). Default 1.0. Range [0, 10]: as t_all_stance."""
     step_length: float = 0.20
     """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.20
-    (on the steps terrain 0.15 m steps left the front wheels landing on the first riser's edge)."""
+    (on the steps terrain 0.15 m steps left the front wheels landing on the first riser's edge).
+    Range [0, 0.5]: the legs reach about 0.6 m; a step longer than 0.5 m leaves the support
+    triangles."""
     swing_apex: float = 0.12
-    """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12."""
+    """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12.
+    Range [0, 0.3]: the straight-leg pelvis height is 0.934 m; a lift above 0.3 m runs the swing
+    foot into the body's reach limit."""
     min_advance: float = 0.0
     """-. Fraction of a step length a foot advances at least, whatever the centroid rule says
     (a body held back by an unseen riser otherwise shortens the steps of the feet against it).
-    Default 0."""
+    Default 0. Range [0, 2]: a fraction of a step length."""
     lift_first: float = 0.45
     """-. Fraction of the swing spent lifting before the foot moves forward: by then the reference
     is 11.7 cm up and the lagging real foot still above a 6 cm riser that a wheel (radius 7.8 cm)
-    might otherwise hit. Default 0.45."""
+    might otherwise hit. Default 0.45. Range [0, 0.5]: a fraction of a swing (below 0.5: checked at
+    construction)."""
     search_speed: float = 0.05
-    """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05."""
+    """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05.
+    Range [0, 1]: a foot searching the ground faster than 1 m/s lands as an impact."""
     contact_window: float = 0.5
     """-. Fraction of the swing after which a contact counts as a touchdown (the landing
-    segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5."""
+    segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5.
+    Range [0, 1]: a fraction of a swing (below 1: checked at construction)."""
     polygon_margin: float = 0.04
-    """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04."""
+    """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04.
+    Range [0, 0.2]: a support triangle of feet 0.9 m by 0.44 m apart has no ZMP region left inside a
+    larger margin."""
     step_up_reflex: bool = True
     """Place the foot once more after an early touchdown above the lift-off height (see the
     module doc). Default true; off, the FSM is the paper's."""
     step_up_height: float = 0.015
     """m. Height above the lift-off height of an early touchdown that triggers the step-up
-    reflex. Default 0.015 (touchdowns on flat ground stay within 5 mm)."""
+    reflex. Default 0.015 (touchdowns on flat ground stay within 5 mm). Range [0, 0.2]: higher than
+    the riser a step clears (swing_apex at most 0.3 m)."""
     step_up_lift: float = 0.08
     """m. Apex of the reflex's swing above the contact point. Default 0.08 (a wheel on an edge
-    sits at most a wheel radius, 0.078 m, below the tread, and the foot lags its reference)."""
+    sits at most a wheel radius, 0.078 m, below the tread, and the foot lags its reference).
+    Range [0, 0.3]: as swing_apex."""
     step_up_advance: float = 0.08
-    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08."""
+    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08.
+    Range [0, 0.5]: as step_length."""
     step_up_max: int = 1
     """-. Reflexes at most per step: each one extends the swing (a second one would measure the
-    height from the first one's contact, not from the lift-off). Default 1."""
+    height from the first one's contact, not from the lift-off). Default 1. Range [1, 10]: each
+    reflex extends the swing by step_up_time; ten are a swing longer than any crawl cycle."""
     step_up_time: float = 0.6
-    """s. Duration of the reflex's swing. Default 0.6."""
+    """s. Duration of the reflex's swing. Default 0.6. Range [0, 10]: as t_swing."""
     support_guard: bool = True
     """Wait for, and abort swings on, support feet without contact (module doc). Default true."""
     support_wait: float = 1.0
-    """s. Longest extension of an all-stance phase by the support guard. Default 1.0."""
+    """s. Longest extension of an all-stance phase by the support guard. Default 1.0. Range [0, 10]:
+    as t_all_stance."""
     support_loss_time: float = 0.1
-    """s. A support foot without contact this long aborts a swing in its first half. Default 0.1."""
+    """s. A support foot without contact this long aborts a swing in its first half. Default 0.1.
+    Range [0, 10]: as t_swing."""
     abort_speed: float = 0.15
-    """m/s. Descent speed of an aborted swing's foot. Default 0.15."""
+    """m/s. Descent speed of an aborted swing's foot. Default 0.15. Range [0, 1]: as
+    search_speed."""
     touchdown_adaptation: bool = True
     """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
 

@@ -77,11 +77,17 @@ class RobotParams:
     """Knobs on the parameter table, for model-mismatch studies. Defaults reproduce the reference."""
 
     pelvis_mass_scale: float = 1.0
-    """-. Scales the lumped pelvis + upper-body mass and inertia (64.89 kg). Default 1."""
+    """-. Scales the lumped pelvis + upper-body mass and inertia (64.89 kg). Default 1.
+    Range [0.5, 2]: a mismatch of a factor two either way (32 to 130 kg of upper body), beyond any
+    payload or CAD error; further the controller's nominal model is no model of the robot."""
     leg_mass_scale: float = 1.0
-    """-. Scales every leg link's mass and inertia (12.19 kg a leg). Default 1."""
+    """-. Scales every leg link's mass and inertia (12.19 kg a leg). Default 1. Range [0.5, 2]: a
+    factor two either way, as the pelvis' scale."""
     pelvis_com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """m. Added to the pelvis link's CoM (reference (0.147, 0.003, 0.150) in the pelvis frame). Default 0."""
+    """m. Added to the pelvis link's CoM (reference (0.147, 0.003, 0.150) in the pelvis frame).
+    Default 0. Range [-0.2, 0.2]: every component; the feet stand 0.45 m ahead and behind and 0.22 m
+    to the sides of the pelvis origin, so a CoM moved farther leaves the crawl's support
+    triangles."""
 
     def __post_init__(self) -> None:
         for name in ("pelvis_mass_scale", "leg_mass_scale"):

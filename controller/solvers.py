@@ -178,19 +178,39 @@ def save_recorded(path, solvers: dict[str, NamedCall], which: str = "recorded") 
 
 
 def load_recorded(path) -> tuple[dict[str, list[dict]], dict]:
-    """(instances by formulation, Params by formulation) from a `save_recorded` file."""
+    """(instances by formulation, Params by formulation) from a `save_recorded` file; ValueError
+    (one line) for a file that is not one (truncated, random bytes, another archive)."""
+    import zipfile
+    import zlib
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return _recorded(data)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, IndexError, TypeError, zipfile.BadZipFile,
+            zlib.error) as exc:
+        text = " ".join(str(exc).split())  # numpy reads random bytes as a pickle
+        reason = "not an npz archive" if "pickle" in text and "Object arrays" not in text else text[:100]
+        raise ValueError(f"not a recording of solver instances ({reason})") from None
+
+
+def _recorded(data) -> tuple[dict[str, list[dict]], dict]:
     import dataclasses
     import json
+    from vsloco.formulations import registry
+    if not hasattr(data, "files"):
+        raise ValueError("one array, not an archive")
     instances: dict[str, list[dict]] = {}
     params: dict = {}
-    with np.load(path, allow_pickle=False) as data:
-        names = sorted({k.split("/")[0] for k in data.files})
-        for name in names:
-            module = importlib.import_module(f"vsloco.formulations.{name}")
-            raw = json.loads(str(data[f"{name}/params"]))
-            kinds = {f.name: type(f.default) for f in dataclasses.fields(module.Params)}
-            params[name] = module.Params(**{k: tuple(v) if kinds.get(k) is tuple else v for k, v in raw.items()})
-            keys = [k.split("/", 1)[1] for k in data.files if k.startswith(name + "/") and not k.endswith("/params")]
-            n = len(data[f"{name}/{keys[0]}"])
-            instances[name] = [{k: data[f"{name}/{k}"][i] for k in keys} for i in range(n)]
+    names = sorted({k.split("/")[0] for k in data.files})
+    for name in names:
+        if name not in registry.names() or f"{name}/params" not in data.files:
+            raise ValueError(f"{name!r} is not a formulation's recording")
+        module = importlib.import_module(f"vsloco.formulations.{name}")
+        raw = json.loads(str(data[f"{name}/params"]))
+        kinds = {f.name: type(f.default) for f in dataclasses.fields(module.Params)}
+        params[name] = module.Params(**{k: tuple(v) if kinds.get(k) is tuple else v for k, v in raw.items()})
+        keys = [k.split("/", 1)[1] for k in data.files if k.startswith(name + "/") and not k.endswith("/params")]
+        n = len(data[f"{name}/{keys[0]}"])
+        instances[name] = [{k: data[f"{name}/{k}"][i] for k in keys} for i in range(n)]
     return instances, params

@@ -59,9 +59,9 @@ def casadi_dir() -> Path:
 def generate(fun: ca.Function, out_dir: Path, file_stem: str | None = None) -> Path:
     """Write C code for ``fun`` (with its embedded solver) into ``out_dir``; returns the .c path."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     stem = file_stem or fun.name()
     try:
+        out_dir.mkdir(parents=True, exist_ok=True)
         cg = ca.CodeGenerator(stem + ".c", {"with_header": False, "casadi_real": "double"})
         cg.add(fun)
         with tempfile.TemporaryDirectory(dir=out_dir) as tmp:

@@ -53,25 +53,38 @@ class Params:
     """Parameters of the contact-force QP (Eq. 6, 6a)."""
 
     n_feet: int = 4
-    "number of point contacts (CENTAURO: 4 feet, ordered LF, RF, LB, RB)"
+    """number of point contacts (CENTAURO: 4 feet, ordered LF, RF, LB, RB). Range [1, 8]: derived
+    from the robot model (4) at set-up."""
     n_act: int = 20
-    "number of actuated joints, columns of jc_act (CENTAURO legs: 20)"
+    """number of actuated joints, columns of jc_act (CENTAURO legs: 20). Range [1, 100]: derived
+    from the robot model (20) at set-up."""
     alpha1: float = 1.0
-    "weight of the centroidal-wrench tracking term, Table 2 (alpha1 = 1)"
+    """weight of the centroidal-wrench tracking term, Table 2 (alpha1 = 1). Range [0, 1e6]: weights
+    and tolerances of the solvers are relative numbers; a ratio of 1e6 to the others is past what
+    the solver's KKT tolerance tells apart."""
     alpha2: float = 1e-4
-    "weight of the torque-minimizing regularization ||f||_W^2, Table 2 (alpha2 = 1e-4)"
+    """weight of the torque-minimizing regularization ||f||_W^2, Table 2 (alpha2 = 1e-4).
+    Range [0, 1e6]: as alpha1."""
     mu: float = 0.8
-    "friction coefficient of the pyramidal cone, Eq. 6a (project default 0.8: ground friction)"
+    """friction coefficient of the pyramidal cone, Eq. 6a (project default 0.8: ground friction).
+    Range [0, 2]: rubber on dry concrete is about 1; a cone wider than 2 (63 deg) plans forces no
+    ground holds."""
     fz_min: float = 0.0
-    "N, minimum normal force of a stance foot (unilaterality, Eq. 6a), default 0"
+    """N, minimum normal force of a stance foot (unilaterality, Eq. 6a), default 0. Range [0, 2000]:
+    no foot carries more than the robot's weight (1115 N)."""
     fz_max: float = 1500.0
-    "N, maximum normal force of a stance foot (Eq. 6a), project default 1500 N"
+    """N, maximum normal force of a stance foot (Eq. 6a), project default 1500 N. Range [0, 1e4]:
+    nine times the robot's weight (1115 N)."""
     gravity: float = 9.81
-    "m/s^2, gravity magnitude, g_c = [0, 0, -gravity] (Sec. 2.3)"
+    """m/s^2, gravity magnitude, g_c = [0, 0, -gravity] (Sec. 2.3). Range [0, 30]: derived from the
+    simulated gravity (9.81) at set-up."""
     f_reg: float = 1e-8
-    "1/N^2, Tikhonov weight on ||f||^2 (not in the paper; positive-definite Hessian for DAQP)"
+    """1/N^2, Tikhonov weight on ||f||^2 (not in the paper; positive-definite Hessian for DAQP).
+    Range [0, 1]: it only keeps the Hessian positive definite, 1 outweighs the wrench term."""
     kkt_tol: float = 1e-6
-    "absolute KKT-residual threshold of the Function's ``success`` output (solver check, not physics)"
+    """absolute KKT-residual threshold of the Function's ``success`` output (solver check, not
+    physics). Range [1e-12, 1e-2]: below 1e-12 lies under the round-off of forces up to 1e3 N; above
+    1e-2 `success` says nothing."""
 
     def __post_init__(self) -> None:
         for name in ("n_feet", "n_act"):

@@ -48,21 +48,27 @@ class Params:
 
     nv: int = 26
     """-, generalized velocity dimension 6 + n; default 26 (floating base + 20 leg joints,
-    CENTAURO legs model, formulations contract)."""
+    CENTAURO legs model, formulations contract). Range [7, 100]: derived from the robot model (26)
+    at set-up."""
     n_base: int = 6
-    """-, unactuated floating-base velocities (first entries of qd); default 6 (Sec. 2.2)."""
+    """-, unactuated floating-base velocities (first entries of qd); default 6 (Sec. 2.2).
+    Range [0, 6]: a floating base has six velocities (derived at set-up)."""
     n_task1: int = 18
-    """-, level-1 task rows m_1: CoM 3 + base orientation 3 + feet 4x3; default 18 (Table 1)."""
+    """-, level-1 task rows m_1: CoM 3 + base orientation 3 + feet 4x3; default 18 (Table 1).
+    Range [1, 100]: derived from the controller's task layout (22) at set-up."""
     n_task2: int = 20
-    """-, level-2 task rows m_2: posture of the 20 joints; default 20 (Table 1, see module doc)."""
+    """-, level-2 task rows m_2: posture of the 20 joints; default 20 (Table 1, see module doc).
+    Range [1, 100]: derived from the robot model (20) at set-up."""
     dt: float = 0.005
     """s, control period over which joint position limits become velocity bounds (Eq. 2a);
-    default 0.005 (IK at 200 Hz, Sec. 2.2)."""
+    default 0.005 (IK at 200 Hz, Sec. 2.2). Range [1e-4, 0.1]: controller.control_dt's (derived at
+    set-up)."""
     lam: float = 1e-4
-    """-, velocity regularization lambda (Eq. 2); default 1e-4 (Sec. 2.2)."""
+    """-, velocity regularization lambda (Eq. 2); default 1e-4 (Sec. 2.2). Range [0, 1]: the tasks'
+    rows are in metres and radians; a regularization above 1 outweighs them."""
     kkt_tol: float = 1e-6
     """-, KKT residual (inf-norm) under which ``success1``/``success2`` are 1; default 1e-6,
-    project choice."""
+    project choice. Range [1e-12, 1e-2]: as the jerk MPC's kkt_tol."""
 
     def __post_init__(self):
         qp_build.validate_fields(self, positive=("dt", "lam", "kkt_tol"),

@@ -54,34 +54,48 @@ class Params:
     """Parameters of the jerk MPC (Eq. 1, 1a)."""
 
     dt: float = 0.1
-    """s, planner period; default 0.1 (planner runs at 10 Hz, Fig. 2 / Sec. 2.1)."""
+    """s, planner period; default 0.1 (planner runs at 10 Hz, Fig. 2 / Sec. 2.1). Range [1e-4, 1]: 1
+    / sim.planner_rate_hz (derived at set-up), whose range is [1, 1000] Hz."""
     t_all_stance: float = 0.5
     """s, all-stance phase duration t_a (Sec. 2.1.1; the caption of Fig. 3 swaps the names);
     default 0.5, project choice (paper gives none). Used only to check that the horizon covers
-    a crawl cycle (and by the instance generator)."""
+    a crawl cycle (and by the instance generator). Range [0, 10]: planner.t_all_stance's (derived at
+    set-up)."""
     t_swing: float = 1.0
-    """s, swing phase duration t_s (Sec. 2.1.1); default 1.0, project choice (paper gives none)."""
+    """s, swing phase duration t_s (Sec. 2.1.1); default 1.0, project choice (paper gives none).
+    Range [0, 10]: planner.t_swing's (derived at set-up)."""
     n_legs: int = 4
-    """-, legs swung one at a time in a crawl cycle; default 4 (quadruped, Sec. 2.1)."""
+    """-, legs swung one at a time in a crawl cycle; default 4 (quadruped, Sec. 2.1). Range [1, 8]:
+    derived from the robot model (4) at set-up."""
     horizon: int = 60
     """steps, MPC horizon N; default 60 = one crawl cycle 4 (t_a + t_s) / dt: the
-    horizon covers at least one full crawl cycle."""
+    horizon covers at least one full crawl cycle. Range [1, 300]: 300 steps make a QP of a few
+    thousand variables, whose generated solver compiles in minutes, not hours."""
     n_halfplanes: int = 4
-    """-, max half-planes K per step's support polygon; default 4 (quadrilateral, Eq. 1a)."""
+    """-, max half-planes K per step's support polygon; default 4 (quadrilateral, Eq. 1a).
+    Range [3, 8]: a support triangle has three sides; eight cover any support polygon of four feet
+    with room."""
     alpha: float = 1e-2
     """cost per (m/s^3)^2, weight on |jerk|^2 (Eq. 1); default 1e-2, project choice (paper
-    gives none; see the module docstring for the measured trade-off)."""
+    gives none; see the module docstring for the measured trade-off). Range [0, 1e6]: weights and
+    tolerances of the solvers are relative numbers; a ratio of 1e6 to the others is past what the
+    solver's KKT tolerance tells apart."""
     beta: float = 1.0
-    """cost per m^2, weight on ZMP tracking (Eq. 1); default 1.0, project choice."""
+    """cost per m^2, weight on ZMP tracking (Eq. 1); default 1.0, project choice. Range [0, 1e6]: as
+    alpha."""
     gamma: float = 1.0
     """cost per m^2, weight on base-centre tracking (Eq. 1); default 1.0, project choice
     (measured in closed loop, see the module docstring): as strong as ZMP tracking, it keeps
-    the base near the feet's centre and the legs away from their reach limits."""
+    the base near the feet's centre and the legs away from their reach limits. Range [0, 1e6]: as
+    alpha."""
     gravity: float = 9.81
-    """m/s^2, gravity in the LIP ZMP relation zmp = x - z/g xdd; default 9.81."""
+    """m/s^2, gravity in the LIP ZMP relation zmp = x - z/g xdd; default 9.81. Range [0, 30]:
+    derived from the simulated gravity (9.81) at set-up; 30 is above any planet's surface gravity we
+    would walk on."""
     kkt_tol: float = 1e-6
     """-, KKT residual (inf-norm) under which the output ``success`` is 1; default 1e-6,
-    project choice."""
+    project choice. Range [1e-12, 1e-2]: below 1e-12 lies under the round-off of these problems'
+    data (metres, seconds, up to 1e3 N); above 1e-2 `success` says nothing."""
 
     def __post_init__(self):
         qp_build.validate_fields(

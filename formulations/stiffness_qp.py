@@ -96,33 +96,46 @@ class Params(force_qp.Params):
     """Parameters of the stiffness-and-force QP (Eq. 18); force fields are as in force_qp."""
 
     joints_per_leg: int = 5
-    "actuated joints per leg, ordered hip_yaw, hip_pitch, knee_pitch, ankle_pitch, ankle_yaw"
+    """actuated joints per leg, ordered hip_yaw, hip_pitch, knee_pitch, ankle_pitch, ankle_yaw.
+    Range [1, 10]: derived from the robot model (5) at set-up."""
     pitch_joints: tuple[int, ...] = (1, 2, 3)
-    "indices of the modulated pitch joints inside a leg (Sec. 4.1, Fig. 4)"
+    """indices of the modulated pitch joints inside a leg (Sec. 4.1, Fig. 4). Range [0, 9]: every
+    entry: an index inside a leg (derived at set-up)."""
     alpha3: float = 1.0
-    "weight of the Cartesian z-stiffness tracking term, Table 2"
+    """weight of the Cartesian z-stiffness tracking term, Table 2. Range [0, 1e9]: weights and
+    tolerances of the solvers are relative numbers; a thousand times Table 2's largest (alpha6,
+    1e6)."""
     alpha4: float = 1.0
-    "weight of the nullspace stiffness term, Table 2"
+    """weight of the nullspace stiffness term, Table 2. Range [0, 1e9]: as alpha3."""
     alpha5: float = 0.1
-    "weight of the stiffness-rate regularization ||kp_dot||^2, Table 2 (see module docstring)"
+    """weight of the stiffness-rate regularization ||kp_dot||^2, Table 2 (see module docstring).
+    Range [0, 1e9]: as alpha3."""
     alpha6: float = 1e6
-    "weight of the torque-limit slacks ||epsilon||^2, Table 2"
+    """weight of the torque-limit slacks ||epsilon||^2, Table 2. Range [0, 1e9]: as alpha3."""
     beta: float = 1e5
-    "Nm/rad^3, gain of the nullspace target kp_track = beta q_err^2 (Eq. 22), Table 2"
+    """Nm/rad^3, gain of the nullspace target kp_track = beta q_err^2 (Eq. 22), Table 2.
+    Range [0, 1e8]: a thousand times Table 2's value."""
     kp_min: float = 100.0
-    "Nm/rad, lower bound of every pitch stiffness (Eq. 18b), Table 2"
+    """Nm/rad, lower bound of every pitch stiffness (Eq. 18b), Table 2. Range [0, 1e5]: as
+    controller.gains.kp_high's range."""
     dt: float = 0.005
-    "s, servo period Delta T (Sec. 3.2, Table 2)"
+    """s, servo period Delta T (Sec. 3.2, Table 2). Range [1e-4, 0.1]: controller.control_dt's
+    (derived at set-up)."""
     e_max: float = 5.0
-    "J, tank capacity E_max (Eq. 23), Table 2"
+    """J, tank capacity E_max (Eq. 23), Table 2. Range [0, 1e4]: the robot's potential energy nine
+    metres up."""
     tau_c_leg: tuple[float, ...] = (123.0, 123.0, 46.0)
-    "Nm, continuous torque limit per leg (hip pitch, knee pitch, ankle pitch), Sec. 4.1"
+    """Nm, continuous torque limit per leg (hip pitch, knee pitch, ankle pitch), Sec. 4.1.
+    Range [0, 304]: every entry: up to the joints' peak effort (304 Nm, reference description)."""
     kd_leg: tuple[float, ...] = (40.0, 40.0, 20.0)
-    "Nms/rad, constant pitch damping per leg (Sec. 4.1)"
+    """Nms/rad, constant pitch damping per leg (Sec. 4.1). Range [0, 1e3]:
+    controller.gains.kd_pitch's (derived at set-up)."""
     a_p_eps: float = 1e-9
-    "(N/m / (Nm/rad))^2, guard of a_i'a_i in N = I - a a'/(a'a) for an all-zero A_p row"
+    """(N/m / (Nm/rad))^2, guard of a_i'a_i in N = I - a a'/(a'a) for an all-zero A_p row.
+    Range [0, 1]: a guard against zero rows, far below the entries' scale."""
     tank_row_eps: float = 1e-12
-    "J/(Nm/rad/s), guard of the tank-row normalization when a leg's q_err is all zero"
+    """J/(Nm/rad/s), guard of the tank-row normalization when a leg's q_err is all zero.
+    Range [0, 1]: a guard against zero rows, far below the entries' scale."""
     tank_rows: bool = True
     """Impose the tank rows of Eq. 18e. Default True (the paper). False keeps the rows, with an
     infinite upper bound, so that they never constrain while the row count, ``row_groups``,
@@ -136,7 +149,8 @@ class Params(force_qp.Params):
     the variable mode climbed 5 with it and 3 with Eq. 22's (README, "The stiffness allocation")."""
     kp_nominal_leg: tuple[float, ...] = (2000.0, 2000.0, 1000.0)
     """Nm/rad, the nominal allocation per leg of "high_gain_shape": the fixed high gains
-    (Sec. 4.2.2.1), derived from controller.gains.kp_high at set-up. Default (2000, 2000, 1000)."""
+    (Sec. 4.2.2.1), derived from controller.gains.kp_high at set-up. Default (2000, 2000, 1000).
+    Range [0, 1e5]: controller.gains.kp_high's (derived at set-up)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

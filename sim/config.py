@@ -35,12 +35,14 @@ class Push:
     (the paper applies none; `vsloco study tank` uses pushes during stance)."""
 
     t_s: float = 0.0
-    """s. Start time of the push. Default 0."""
+    """s. Start time of the push. Default 0. Range [0, 3600]: within the longest run
+    (`duration`)."""
     duration_s: float = 0.1
     """s. How long the force acts: on every physics step that starts in [t_s, t_s + duration_s).
-    Default 0.1."""
+    Default 0.1. Range [0, 3600]: within the longest run (`duration`)."""
     force_N: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """N. The force, world frame (x forward, y left, z up). Default (0, 0, 0)."""
+    """N. The force, world frame (x forward, y left, z up). Default (0, 0, 0). Range [-1e4, 1e4]:
+    every component; 1e4 N is nine times the robot's weight (1115 N)."""
 
     def __post_init__(self) -> None:
         check_non_negative("push.t_s", self.t_s)
@@ -60,21 +62,34 @@ class SimParams:
     physics_dt: float = 0.0005
     """s. Physics step; the joint impedance is evaluated at every step. Default 0.0005 (2 kHz):
     the 400 Hz estimator needs a whole number of steps per period, and explicit ankle-yaw PD is
-    stable at 0.5 ms (reference README)."""
+    stable at 0.5 ms (reference README). Range [1e-5, 0.005]: below 10 us a second of simulation
+    takes hours; above 5 ms the compliant contact (3e5 N/m on 1.5 kg) cannot be stepped and the 400
+    Hz estimator has no whole period."""
     control_rate_hz: float = 200.0
-    """Hz. Whole-body IK and torque feedforward (Sec. 2, Figure 2). Default 200."""
+    """Hz. Whole-body IK and torque feedforward (Sec. 2, Figure 2). Default 200. Range [10, 10000]:
+    the IK must run ten times in a swing's tenth of a second at least; 10 kHz is above any
+    torque-controlled robot's servo loop."""
     estimator_rate_hz: float = 400.0
-    """Hz. Contact estimation (Sec. 2.4, Figure 2). Default 400."""
+    """Hz. Contact estimation (Sec. 2.4, Figure 2). Default 400. Range [10, 10000]: as the control
+    rate: ten estimates in a tenth of a swing, up to above any robot's servo loop."""
     planner_rate_hz: float = 10.0
-    """Hz. Cartesian motion planner and jerk MPC (Sec. 2.1, Figure 2). Default 10."""
+    """Hz. Cartesian motion planner and jerk MPC (Sec. 2.1, Figure 2). Default 10. Range [1, 1000]:
+    at least one plan per second of a swing; the MPC's horizon (at most 300 steps) covers a crawl
+    cycle only below a few tens of Hz anyway."""
     friction: float = 0.8
-    """-. Ground friction coefficient. Default 0.8."""
+    """-. Ground friction coefficient. Default 0.8. Range [0, 5]: rubber on dry concrete is about 1;
+    5 is beyond any tyre on any ground."""
     torque_noise_std: float = 0.0
-    """Nm. Standard deviation of white noise on the measured joint torques. Default 0."""
+    """Nm. Standard deviation of white noise on the measured joint torques. Default 0.
+    Range [0, 100]: a third of the largest joint's peak effort (304 Nm)."""
     fall_height: float = 0.55
-    """m. A pelvis lower than this above the ground under it is a fall. Default 0.55."""
+    """m. A pelvis lower than this above the ground under it is a fall. Default 0.55. Range [0, 2]:
+    up to twice the straight-leg pelvis height (0.934 m); it must also lie below
+    controller.stand_height."""
     fall_tilt_deg: float = 30.0
-    """deg. A base tilt larger than this is a fall. Default 30."""
+    """deg. A base tilt larger than this is a fall. Default 30. Range [5, 90]: the crawl tilts the
+    base while it shifts its CoM between support triangles, so a smaller bound ends sound walks as
+    falls; past 90 deg the base lies on its side."""
     contact: ContactParams = field(default_factory=ContactParams)
     """Wheel-ground contact model (`vsloco.sim.contact`)."""
     robot: RobotParams = field(default_factory=RobotParams)
@@ -82,10 +97,12 @@ class SimParams:
     built from it; the controller keeps the nominal model. Default: the nominal robot."""
     joint_position_noise_std: float = 0.0
     """rad. Standard deviation of white noise on the joint positions that the controller and the
-    contact estimator read (the log keeps the true ones). Default 0."""
+    contact estimator read (the log keeps the true ones). Default 0. Range [0, 0.1]: 0.1 rad (5.7
+    deg) is a hundred times a joint encoder's error; more and the measured pose is mostly noise."""
     joint_velocity_noise_std: float = 0.0
     """rad/s. Standard deviation of white noise on the joint velocities that the controller and
-    the contact estimator read (the log keeps the true ones). Default 0."""
+    the contact estimator read (the log keeps the true ones). Default 0. Range [0, 5]: more than
+    half the slowest joint's velocity limit (8.1 rad/s) is no longer a measurement."""
 
     pushes: tuple[Push, ...] = ()
     """Timed pushes on the pelvis (`Push`), in TOML `[[sim.pushes]]` tables with t_s,
@@ -110,7 +127,7 @@ class SimParams:
                            ("estimator_rate_hz", self.estimator_rate_hz),
                            ("planner_rate_hz", self.planner_rate_hz)):
             steps = 1.0 / (rate * self.physics_dt)
-            if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+            if not math.isfinite(steps) or abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
                 raise ValueError(f"sim.{name}: period must be a whole number of physics steps")
         violation = self.contact.stability_violation(self.physics_dt, DESIGN_LOAD_N)
         if violation:
@@ -132,14 +149,18 @@ class RunConfig:
     two steps, Sec. 4.2)."""
     duration: float = 150.0
     """s. Simulated time limit; a walk stops earlier, one second after its planner reaches the
-    goal. Default 150 (the crawl up the steps takes about 75 s)."""
+    goal. Default 150 (the crawl up the steps takes about 75 s). Range [0, 3600]: an hour of
+    simulated time (the log is also capped, `sim.resolve.MAX_LOG_ROWS`)."""
     seed: int = 0
-    """Seed of every random number in the run (noise). Default 0."""
+    """Seed of every random number in the run (noise). Default 0. Range [0, 9223372036854775807]:
+    numpy's seeds are non-negative; 64 bits, so the saved config and the summary keep it exactly."""
     distance: float = 1.5
-    """m. Walk goal on flat ground: the base travels this far forward. Default 1.5."""
+    """m. Walk goal on flat ground: the base travels this far forward. Default 1.5. Range [0, 100]:
+    farther than the robot crawls in the longest run (3600 s at 0.2 m per 7.2 s crawl cycle)."""
     steps_goal_x: float = 2.0
     """m. Walk goal on the steps terrain: base x at which all four feet are on the top step
-    (its riser is at x = 1.40 m, the back feet 0.25 m behind the base). Default 2.0."""
+    (its riser is at x = 1.40 m, the back feet 0.25 m behind the base). Default 2.0.
+    Range [-100, 100]: as `distance`: farther than the longest run crawls."""
     sim: SimParams = field(default_factory=SimParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     planner: PlannerParams = field(default_factory=PlannerParams)

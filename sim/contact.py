@@ -50,24 +50,30 @@ class ContactParams:
     robot's weight (277 N, 1.6 mm sink), is 2.7e5 N/m (reference contact.md); a tread on a rigid
     hub is 2e5 to 1e6 N/m, and Drake's default point contact is 1e6. No CENTAURO tyre datasheet
     was found, so touchdown forces are reported against this value
-    (`vsloco study contact-stiffness`)."""
+    (`vsloco study contact-stiffness`). Range [1e4, 1e8]: 1e4 N/m sinks a quarter of the robot's
+    weight 28 mm into the ground; 1e8 is steel on steel."""
     dissipation: float = 2.0
     """s/m. Hunt-Crossley dissipation d. Default 2: restitution 1 - 2/3 d v, about 0.75 for a
     landing at 0.2 m/s (rubber on wood bounces). Drake's default is 50 s/m; here the explicit
-    bound h d W / m_eff < 2 (W the robot's weight) caps d near 5 s/m."""
+    bound h d W / m_eff < 2 (W the robot's weight) caps d near 5 s/m. Range [0, 100]: twice Drake's
+    default (50 s/m); the stability bound caps it near 5 s/m at the default step."""
     tangential_stiffness: float = 1.0e5
     """N/m. Stiffness k_t of the bristle that holds static friction. Default 1e5: a wheel
     carrying a quarter of the weight at the Coulomb limit (mu 0.8) deflects 2.2 mm, and the
     bristle's natural period with the lightest contact effective mass (1.5 kg) is 24 ms, 48
-    physics steps."""
+    physics steps. Range [1e3, 1e8]: 1e3 N/m lets a loaded wheel creep 22 cm before it slips; 1e8 is
+    the normal stiffness' upper bound."""
     tangential_damping: float = 1000.0
     """Ns/m. Damping c_t of the bristle. Default 1000: damping ratio 0.6 with the vertical
     6.6 kg effective mass (an underdamped bristle overshoots a sudden load and slips below the
-    Coulomb limit), 1.3 with the lightest, 1.5 kg (h c_t / m = 0.33, well inside the bound)."""
+    Coulomb limit), 1.3 with the lightest, 1.5 kg (h c_t / m = 0.33, well inside the bound).
+    Range [0, 1e5]: a hundred times the default; the stability bound h c_t / m < 2 caps it far below
+    at the default step."""
     effective_mass: float = 1.5
     """kg. The smallest effective mass a wheel contact presents (smallest eigenvalue of the
     contact point's operational inertia in the nominal stance, reference contact.md; 6.6 kg
-    vertically). Used only by the stability check. Default 1.5."""
+    vertically). Used only by the stability check. Default 1.5. Range [0.1, 120]: no contact
+    presents more than the robot's whole mass (113.66 kg)."""
 
     def __post_init__(self) -> None:
         if self.model not in CONTACT_MODELS:

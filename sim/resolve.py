@@ -9,7 +9,7 @@ the runner builds the controller from it with no further change.
 
 It refuses, with one line naming the keys (ValueError):
 - a float that is not finite, anywhere in the tree;
-- a value outside its physical range (`RANGES`);
+- a value outside its physical range (`field_ranges`: stated in each field's docstring);
 - a derived key given as input with another value than the one it is derived to (`given` are
   the dotted keys the user set; without it, a field that differs from its class default counts
   as given), and a horizon given shorter than one crawl cycle;
@@ -20,8 +20,14 @@ Resolving a resolved config changes nothing, so a saved `config.toml` runs again
 """
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
 import math
+import re
+import textwrap
+import typing
 from typing import Any, Collection
 
 from vsloco.controller.params import IK_LEVEL1_ROWS, Contradiction, derive_fields
@@ -36,52 +42,96 @@ MODEL = "the robot model"
 MAX_LOG_ROWS = 1_000_000
 """Rows a run's log may preallocate (duration x control rate): 5000 s at 200 Hz, about 2.5 GB."""
 
-RANGES: dict[str, tuple[float, float]] = {
-    "duration": (0.0, 3600.0),
-    "distance": (0.0, 100.0),
-    "steps_goal_x": (-100.0, 100.0),
-    "sim.physics_dt": (1e-5, 0.005),
-    "sim.friction": (0.0, 5.0),
-    "sim.torque_noise_std": (0.0, 100.0),
-    "sim.fall_height": (0.0, 2.0),
-    "sim.fall_tilt_deg": (0.0, 90.0),
-    "sim.contact.stiffness": (1e4, 1e8),
-    "sim.contact.dissipation": (0.0, 100.0),
-    "sim.contact.tangential_stiffness": (1e3, 1e8),
-    "sim.contact.tangential_damping": (0.0, 1e5),
-    "sim.contact.effective_mass": (0.1, 120.0),
-    "controller.gains.kp_high": (0.0, 1e5),
-    "controller.gains.kp_low": (0.0, 1e5),
-    "controller.gains.kp_yaw": (0.0, 1e5),
-    "controller.gains.kd_pitch": (0.0, 1e3),
-    "controller.gains.kd_yaw": (0.0, 1e3),
-    "controller.cartesian_stiffness.kz_stance": (0.0, 1e7),
-    "controller.cartesian_stiffness.kz_late_swing": (0.0, 1e7),
-    "controller.cartesian_stiffness.switch_period_s": (0.0, 3600.0),
-    "controller.cartesian_stiffness.switch_kz": (0.0, 1e7),
-    "controller.cartesian_stiffness.kz_stance_ratio": (0.0, 10.0),
-    "controller.cartesian_stiffness.kz_late_swing_ratio": (0.0, 10.0),
-    "controller.stand_height": (0.5, 0.9),
-    "controller.stance_foot_x": (0.0, 0.7),
-    "controller.stance_foot_y": (0.1, 0.5),
-    "controller.estimator.f_up": (0.0, 2000.0),
-    "planner.step_length": (0.0, 0.5),
-    "planner.swing_apex": (0.0, 0.3),
-    "planner.t_all_stance": (0.0, 10.0),
-    "planner.t_swing": (0.0, 10.0),
-    "mpc.horizon": (1, 300),
-    "mpc.n_halfplanes": (3, 8),
-}
-"""Physical range [lo, hi] of keys (tuples: every entry) beyond their own checks. Our choices:
-a range holds every value that can give a meaningful run on this robot (stand heights the
-legs reach with bent knees, feet within the legs' reach, noise and gains below what saturates
-every joint at once, a log that fits in memory, solvers that compile in minutes, not hours);
-values outside are typos or unit slips."""
+RANGE_PATTERN = re.compile(r"Range \[([-+0-9.e]+), ([-+0-9.e]+)\]")
+"""How a field's docstring states its physical range: "Range [lo, hi]: <the grounds>." Every
+number a user can set has one (`unranged_fields` lists those that do not; a test keeps it
+empty), so the range sits next to the field and says why. Our choices: a range holds every
+value that can give a meaningful run on this robot (stand heights the legs reach with bent
+knees, feet within the legs' reach, noise and gains below what saturates every joint at once,
+a log that fits in memory, solvers that compile in minutes, not hours); values outside are
+typos or unit slips. A field's own checks (`__post_init__`) may narrow it further."""
 
-PUSH_RANGES: dict[str, tuple[float, float]] = {"t_s": (0.0, 3600.0), "duration_s": (0.0, 3600.0),
-                                                "force_N": (-1e4, 1e4)}
-"""Range of each `sim.pushes` entry's fields (force_N: every component; 1e4 N is nine times the
-robot's weight)."""
+
+def _number(text: str) -> float | int:
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring of each field of the dataclass `cls` (its bases' too), whitespace collapsed."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for node, doc in zip(body, body[1:]):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                    and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)
+                    and isinstance(doc.value.value, str)):
+                docs[node.target.id] = " ".join(doc.value.value.split())
+    return docs
+
+
+@functools.cache
+def field_ranges(cls: type) -> dict[str, tuple[float, float]]:
+    """{field: (lo, hi)} of the dataclass `cls`, from its fields' docstrings (`RANGE_PATTERN`)."""
+    out = {}
+    for name, doc in field_docs(cls).items():
+        match = RANGE_PATTERN.search(doc)
+        if match:
+            out[name] = (_number(match.group(1)), _number(match.group(2)))
+    return out
+
+
+def range_problem(cls: type, name: str, value: Any, key: str) -> str | None:
+    """A one-line reason why `value` of field `name` of `cls` (dotted `key`) is outside the
+    field's range (every entry of a tuple), or None."""
+    bounds = field_ranges(cls).get(name)
+    if bounds is None:
+        return None
+    lo, hi = bounds
+    values = value if isinstance(value, (tuple, list)) else (value,)
+    numbers = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    if not all(lo <= v <= hi for v in numbers):
+        return f"{key}: must be within [{lo:g}, {hi:g}], got {_shown(value)}"
+    return None
+
+
+def _shown(value: Any) -> str:
+    text = repr(tuple(value) if isinstance(value, list) else value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_number_type(tp: Any) -> bool:
+    if tp in (int, float):
+        return True
+    args = typing.get_args(tp)
+    return typing.get_origin(tp) is tuple and bool(args) and all(a in (int, float, Ellipsis) for a in args)
+
+
+def _children(cls: type):
+    """(name, field type, dataclass of the field or of its items, or None) of `cls`'s fields."""
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        args = typing.get_args(tp)
+        sub = tp if dataclasses.is_dataclass(tp) else (
+            args[0] if typing.get_origin(tp) is tuple and args and dataclasses.is_dataclass(args[0]) else None)
+        yield f.name, tp, sub
+
+
+def unranged_fields(cls: type = RunConfig, prefix: str = "") -> list[str]:
+    """Dotted keys of the numbers in the tree without a range in their docstring."""
+    out = []
+    for name, tp, sub in _children(cls):
+        if sub is not None:
+            out += unranged_fields(sub, f"{prefix}{name}.")
+        elif _is_number_type(tp) and name not in field_ranges(cls):
+            out.append(prefix + name)
+    return out
 
 
 def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) -> RunConfig:
@@ -169,18 +219,20 @@ def _get(cfg: RunConfig, key: str) -> Any:
     return node
 
 
-def _check_ranges(cfg: RunConfig) -> None:
-    for key, (lo, hi) in RANGES.items():
-        value = _get(cfg, key)
-        if not all(lo <= v <= hi for v in (value if isinstance(value, tuple) else (value,))):
-            raise ValueError(f"{key}: must be within [{lo:g}, {hi:g}], got {value!r}")
-    for i, push in enumerate(cfg.sim.pushes):
-        for name, (lo, hi) in PUSH_RANGES.items():
-            value = getattr(push, name)
-            if not all(lo <= v <= hi for v in (value if isinstance(value, tuple) else (value,))):
-                raise ValueError(f"sim.pushes[{i}].{name}: must be within [{lo:g}, {hi:g}], got {value!r}")
-    if not 0 <= cfg.seed < 2**63:
-        raise ValueError(f"seed: must be an integer in [0, 2^63), got {cfg.seed}")
+def _check_ranges(node: Any, prefix: str = "") -> None:
+    """Every field of the tree within its range (`field_ranges`); ValueError naming the key."""
+    for name, _tp, sub in _children(type(node)):
+        value = getattr(node, name)
+        key = f"{prefix}{name}"
+        if sub is None:
+            problem = range_problem(type(node), name, value, key)
+            if problem:
+                raise ValueError(problem)
+        elif isinstance(value, tuple):  # sim.pushes
+            for i, item in enumerate(value):
+                _check_ranges(item, f"{key}[{i}].")
+        elif value is not None:
+            _check_ranges(value, key + ".")
 
 
 def _check_rules(cfg: RunConfig) -> None:
@@ -205,6 +257,10 @@ def _check_rules(cfg: RunConfig) -> None:
     if not sp.fall_height < ctrl.stand_height:
         raise ValueError(f"sim.fall_height: {sp.fall_height:g} m is not below controller.stand_height = "
                          f"{ctrl.stand_height:g} m (the run would stop as a fall at once)")
+    for i, push in enumerate(sp.pushes):
+        if not push.t_s < cfg.duration:
+            raise ValueError(f"sim.pushes[{i}].t_s: {push.t_s:g} s is not before the end of the run "
+                             f"(duration = {cfg.duration:g} s)")
     if cfg.duration < ctrl.control_dt:
         raise ValueError(f"duration: {cfg.duration:g} s is shorter than one control period "
                          f"(controller.control_dt = {ctrl.control_dt:g} s)")

@@ -49,6 +49,8 @@ import os
 import platform
 import sys
 import time
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Mapping, TextIO
 
@@ -174,14 +176,55 @@ class RunLog:
         return path
 
 
+class DamagedFileError(ValueError):
+    """A run folder's file that is not what it should be (truncated, random bytes, another
+    file's contents); the message is one line naming the file."""
+
+
+def npz_reason(exc: BaseException) -> str:
+    """A short reason why numpy could not load an archive (random bytes read as a pickle)."""
+    text = " ".join(str(exc).split())
+    return "not an npz archive" if "pickle" in text and "Object arrays" not in text else (text[:100] or type(exc).__name__)
+
+
 def load_log(path: Path | str) -> dict[str, Any]:
-    """The log's channels as arrays, plus "schema" and "meta" as parsed dicts."""
-    with np.load(Path(path), allow_pickle=False) as data:
-        out: dict[str, Any] = {name: data[name] for name in data.files
-                               if name not in ("schema", "meta")}
-        out["schema"] = json.loads(str(data["schema"])) if "schema" in data.files else {}
-        out["meta"] = json.loads(str(data["meta"])) if "meta" in data.files else {}
+    """The log's channels as arrays, plus "schema" and "meta" as parsed dicts. A file that is
+    not a run log is a DamagedFileError naming it (a missing one, FileNotFoundError)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not hasattr(data, "files"):
+                raise ValueError("one array, not an archive of channels")
+            out: dict[str, Any] = {name: data[name] for name in data.files
+                                   if name not in ("schema", "meta")}
+            out["schema"] = json.loads(str(data["schema"])) if "schema" in data.files else {}
+            out["meta"] = json.loads(str(data["meta"])) if "meta" in data.files else {}
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        # object arrays (no pickles are loaded), truncated or random bytes, a broken member
+        raise DamagedFileError(f"{path}: not a readable run log ({npz_reason(exc)})") from None
+    if not (isinstance(out["schema"], dict) and isinstance(out["meta"], dict)):
+        raise DamagedFileError(f"{path}: not a run log (its schema or meta is not a table)")
+    t = out.get("t")
+    if t is None or t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
+        raise DamagedFileError(f"{path}: not a run log (no time channel t)")
     return out
+
+
+def load_summary(path: Path | str) -> dict[str, Any]:
+    """A run's summary.json as a dict; DamagedFileError naming the file if it is not a JSON
+    object (FileNotFoundError if it is missing)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        raise DamagedFileError(f"{path}: not a readable summary ({' '.join(str(exc).split())[:120]})") from None
+    if not isinstance(data, dict):
+        raise DamagedFileError(f"{path}: not a run summary (a JSON {type(data).__name__}, not an object)")
+    return data
 
 
 def versions() -> dict[str, str]:

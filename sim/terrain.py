@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import functools
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from vsloco.sim.input_files import InputFileError, read_toml
 
 
 class TerrainError(ValueError):
@@ -111,12 +112,12 @@ def _vec3(path: Path, key: str, value) -> tuple[float, float, float]:
 
 def load_terrain_file(path: str | Path) -> Terrain:
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise TerrainError(f"terrain file {path}: not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TerrainError(f"terrain file {path}: does not parse: {str(exc).splitlines()[0]}") from None
+    try:  # a regular file of bounded size, depth and integers (a FIFO or a device is refused)
+        data = read_toml(path, "terrain file")
+    except InputFileError as exc:
+        raise TerrainError(str(exc)) from None
     unknown = set(data) - {"ground", "friction", "box"}
     if unknown:
         raise TerrainError(f"terrain file {path}: unknown key '{sorted(unknown)[0]}'")

@@ -52,21 +52,33 @@ def _fail(message: str) -> int:
     return EXIT_BAD_INPUT
 
 
-def _number(kind: type, minimum: float, what: str):
-    """An argparse type: `kind` parsed from text, at least `minimum` (NaN rejected)."""
+def _number(kind: type, minimum: float, what: str, maximum: float | None = None):
+    """An argparse type: `kind` parsed from text, at least `minimum` and at most `maximum`
+    (NaN rejected; an integer of more than 19 digits is refused before it is converted)."""
     def parse(text: str):
+        if len(text.strip().lstrip("+-")) > 19 and kind is int:
+            raise argparse.ArgumentTypeError(f"not {what} of at most 19 digits: {text[:20]}...")
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
+            raise argparse.ArgumentTypeError(f"not {what}: {text[:40]!r}") from None
         if not value >= minimum:
             raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {text}")
+        if maximum is not None and not value <= maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum:g}, got {text}")
         return value
     return parse
 
 
 _non_negative_float = _number(float, 0.0, "a number")
 _positive_int = _number(int, 1, "an integer")
+MAX_INSTANCES = 10_000
+"""Most random instances per formulation for verify and bench (the defaults are 200 and 100;
+cvxpy takes about a second per instance of the largest formulation)."""
+MAX_SEED = 2**63 - 1
+"""Largest --seed (the range of the `seed` field)."""
+_instances = _number(int, 1, "an integer", MAX_INSTANCES)
+_seed = _number(int, 0, "an integer", MAX_SEED)
 
 
 SET_HELP = ("override one configuration key (dotted, e.g. controller.cartesian_stiffness.kz_late_swing"
@@ -99,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help=SET_HELP)
     sim.add_argument("--out", type=Path, default=None, metavar="DIR",
                      help="run folder (default runs/<scenario>-<YYYYmmdd-HHMMSS>/)")
-    sim.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
+    sim.add_argument("--seed", type=_seed, default=None, metavar="N", help="random seed")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
     sim.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
     sim.add_argument("--replay", action="store_true",
@@ -126,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     gen.set_defaults(func=cmd_generate)
 
     ver = sub.add_parser("verify", help="check every formulation against cvxpy")
-    ver.add_argument("--instances", type=_positive_int, default=None, metavar="N",
+    ver.add_argument("--instances", type=_instances, default=None, metavar="N",
                      help="random instances per formulation")
     ver.add_argument("--run", type=Path, action="append", default=None, metavar="DIR",
                      help="also verify the solver instances recorded in a walk run's folder "
@@ -136,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time the generated solvers")
     bench.add_argument("--json", type=Path, default=None, metavar="FILE",
                        help="also write the timings as JSON")
-    bench.add_argument("--instances", type=_positive_int, default=None, metavar="N",
+    bench.add_argument("--instances", type=_number(int, 2, "an integer", MAX_INSTANCES), default=None,
+                       metavar="N",
                        help="random instances per formulation")
     bench.add_argument("--sweep", action="store_true",
                        help="instead: runs per hour of the sweep engines (local 1 and 2 jobs, local Ray) "
@@ -157,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     prof.add_argument("--config", type=Path, default=None, metavar="FILE",
                       help="TOML file overriding the default configuration")
     prof.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_", help=SET_HELP)
-    prof.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
+    prof.add_argument("--seed", type=_seed, default=None, metavar="N", help="random seed")
     prof.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the breakdown as JSON")
     prof.set_defaults(func=cmd_profile, distance=None, no_touchdown_adaptation=False)
 
@@ -176,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="TOML file overriding the default configuration of every run")
     study.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_",
                        help=SET_HELP)
-    study.add_argument("--seed", type=int, default=None, metavar="N", help="random seed")
+    study.add_argument("--seed", type=_seed, default=None, metavar="N", help="random seed")
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
     study.add_argument("--figures", action="store_true",
@@ -247,6 +260,9 @@ def resolve_config(args: argparse.Namespace):
         cfg = load_config(args.config, overrides)
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
+    walk_only = [flag for flag, _, value in flag_keys if value is not None]
+    if cfg.scenario != "walk" and walk_only:
+        raise BadInput(f"{walk_only[0]}: only a walk takes it, the scenario is {cfg.scenario!r}")
     terrain = check_terrain(cfg.terrain)
     if terrain != cfg.terrain:
         overrides["terrain"] = terrain
@@ -306,7 +322,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     except runner.SetupError as exc:
         raise BadInput(f"config: {exc}") from None
     out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(cfg.scenario))
-    cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
+    try:
+        cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
+    except OSError as exc:  # a read-only or full folder
+        raise BadInput(f"--out: cannot write into {out_dir}: {exc.strerror or exc}") from None
     terrain_errors = _terrain_error_types()
     try:
         summary = runner.run(cfg, out_dir, progress=not args.no_progress)
@@ -428,7 +447,15 @@ def cmd_falls(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else args.dirs[0]
     if out.exists() and not out.is_dir():
         return _fail(f"--out: {out} is not a folder")
-    falls_study.write_falls(args.dirs, out)
+    from vsloco.sim.runlog import DamagedFileError
+    try:
+        data = falls_study.collect(args.dirs)  # a damaged log or summary: one line naming it
+    except DamagedFileError as exc:
+        return _fail(str(exc))
+    try:
+        falls_study.write_falls(args.dirs, out, data=data)
+    except OSError as exc:
+        return _fail(f"--out: cannot write into {out}: {exc.strerror or exc}")
     return 0
 
 
@@ -474,6 +501,11 @@ def _call(module: str, function: str, **kwargs: Any) -> int:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
+    from vsloco.formulations.native import default_cache_dir
+    cache = default_cache_dir()
+    blocker = next((p for p in (cache, *cache.parents) if p.exists()), None)  # the folder it goes in
+    if blocker is not None and not blocker.is_dir():
+        return _fail(f"the solver cache {cache} ($VSLOCO_CACHE or ~/.cache/vsloco): {blocker} is not a folder")
     return _call("vsloco.studies.verify", "generate_all")
 
 
@@ -500,8 +532,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    if args.json is not None and not args.json.parent.resolve().is_dir():
-        return _fail(f"--json {args.json}: no folder {args.json.parent} to write it in")
+    if _check_json_out(args.json):
+        return _fail(_check_json_out(args.json))
     if getattr(args, "closed_loop", False):
         return _call("vsloco.studies.bench", "bench_closed_loop", json_path=args.json)
     if getattr(args, "sweep", False):
@@ -511,9 +543,22 @@ def cmd_bench(args: argparse.Namespace) -> int:
                  n_instances=args.instances)
 
 
+def _check_json_out(path: Path | None) -> str | None:
+    """Why the file `path` cannot be written (checked before the work whose result it holds), or None."""
+    if path is None:
+        return None
+    if path.is_dir():
+        return f"--json {path}: is a folder; give a file name"
+    if not path.parent.resolve().is_dir():
+        return f"--json {path}: no folder {path.parent} to write it in"
+    if path.exists() and not path.is_file():
+        return f"--json {path}: not a regular file"
+    return None
+
+
 def cmd_profile(args: argparse.Namespace) -> int:
-    if args.json is not None and not args.json.parent.resolve().is_dir():
-        return _fail(f"--json {args.json}: no folder {args.json.parent} to write it in")
+    if _check_json_out(args.json):
+        return _fail(_check_json_out(args.json))
     cfg = resolve_config(args)
     from vsloco.sim import runner
     from vsloco.sim.profile import format_profile, profile_run, write_profile
@@ -528,7 +573,10 @@ def cmd_profile(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
     print(format_profile(result))
     if args.json is not None:
-        print(f"wrote {write_profile(result, args.json)}")
+        try:
+            print(f"wrote {write_profile(result, args.json)}")
+        except OSError as exc:
+            return _fail(f"--json {args.json}: cannot be written ({exc.strerror or exc}); the profile is above")
     return 0
 
 
@@ -553,12 +601,12 @@ def _study(name: str):
     return getattr(module, runner), module.FIXED_KEYS
 
 
-def _set_value(text: str) -> Any:
-    import tomllib
+def _set_value(key: str, text: str) -> Any:
+    from vsloco.studies.config_io import ConfigError, parse_value
     try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+        return parse_value(text, f"--set {key}")
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
 
 
 def set_overrides(items: Sequence[str] | None, fixed_keys: Sequence[str] = ()) -> dict[str, Any]:
@@ -571,7 +619,7 @@ def set_overrides(items: Sequence[str] | None, fixed_keys: Sequence[str] = ()) -
             raise BadInput(f"--set {item!r}: expected KEY=VALUE")
         if key in fixed_keys:
             raise BadInput(f"--set {key}: the study sets it for each run")
-        overrides[key] = _set_value(value.strip())
+        overrides[key] = _set_value(key, value.strip())
     return overrides
 
 
@@ -585,6 +633,40 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
         return load_run_config(args.config, overrides)
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
+
+
+def _capped_jobs(jobs: int | None, address: str | None) -> int | None:
+    """--jobs, at most the CPUs this process may use (a line says so when it is capped); a
+    remote Ray cluster (--address) counts its own."""
+    import os
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if jobs is not None and address is None and jobs > cpus:
+        print(f"--jobs {jobs}: capped at the {cpus} CPUs of this machine", file=sys.stderr)
+        return cpus
+    return jobs
+
+
+def _first_missing(folder: Path) -> Path | None:
+    """The outermost of `folder` and its parents that does not exist yet, or None."""
+    missing = None
+    for p in (folder, *folder.parents):
+        if p.exists():
+            break
+        missing = p
+    return missing
+
+
+def _remove_if_empty(folder: Path, made: Path | None) -> None:
+    """Remove `folder` and its parents up to `made` (what this call created) while empty."""
+    if made is None:
+        return
+    for p in (folder, *folder.parents):
+        try:
+            p.rmdir()  # only an empty folder: nothing written is ever removed
+        except OSError:
+            return
+        if p == made:
+            return
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -602,7 +684,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.address is not None and args.engine != "ray":
         return _fail("--address: only with --engine ray")
     try:
-        sweep = SweepOptions(engine=args.engine, jobs=args.jobs, address=args.address,
+        sweep = SweepOptions(engine=args.engine, jobs=_capped_jobs(args.jobs, args.address), address=args.address,
                              figures=args.figures, progress=not args.no_progress)
     except SweepError as exc:
         return _fail(str(exc))
@@ -614,16 +696,18 @@ def cmd_study(args: argparse.Namespace) -> int:
             raise BadInput(f"config: {exc}") from None
     extra = {}
     if args.name == "population":
-        from vsloco.studies.population_study import PopulationError, check_modes
-        modes = [m.strip() for m in args.modes.split(",") if m.strip()] if args.modes else None
+        from vsloco.studies.population_study import PopulationError, check_modes, check_n
+        modes = [m.strip() for m in args.modes.split(",") if m.strip()] if args.modes is not None else None
         try:
             check_modes(modes)
+            check_n(args.n)
         except PopulationError as exc:
             return _fail(str(exc))
         extra = {"n": args.n, "quick": args.quick, "modes": modes, "reference": args.reference}
     elif args.name == "tank":
         extra = {"quick": args.quick}
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
+    made = _first_missing(out_dir)  # the folders this call makes are removed again if the study refuses
     if _is_sweep_folder(out_dir):  # resumed on purpose: the sweep skips the runs it already holds
         pass
     else:
@@ -632,10 +716,11 @@ def cmd_study(args: argparse.Namespace) -> int:
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print,
                sweep=sweep, **{k: v for k, v in extra.items() if v is not None})
-    except (SweepError, StudyInputError) as exc:  # Ray missing or unreachable; a --reference that does not fit
+    except (SweepError, StudyInputError, ConfigError) as exc:
+        # Ray missing or unreachable; a --reference or --duration that does not fit; a run's own
+        # config (the study's changes to the base) refused
+        _remove_if_empty(out_dir, made)
         return _fail(str(exc))
-    except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
-        raise BadInput(str(exc)) from None
     except KeyboardInterrupt as exc:
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return _interrupt_status(exc)

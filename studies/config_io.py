@@ -22,13 +22,13 @@ import dataclasses
 import enum
 import math
 import re
-import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Mapping
 
 from vsloco.sim.config import RunConfig
+from vsloco.sim.input_files import InputFileError, parse_toml, read_toml
 
 
 class ConfigError(Exception):
@@ -87,17 +87,19 @@ def _leaf_keys(data: Mapping[str, Any], prefix: str):
 
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"config: file not found: {path}") from None
-    except OSError as exc:
-        raise ConfigError(f"config: cannot read {path}: {_one_line(exc.strerror or exc)}") from None
+        return read_toml(path, "config")
+    except InputFileError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def parse_value(text: str, where: str) -> Any:
+    """A --set value read as TOML (bounded as a file is: `sim.input_files`), else as text."""
     try:
-        return tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"config: {path} is not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config: {path} is not valid TOML: {_one_line(exc)}") from None
+        return parse_toml(f"v = {text}", where)["v"]
+    except InputFileError as exc:
+        if "not valid TOML" in str(exc):
+            return text
+        raise ConfigError(str(exc)) from None
 
 
 def _merge_dotted(data: dict, key: str, value: Any, cli_keys: set[str]) -> None:
@@ -134,6 +136,7 @@ class _Origin:
 
 
 def _build(cls: type, data: Any, prefix: str, origin: _Origin):
+    from vsloco.sim.resolve import range_problem
     if not isinstance(data, Mapping):
         raise ConfigError(f"config: {prefix}: expected a table, got {_describe(data)}{origin.of(prefix)}")
     hints = typing.get_type_hints(cls)
@@ -157,6 +160,10 @@ def _build(cls: type, data: Any, prefix: str, origin: _Origin):
             kwargs[name] = tuple(_build(item, v, f"{dotted}[{i}]", origin) for i, v in enumerate(value))
         else:
             kwargs[name] = _coerce(value, tp, dotted, origin)
+            # the field's range first: its own checks may compute with it (sim.resolve)
+            problem = range_problem(cls, name, kwargs[name], dotted)
+            if problem:
+                raise ConfigError(f"config: {problem}{origin.of(dotted)}")
     try:
         return cls(**kwargs)
     except ValueError as exc:
@@ -202,9 +209,19 @@ def _dataclass_items_of(tp: Any) -> type | None:
     return None
 
 
+_KINDS = ((bool, "booleans"), (int, "integers"), (float, "floats"), (str, "strings"), (Mapping, "tables"),
+          ((list, tuple), "lists"))
+
+
+def _kind(value: Any) -> str:
+    return next((name for tp, name in _KINDS if isinstance(value, tp)), type(value).__name__)
+
+
 def _describe(value: Any) -> str:
     if isinstance(value, (list, tuple)):
-        return f"a list of {len(value)}"
+        kinds = sorted({_kind(v) for v in value})
+        return f"a list of {len(value)} {kinds[0][:-1] if len(value) == 1 else kinds[0]}" if len(kinds) == 1 else (
+            f"a list of {len(value)} ({', '.join(kinds)})" if kinds else "an empty list")
     if isinstance(value, Mapping):
         return "a table"
     return f"{type(value).__name__} {value!r}"

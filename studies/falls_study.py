@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Iterable
 
 from vsloco.sim.falls import CAUSES, fall_report
-from vsloco.sim.runlog import LOG_NAME, SUMMARY_NAME, jsonable, load_log
+from vsloco.sim.runlog import LOG_NAME, SUMMARY_NAME, jsonable, load_log, load_summary
 
 FALLS_MD, FALLS_JSON = "falls.md", "falls.json"
 
@@ -37,13 +37,11 @@ def mode_label(summary: dict, log: dict) -> str:
 
 
 def collect(dirs: Iterable[Path]) -> dict:
-    """{"runs": per run {run, mode, fell, report}, "n_runs": by mode} of the runs under `dirs`."""
+    """{"runs": per run {run, mode, fell, report}, "n_runs": by mode} of the runs under `dirs`.
+    A damaged log or summary is a `runlog.DamagedFileError` naming it (no report leaves it out)."""
     rows, n_runs = [], Counter()
     for run in run_folders(dirs):
-        try:
-            summary = json.loads((run / SUMMARY_NAME).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            continue
+        summary = load_summary(run / SUMMARY_NAME)  # a damaged file: DamagedFileError naming it
         log = load_log(run / LOG_NAME)
         mode = mode_label(summary, log)
         n_runs[mode] += 1
@@ -99,9 +97,10 @@ def falls_markdown(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_falls(dirs: Iterable[Path], out_dir: Path, log=print) -> dict:
-    """Write falls.md and falls.json for the runs under `dirs` into `out_dir`; returns the data."""
-    data = collect(dirs)
+def write_falls(dirs: Iterable[Path], out_dir: Path, log=print, data: dict | None = None) -> dict:
+    """Write falls.md and falls.json for the runs under `dirs` (or their `collect` data) into
+    `out_dir`; returns the data."""
+    data = collect(dirs) if data is None else data
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / FALLS_JSON).write_text(json.dumps(jsonable(data), indent=2) + "\n", encoding="utf-8")

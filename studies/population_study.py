@@ -49,6 +49,9 @@ REFERENCE = "high"
 
 DEFAULT_N = 20
 """Runs per mode (terrains) by default."""
+MAX_N = 1000
+"""Most runs per mode: 1000 terrains are 4000 walks of up to 150 s each (weeks of CPU on one
+machine), and every run's terrain and configuration are built before the first one starts."""
 QUICK_N, QUICK_DURATION_S = 2, 3.0
 """--quick: terrains per mode, and the simulated time limit of each run (a smoke test: the
 runs stop long before the goal)."""
@@ -394,10 +397,19 @@ class PopulationError(StudyInputError):
     """A --modes or --reference the study cannot use (one line)."""
 
 
+def check_n(n: int | None) -> None:
+    """PopulationError (one line) unless `n` (runs per mode) is None or in [1, MAX_N]."""
+    if n is not None and not 1 <= n <= MAX_N:
+        raise PopulationError(f"--n {n}: must be within [1, {MAX_N}] runs per mode")
+
+
 def check_modes(modes: Sequence[str] | None) -> tuple[str, ...]:
-    """The mode labels to run (all of MODES by default); PopulationError naming an unknown one."""
-    if not modes:
+    """The mode labels to run (all of MODES by default); PopulationError naming an unknown one,
+    or for an empty list (a --modes that names none)."""
+    if modes is None:
         return tuple(MODES)
+    if not modes:
+        raise PopulationError("--modes: no mode label given (known: " + ", ".join(MODES) + ")")
     unknown = [m for m in modes if m not in MODES]
     if unknown:
         raise PopulationError(f"--modes {','.join(unknown)}: unknown (known: {', '.join(MODES)})")
@@ -448,6 +460,7 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     from vsloco.sim.runlog import jsonable
 
     out_dir = Path(out_dir)
+    check_n(n)
     if n is None:
         n = QUICK_N if quick else DEFAULT_N
     if quick:

@@ -400,7 +400,7 @@ def _blueprint(rr, series: Mapping[str, list[str]], eye: tuple[np.ndarray, np.nd
 def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
     """Write the replay of the run in `run_dir` (its log.npz) to `out` (default
     RUN_DIR/replay.rrd, written under a temporary name and renamed). Raises ReplayError."""
-    from vsloco.sim.runlog import LOG_NAME, load_log
+    from vsloco.sim.runlog import LOG_NAME, DamagedFileError, load_log
     rr = rerun_module()
     run_dir = Path(run_dir)
     log_path = run_dir / LOG_NAME
@@ -408,13 +408,18 @@ def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
         raise ReplayError(f"{run_dir}: no {LOG_NAME} (not a run folder)")
     try:
         log = load_log(log_path)
+    except DamagedFileError as exc:
+        raise ReplayError(str(exc)) from None
     except Exception as exc:  # a damaged or foreign file
         raise ReplayError(f"{log_path}: cannot be read ({' '.join(str(exc).split()) or type(exc).__name__})") from None
     missing = [c for c in ("t", "base_pos", "base_quat", "q") if c not in log]
     if missing:
         raise ReplayError(f"{log_path}: no {', '.join(missing)} channel (not a closed-loop run log)")
-    if len(log["t"]) == 0:
-        raise ReplayError(f"{log_path}: the log has no rows")
+    if len(log["t"]) < 2:  # the ZMP and the traces need two rows
+        raise ReplayError(f"{log_path}: the log has {len(log['t'])} row(s) (the run stopped during set-up)")
+    short = [c for c in ("base_pos", "base_quat", "q") if len(log[c]) != len(log["t"])]
+    if short:
+        raise ReplayError(f"{log_path}: channel {short[0]} has {len(log[short[0]])} rows, t has {len(log['t'])}")
     out = Path(out) if out is not None else run_dir / REPLAY_NAME
     tmp = out.with_name(out.name + ".tmp")
     strict = rr.strict_mode()
@@ -422,6 +427,8 @@ def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
     try:
         _write(rr, log, tmp)
         tmp.replace(out)
+    except OSError as exc:  # a read-only or full folder
+        raise ReplayError(f"cannot write {out}: {exc.strerror or exc}") from None
     finally:
         rr.set_strict_mode(strict)
         tmp.unlink(missing_ok=True)
@@ -636,6 +643,26 @@ def _events(rr, rec, log, meta, t: np.ndarray) -> None:
                          columns=rr.Points3D.columns(positions=rows).partition(counts))
 
 
+VIEWER_START_S = 3.0
+"""s. How long the viewer is watched after its start: one that exits with an error by then
+(no display, a broken install) is a ReplayError, not a silent success."""
+
+
 def open_viewer(path: Path) -> subprocess.Popen:
-    """Start the Rerun viewer on `path` (it runs on after this process)."""
-    return subprocess.Popen([sys.executable, "-m", "rerun", str(path)])
+    """Start the Rerun viewer on `path` (it runs on after this process); ReplayError (one line)
+    if it fails within VIEWER_START_S."""
+    import tempfile
+    err = tempfile.TemporaryFile()
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "rerun", str(path)], stderr=err)
+    except OSError as exc:
+        raise ReplayError(f"the Rerun viewer does not start: {exc.strerror or exc}") from None
+    try:
+        code = proc.wait(timeout=VIEWER_START_S)
+    except subprocess.TimeoutExpired:
+        return proc  # running
+    if code != 0:
+        err.seek(0)
+        lines = [ln.strip() for ln in err.read().decode(errors="replace").splitlines() if ln.strip()]
+        raise ReplayError(f"the Rerun viewer exited with status {code}" + (f": {lines[-1][:160]}" if lines else ""))
+    return proc

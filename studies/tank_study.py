@@ -62,7 +62,7 @@ import numpy as np
 
 from vsloco.controller.robot_description import LEG_NAMES
 from vsloco.sim.config import Push, RunConfig
-from vsloco.studies.sweep import SweepOptions, SweepRun, markdown_cell, markdown_table, run_sweep
+from vsloco.studies.sweep import SweepOptions, SweepRun, StudyInputError, markdown_cell, markdown_table, run_sweep
 
 VARIANTS = {"tank": True, "no_tank": False}
 """Variant -> stiffness_qp.tank_rows."""
@@ -126,6 +126,18 @@ def study_phases(base: RunConfig, phases: tuple[float, ...] = PUSH_PHASES_S) -> 
     duration = study_duration(base)
     fit = tuple(p for p in phases if study_pushes(duration, p))
     return fit or phases[:1]
+
+
+def check_duration(base: RunConfig) -> None:
+    """StudyInputError (one line) when the study's pushes do not fit in its walks: a push
+    study without a push measures nothing."""
+    if base.sim.pushes:
+        return
+    duration = study_duration(base)
+    if not study_pushes(duration, PUSH_PHASES_S[0]):
+        need = PUSH_PHASES_S[0] + PUSH_S + 1.0
+        raise StudyInputError(f"--duration {duration:g}: the study's first push starts at {PUSH_PHASES_S[0]:g} s "
+                              f"and must end a second before the walk does; give at least {need:g} s")
 
 
 def run_label(variant: str, phase: float | None) -> str:
@@ -403,6 +415,7 @@ def run_tank_study(base: RunConfig, out_dir: Path | str, progress: bool = True, 
     out_dir/<label>/, then tank.md, tank.json and, if `figures`, tank.png and tank_phases.png.
     Returns {"rows": ..., "summary": ..., "files": [...]}."""
     out_dir = Path(out_dir)
+    check_duration(base)
     plan = study_plan(base, QUICK_PHASES_S if quick else PUSH_PHASES_S)
     for k, (label, (_, _, cfg)) in enumerate(plan.items(), start=1):
         log(f"[{k}/{len(plan)}] {label}: variable mode, tank rows {cfg.stiffness_qp.tank_rows}, "

@@ -40,8 +40,8 @@ def generate_all(cache_dir=None, formulations=None, solver: str = "daqp", force:
             so = codegen.build_library(module, params, solver=solver, cache_dir=cache_dir,
                                        log=log, force=force)
             codegen.load(so, module.NAME)
-        except codegen.CodegenError as exc:
-            print(f"vsloco generate: {exc}", file=sys.stderr)
+        except (codegen.CodegenError, codegen.LibraryError, OSError) as exc:  # OSError: the cache is no folder
+            print(f"vsloco generate: {' '.join(str(exc).split())}", file=sys.stderr)
             return 1
         log(f"[{name}] load: {so}")
     return 0

@@ -80,6 +80,22 @@ OUT_OF_RANGE = [
      "controller.control_dt"),
     ("controller.cartesian_stiffness.switch_kz=0.0", "controller.cartesian_stiffness.switch_kz"),
     ("stiffness_qp.tank_rows=1", "stiffness_qp.tank_rows"),
+    # the physical ranges stated in the fields' docstrings (sim.resolve.field_ranges)
+    ("sim.robot.pelvis_mass_scale=1e-9", "sim.robot.pelvis_mass_scale", "within"),
+    ("sim.robot.leg_mass_scale=1e300", "sim.robot.leg_mass_scale", "within"),
+    ("sim.robot.pelvis_com_offset=[10.0, 0.0, 0.0]", "sim.robot.pelvis_com_offset", "within"),
+    ("sim.joint_position_noise_std=10.0", "sim.joint_position_noise_std", "within"),
+    ("force_qp.mu=100", "force_qp.mu", "within"),
+    ("mpc.kkt_tol=1e300", "mpc.kkt_tol", "within"),
+    ("sim.fall_tilt_deg=0.0001", "sim.fall_tilt_deg", "within"),
+    ("sim.control_rate_hz=1e-306", "sim.control_rate_hz", "within"),  # once an OverflowError
+    ("sim.physics_dt=1", "sim.physics_dt", "within"),  # once named sim.control_rate_hz
+    ("planner.step_up_max=1000000", "planner.step_up_max", "within"),
+    ("ik.lam=1e9", "ik.lam", "within"),
+    ("stiffness_qp.tau_c_leg=[123.0, 1e9, 46.0]", "stiffness_qp.tau_c_leg", "within"),
+    ("seed=" + "9" * 30, "--set seed", "64 bits"),
+    ("duration=" + "9" * 5000, "--set duration", "64 bits"),  # past Python's 4300 digits
+    ("sim.pushes=[{t_s = 5.0}]", "sim.pushes[0].t_s", "end of the run"),
 ]
 CONTRADICTIONS = [
     ("controller.gains.kp_low=[3000.0, 600.0, 300.0]", "controller.gains.kp_low", "controller.gains.kp_high"),
@@ -188,3 +204,168 @@ def test_a_terrain_files_friction_is_the_resolved_one(capsys, no_runner, tmp_pat
     assert resolve(RunConfig(terrain=str(path))).sim.friction == 0.5
     refused(capsys, STAND + ["--out", str(tmp_path / "run"), "--terrain", str(path), "--set", "sim.friction=0.9"],
             "sim.friction", "friction in")
+
+
+# -- the ranges themselves -----------------------------------------------------------------------
+
+def test_every_number_a_user_can_set_has_a_range_with_its_grounds():
+    """A new field without "Range [lo, hi]: <grounds>." in its docstring fails here."""
+    import dataclasses
+    from vsloco.sim.resolve import RANGE_PATTERN, _children, field_docs, field_ranges, unranged_fields
+    assert unranged_fields() == []
+
+    def walk(node, prefix):
+        for name, _tp, sub in _children(type(node)):
+            value = getattr(node, name)
+            if sub is not None:
+                for i, item in enumerate(value if isinstance(value, tuple) else (value,)):
+                    walk(item, f"{prefix}{name}.")
+            elif name in field_ranges(type(node)):
+                lo, hi = field_ranges(type(node))[name]
+                doc = field_docs(type(node))[name]
+                grounds = doc[RANGE_PATTERN.search(doc).end():].lstrip(":").strip()
+                assert lo < hi and len(grounds) > 4, (prefix + name, doc)  # "as alpha." refers to another field's
+                values = value if isinstance(value, tuple) else (value,)
+                assert all(lo <= v <= hi for v in values), (prefix + name, value, (lo, hi))  # defaults inside
+    from vsloco.sim.config import Push
+    walk(dataclasses.replace(RunConfig(), sim=dataclasses.replace(RunConfig().sim, pushes=(Push(),))), "")
+    walk(resolve(RunConfig()), "")  # the resolved defaults too
+
+
+def test_a_list_of_the_wrong_items_says_what_they_were(capsys, no_runner, tmp_path):
+    line = refused(capsys, STAND + ["--out", str(tmp_path / "a"), "--set", 'controller.gains.kp_high=["a","b","c"]'],
+                   "controller.gains.kp_high")
+    assert "got a list of 3 strings" in line
+
+
+# -- files that are not read -------------------------------------------------------------------
+
+def test_files_that_would_block_or_never_end_are_refused(capsys, no_runner, tmp_path):
+    import os
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    (tmp_path / "big.toml").write_text("# " + "x" * 4_100_000 + "\n")
+    (tmp_path / "deep.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    (tmp_path / "deep2.toml").write_text("[sim]\nfriction = [[[[[[[[[[0.8]]]]]]]]]]\n")
+    (tmp_path / "int.toml").write_text("seed = " + "9" * 5000 + "\n")
+    cases = [(["--config", str(fifo)], "not a regular file"), (["--config", "/dev/zero"], "not a regular file"),
+             (["--config", str(tmp_path)], "a folder"), (["--config", str(tmp_path / "big.toml")], "more than"),
+             (["--config", str(tmp_path / "deep.toml")], "nested deeper"),
+             (["--config", str(tmp_path / "deep2.toml")], "nested deeper"),
+             (["--config", str(tmp_path / "int.toml")], "64 bits"),
+             (["--terrain", str(fifo)], "not a regular file"), (["--terrain", "/dev/zero"], "not a regular file")]
+    for k, (flags, words) in enumerate(cases):
+        refused(capsys, STAND + ["--out", str(tmp_path / f"run{k}")] + flags, words)
+        assert not (tmp_path / f"run{k}").exists()
+
+
+# -- flags ---------------------------------------------------------------------------------------
+
+def test_flags_a_scenario_or_command_does_not_take_and_unbounded_counts_are_refused(capsys, no_runner, tmp_path):
+    out = tmp_path / "new" / "study"
+    refused(capsys, STAND + ["--distance", "2", "--out", str(tmp_path / "a")], "--distance", "walk")
+    refused(capsys, STAND + ["--no-touchdown-adaptation", "--out", str(tmp_path / "a")], "--no-touchdown-adaptation")
+    refused(capsys, ["study", "population", "--n", "100000", "--out", str(out)], "--n 100000", "1000")
+    refused(capsys, ["study", "population", "--modes", ",", "--out", str(out)], "--modes")
+    refused(capsys, ["study", "tank", "--duration", "0.5", "--out", str(out)], "--duration", "3.3")
+    assert not (tmp_path / "new").exists()  # refused studies leave no folder behind
+    refused(capsys, ["bench", "--instances", "1"], "--instances")
+    refused(capsys, ["verify", "--instances", "100000"], "--instances", "10000")
+    refused(capsys, STAND + ["--seed", "9" * 30, "--out", str(tmp_path / "a")], "--seed")
+    refused(capsys, ["profile", "--json", str(tmp_path)], "--json", "folder")  # before the profile runs
+    assert not (tmp_path / "a").exists()
+
+
+def test_jobs_are_capped_at_the_cpus_with_a_line(capsys):
+    import os
+    cpus = len(os.sched_getaffinity(0))
+    assert cli._capped_jobs(1000, None) == cpus
+    assert f"capped at the {cpus} CPUs" in capsys.readouterr().err
+    assert cli._capped_jobs(1, None) == 1 and cli._capped_jobs(1000, "ray://far:10001") == 1000
+
+
+def test_a_cache_that_is_not_a_folder_is_one_line(capsys, monkeypatch):
+    monkeypatch.setenv("VSLOCO_CACHE", "/dev/null")
+    refused(capsys, ["generate"], "/dev/null", "not a folder")
+
+
+def test_an_unwritable_run_folder_is_one_line(capsys, no_runner, tmp_path, monkeypatch):
+    from vsloco.studies import config_io
+
+    def save(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+    monkeypatch.setattr(config_io, "save_run_config", save)
+    monkeypatch.setitem(sys.modules, "vsloco.sim.runner", types.SimpleNamespace(run=None, check_start_state=lambda c: None,
+                                                                               SetupError=RuntimeError))
+    refused(capsys, STAND + ["--out", str(tmp_path / "ro")], "--out", "Permission denied")
+
+
+# -- damaged run folders -------------------------------------------------------------------------
+
+def _damaged_folders(tmp_path):
+    """Run folders (fallen, so falls reads their logs) with one damaged file each: name ->
+    (folder, the file the one line must name)."""
+    import io
+    import json
+    import os
+
+    import numpy as np
+    n = 50
+    good = {"t": np.arange(n) * 0.005, "base_pos": np.zeros((n, 3)), "base_quat": np.tile([0, 0, 0, 1.0], (n, 1)),
+            "q": np.zeros((n, 20))}
+    buf = io.BytesIO()
+    np.savez(buf, **good)
+    raw = buf.getvalue()
+    buf = io.BytesIO()
+    np.savez(buf, t=np.array([object(), 1], dtype=object), allow_pickle=True)
+    damages = {"truncated": ("log.npz", raw[: len(raw) // 2]), "random": ("log.npz", os.urandom(4000)),
+               "empty": ("log.npz", b""), "objects": ("log.npz", buf.getvalue()),
+               "list-summary": ("summary.json", b"[1, 2]"), "bad-summary": ("summary.json", b"{")}
+    out = {}
+    for name, (file, data) in damages.items():
+        run = tmp_path / name
+        run.mkdir()
+        (run / "log.npz").write_bytes(raw)
+        (run / "summary.json").write_text(json.dumps({"mode": "high", "fell": True}))
+        (run / file).write_bytes(data)
+        out[name] = (run, run / file)
+    return out
+
+
+def test_falls_on_a_damaged_folder_names_the_file_and_writes_nothing(capsys, tmp_path):
+    for name, (run, file) in _damaged_folders(tmp_path).items():
+        refused(capsys, ["falls", str(run)], str(file))
+        assert not (run / "falls.md").exists(), name
+
+
+def test_verify_run_on_a_damaged_recording_names_the_file(capsys, tmp_path):
+    import os
+
+    import numpy as np
+    run = tmp_path / "run"
+    run.mkdir()
+    np.savez(run / "log.npz", t=np.zeros(3))
+    good = (run / "log.npz").read_bytes()
+    for name, data in (("truncated", good[:40]), ("random", os.urandom(3000)), ("foreign", good), ("empty", b"")):
+        (run / "solver_instances.npz").write_bytes(data)
+        line = refused(capsys, ["verify", "--run", str(run)], "solver_instances.npz", str(run))
+        assert "not a recording" in line, (name, line)
+
+
+def test_replay_on_a_damaged_folder_or_a_run_stopped_in_set_up_names_the_file(capsys, tmp_path):
+    pytest.importorskip("rerun")
+    import numpy as np
+    for name, (run, file) in _damaged_folders(tmp_path).items():
+        if file.name == "log.npz":
+            refused(capsys, ["replay", str(run)], str(file))
+    stopped = tmp_path / "stopped"
+    stopped.mkdir()
+    np.savez(stopped / "log.npz", t=np.zeros(1), base_pos=np.zeros((1, 3)), base_quat=np.zeros((1, 4)), q=np.zeros((1, 20)))
+    refused(capsys, ["replay", str(stopped)], "log.npz", "set-up")  # once an IndexError
+
+
+def test_a_viewer_that_fails_at_once_is_an_error(tmp_path, monkeypatch):
+    from vsloco.studies import replay
+    monkeypatch.setattr(sys, "executable", "/bin/false")  # the viewer's command exits 1 at once
+    with pytest.raises(replay.ReplayError, match="exited with status 1"):
+        replay.open_viewer(tmp_path / "replay.rrd")

@@ -83,7 +83,7 @@ def test_negative_stiffness_surfaces_validation(tmp_path):
     path = _write(tmp_path, "[controller.gains]\nkp_high = [-1, 2000, 1000]\n")
     message = _error(path)
     assert "controller.gains.kp_high" in message
-    assert "non-negative" in message
+    assert "must be within [0," in message  # the range, checked before the field's own checks
 
 
 def test_validation_of_root_field():

@@ -245,7 +245,7 @@ def test_a_damaged_log_is_one_line(tmp_path, capsys):
     (tmp_path / "log.npz").write_bytes(b"not a zip")
     assert cli.main(["replay", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "cannot be read" in err and err.count("\n") == 1
+    assert "log.npz: not a readable run log" in err and err.count("\n") == 1
 
 
 def test_without_the_sdk_each_command_says_how_to_install_it(run, tmp_path, monkeypatch, capsys):
@@ -287,7 +287,14 @@ def test_study_replays_are_written_into_each_run_folder(run, tmp_path):
 def test_spawn_opens_the_viewer_on_the_written_file(run, tmp_path, monkeypatch, capsys):
     import sys
     calls = []
-    monkeypatch.setattr(replay.subprocess, "Popen", lambda argv: calls.append(argv))
+
+    class Viewer:  # one that keeps running past replay.VIEWER_START_S
+        def __init__(self, argv, **kwargs):
+            calls.append(argv)
+
+        def wait(self, timeout=None):
+            raise replay.subprocess.TimeoutExpired("rerun", timeout)
+    monkeypatch.setattr(replay.subprocess, "Popen", Viewer)
     out = tmp_path / "r.rrd"
     assert cli.main(["replay", str(run[1]), "--out", str(out), "--spawn"]) == 0
     assert calls == [[sys.executable, "-m", "rerun", str(out)]]
