@@ -98,7 +98,8 @@ class CartesianStiffnessParams:
     kz_stance: float = 3.0e4
     """N/m. Desired z-stiffness of a leg except in the second half of its swing, with target
     "absolute" (Sec. 4.2.1). Default 3e4. Range [0, 1e7]: 160 times the high gains' z-stiffness at
-    the nominal stance (6.25e4 N/m), which bounds what the joints can make."""
+    the nominal stance (6.25e4 N/m), above what gains within their range (50 times the high
+    gains) make."""
     kz_late_swing: float = 1.0e4
     """N/m. Desired z-stiffness in the second half of a swing, with target "absolute" (Sec. 4.2.1).
     Default 1e4. Range [0, 1e7]: as kz_stance."""
@@ -173,7 +174,7 @@ class ControllerParams:
     sideways over fixed feet only by turning the hip yaws, and a shift of d needs a yaw of about
     atan(d / 0.2 m) here; with the feet right under the hips it cannot move sideways at all).
     Default 0.45. Range [0, 0.7]: feet within the legs' reach ahead of the front hips and behind the
-    back hips (hips at 0.25 m, legs 0.6 m long)."""
+    back hips (hip yaw axes at 0.25 m, hip pitch to wheel centre about 0.8 m)."""
     stance_foot_y: float = 0.2224
     """m. Contact points' |y| in the nominal stance: in each leg's pitch plane at zero hip yaw
     (reference description). Default 0.2224. Range [0.1, 0.5]: feet within the legs' sideways reach

@@ -76,12 +76,12 @@ class PlannerParams:
     step_length: float = 0.20
     """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.20
     (on the steps terrain 0.15 m steps left the front wheels landing on the first riser's edge).
-    Range [0, 0.5]: the legs reach about 0.6 m; a step longer than 0.5 m leaves the support
-    triangles."""
+    Range [0, 0.5]: the feet stand 0.9 m apart fore and aft, so a longer step puts a back foot
+    past its front neighbour's place."""
     swing_apex: float = 0.12
     """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12.
-    Range [0, 0.3]: the straight-leg pelvis height is 0.934 m; a lift above 0.3 m runs the swing
-    foot into the body's reach limit."""
+    Range [0, 0.3]: two and a half times the default, five times the 6 cm riser it clears; a
+    higher lift folds the swing leg up against the body (stance height 0.74 m)."""
     min_advance: float = 0.0
     """-. Fraction of a step length a foot advances at least, whatever the centroid rule says
     (a body held back by an unseen riser otherwise shortens the steps of the feet against it).
@@ -100,8 +100,8 @@ class PlannerParams:
     Range [0, 1]: a fraction of a swing (below 1: checked at construction)."""
     polygon_margin: float = 0.04
     """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04.
-    Range [0, 0.2]: a support triangle of feet 0.9 m by 0.44 m apart has no ZMP region left inside a
-    larger margin."""
+    Range [0, 0.2]: a support triangle of feet 0.9 m by 0.44 m apart has an inscribed circle of
+    0.17 m radius, so no ZMP region is left inside a larger margin."""
     step_up_reflex: bool = True
     """Place the foot once more after an early touchdown above the lift-off height (see the
     module doc). Default true; off, the FSM is the paper's."""

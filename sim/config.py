@@ -84,12 +84,13 @@ class SimParams:
     Range [0, 100]: a third of the largest joint's peak effort (304 Nm)."""
     fall_height: float = 0.55
     """m. A pelvis lower than this above the ground under it is a fall. Default 0.55. Range [0, 2]:
-    up to twice the straight-leg pelvis height (0.934 m); it must also lie below
+    about twice the straight-leg pelvis height (0.934 m); it must also lie below
     controller.stand_height."""
     fall_tilt_deg: float = 30.0
     """deg. A base tilt larger than this is a fall. Default 30. Range [5, 90]: the crawl tilts the
-    base while it shifts its CoM between support triangles, so a smaller bound ends sound walks as
-    falls; past 90 deg the base lies on its side."""
+    base by up to about 5 deg while it shifts its CoM and steps up (4.8 deg in the first 12 s up
+    the steps, variable mode), so a smaller bound ends sound walks as falls; past 90 deg the base
+    lies on its side."""
     contact: ContactParams = field(default_factory=ContactParams)
     """Wheel-ground contact model (`vsloco.sim.contact`)."""
     robot: RobotParams = field(default_factory=RobotParams)

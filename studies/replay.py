@@ -425,6 +425,7 @@ def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
     strict = rr.strict_mode()
     rr.set_strict_mode(True)  # an SDK complaint is an error here, not a warning and a gap in the file
     try:
+        tmp.write_bytes(b"")  # a read-only folder is said here: the SDK's own error is a RuntimeError
         _write(rr, log, tmp)
         tmp.replace(out)
     except OSError as exc:  # a read-only or full folder

@@ -338,6 +338,17 @@ def test_falls_on_a_damaged_folder_names_the_file_and_writes_nothing(capsys, tmp
         assert not (run / "falls.md").exists(), name
 
 
+def test_an_unwritable_out_of_falls_is_one_line(capsys, tmp_path):
+    import json
+
+    import numpy as np
+    run = tmp_path / "run"
+    run.mkdir()
+    np.savez(run / "log.npz", t=np.zeros(3))
+    (run / "summary.json").write_text(json.dumps({"mode": "high", "fell": False}))
+    refused(capsys, ["falls", str(run), "--out", "/proc/vsloco-no-such/falls"], "--out", "cannot write")
+
+
 def test_verify_run_on_a_damaged_recording_names_the_file(capsys, tmp_path):
     import os
 
