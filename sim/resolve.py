@@ -176,6 +176,7 @@ def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) 
     if terrain.friction is not None:  # a terrain file's friction is the one the world uses
         sp = derive_fields(sp, "sim", {"friction": (terrain.friction, f"friction in {cfg.terrain}")}, given)
     out = dataclasses.replace(cfg, sim=sp, mpc=mpc, ik=ik, force_qp=fqp, stiffness_qp=sqp)
+    _check_ranges(out)  # the derived values too (a horizon stretched to a long crawl cycle, say)
     check_start(terrain, out)
     return out
 
@@ -187,6 +188,11 @@ def _horizon(cfg: RunConfig, given: Collection[str] | None) -> int:
     dt = 1.0 / cfg.sim.planner_rate_hz
     needed = int(math.ceil(N_LEGS * (p.t_all_stance + p.t_swing) / dt - 1e-9))
     horizon = cfg.mpc.horizon
+    most = field_ranges(type(cfg.mpc))["horizon"][1]
+    if needed > most:
+        raise ValueError(f"planner.t_all_stance, planner.t_swing: one crawl cycle, 4 x ({p.t_all_stance:g} + "
+                         f"{p.t_swing:g}) s, needs {needed} MPC steps of {dt:g} s, more than mpc.horizon's "
+                         f"{most} (shorter phases, or a lower sim.planner_rate_hz)")
     explicit = "mpc.horizon" in given if given is not None else horizon != type(cfg.mpc)().horizon
     if explicit and horizon < needed:
         raise ValueError(f"mpc.horizon: {horizon} steps of {dt:g} s do not cover one crawl cycle, "

@@ -96,6 +96,7 @@ OUT_OF_RANGE = [
     ("seed=" + "9" * 30, "--set seed", "64 bits"),
     ("duration=" + "9" * 5000, "--set duration", "64 bits"),  # past Python's 4300 digits
     ("sim.pushes=[{t_s = 5.0}]", "sim.pushes[0].t_s", "end of the run"),
+    ("planner.t_swing=9", "planner.t_swing", "mpc.horizon"),  # a cycle past the horizon's range
 ]
 CONTRADICTIONS = [
     ("controller.gains.kp_low=[3000.0, 600.0, 300.0]", "controller.gains.kp_low", "controller.gains.kp_high"),
