@@ -27,6 +27,7 @@ import inspect
 import math
 import re
 import textwrap
+import types
 import typing
 from typing import Any, Collection
 
@@ -106,14 +107,18 @@ def _shown(value: Any) -> str:
 
 
 def _is_number_type(tp: Any) -> bool:
+    """int, float, an optional one (`float | None`) or a tuple of them."""
     if tp in (int, float):
         return True
     args = typing.get_args(tp)
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        return any(_is_number_type(a) for a in args if a is not type(None))
     return typing.get_origin(tp) is tuple and bool(args) and all(a in (int, float, Ellipsis) for a in args)
 
 
-def _children(cls: type):
-    """(name, field type, dataclass of the field or of its items, or None) of `cls`'s fields."""
+def tree_fields(cls: type):
+    """(name, field type, dataclass of the field or of its items, or None) of `cls`'s fields:
+    how the range checks and `unranged_fields` walk the tree."""
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         tp = hints[f.name]
@@ -126,7 +131,7 @@ def _children(cls: type):
 def unranged_fields(cls: type = RunConfig, prefix: str = "") -> list[str]:
     """Dotted keys of the numbers in the tree without a range in their docstring."""
     out = []
-    for name, tp, sub in _children(cls):
+    for name, tp, sub in tree_fields(cls):
         if sub is not None:
             out += unranged_fields(sub, f"{prefix}{name}.")
         elif _is_number_type(tp) and name not in field_ranges(cls):
@@ -227,7 +232,7 @@ def _get(cfg: RunConfig, key: str) -> Any:
 
 def _check_ranges(node: Any, prefix: str = "") -> None:
     """Every field of the tree within its range (`field_ranges`); ValueError naming the key."""
-    for name, _tp, sub in _children(type(node)):
+    for name, _tp, sub in tree_fields(type(node)):
         value = getattr(node, name)
         key = f"{prefix}{name}"
         if sub is None:

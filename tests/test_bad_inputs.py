@@ -212,11 +212,11 @@ def test_a_terrain_files_friction_is_the_resolved_one(capsys, no_runner, tmp_pat
 def test_every_number_a_user_can_set_has_a_range_with_its_grounds():
     """A new field without "Range [lo, hi]: <grounds>." in its docstring fails here."""
     import dataclasses
-    from vsloco.sim.resolve import RANGE_PATTERN, _children, field_docs, field_ranges, unranged_fields
+    from vsloco.sim.resolve import RANGE_PATTERN, field_docs, field_ranges, tree_fields, unranged_fields
     assert unranged_fields() == []
 
     def walk(node, prefix):
-        for name, _tp, sub in _children(type(node)):
+        for name, _tp, sub in tree_fields(type(node)):
             value = getattr(node, name)
             if sub is not None:
                 for i, item in enumerate(value if isinstance(value, tuple) else (value,)):
@@ -231,6 +231,24 @@ def test_every_number_a_user_can_set_has_a_range_with_its_grounds():
     from vsloco.sim.config import Push
     walk(dataclasses.replace(RunConfig(), sim=dataclasses.replace(RunConfig().sim, pushes=(Push(),))), "")
     walk(resolve(RunConfig()), "")  # the resolved defaults too
+
+
+def test_a_field_without_a_range_is_listed():
+    import dataclasses
+    from vsloco.sim.resolve import field_ranges, unranged_fields
+
+    @dataclasses.dataclass(frozen=True)
+    class Params:
+        gain: float = 1.0
+        """Nm/rad. A ranged field. Range [0, 2.5e3]: the grounds."""
+        limit: float | None = None
+        """N. A field someone added without a range."""
+        counts: tuple[int, ...] = (1, 2)
+        """-. Neither."""
+        name: str = "x"
+        """Not a number."""
+    assert unranged_fields(Params) == ["limit", "counts"]
+    assert field_ranges(Params) == {"gain": (0, 2500.0)}
 
 
 def test_a_list_of_the_wrong_items_says_what_they_were(capsys, no_runner, tmp_path):
