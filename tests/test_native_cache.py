@@ -55,6 +55,16 @@ def _run(code, *argv, env=None):
                           timeout=300, env={**os.environ, **(env or {})})
 
 
+def _damaged_copies(folder, good, other: bytes) -> None:
+    """folder/<case>/<good's name>: the library damaged as DAMAGES says, beside good's record
+    (a cache in which only the library's bytes went wrong)."""
+    for case, damage in DAMAGES.items():
+        so = folder / case / good.name
+        so.parent.mkdir()
+        so.write_bytes(damage(good.read_bytes(), other))
+        shutil.copy(str(good) + native.RECORD_SUFFIX, str(so) + native.RECORD_SUFFIX)
+
+
 @pytest.mark.parametrize("module", KERNELS)
 def test_a_damaged_kernel_is_rebuilt_with_one_line(tmp_path, module):
     stem, source, flags = _kernel_source(module)
@@ -63,11 +73,7 @@ def test_a_damaged_kernel_is_rebuilt_with_one_line(tmp_path, module):
     other_module = names[(names.index(module) + 1) % len(names)]
     o_stem, o_source, o_flags = _kernel_source(other_module)
     other = native.compile_kernel(o_stem, o_source, o_flags, cache_dir=tmp_path / "other").read_bytes()
-    for case, damage in DAMAGES.items():
-        so = tmp_path / case / good.name
-        so.parent.mkdir()
-        so.write_bytes(damage(good.read_bytes(), other))
-        shutil.copy(str(good) + native.RECORD_SUFFIX, str(so) + native.RECORD_SUFFIX)
+    _damaged_copies(tmp_path, good, other)
     proc = _run(_LOAD, module, stem, tmp_path, *DAMAGES)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])  # a SIGBUS is -7
     result = json.loads(proc.stdout.split("RESULT ", 1)[1])
@@ -127,11 +133,7 @@ def test_a_damaged_generated_solver_is_rebuilt_in_a_subprocess(tmp_path):
     good = codegen.build_library(force_qp, force_qp.Params(mu=0.47), cache_dir=tmp_path / "good", log=lambda m: None)
     stem, source, flags = _kernel_source("vsloco.sim.contact_native")
     other = native.compile_kernel(stem, source, flags, cache_dir=tmp_path / "other").read_bytes()
-    for case, damage in DAMAGES.items():
-        so = tmp_path / case / good.name
-        so.parent.mkdir()
-        so.write_bytes(damage(good.read_bytes(), other))
-        shutil.copy(str(good) + native.RECORD_SUFFIX, str(so) + native.RECORD_SUFFIX)
+    _damaged_copies(tmp_path, good, other)
     proc = _run(_SOLVER, tmp_path, 0.47, *DAMAGES)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     for case in DAMAGES:
