@@ -86,66 +86,84 @@ class PlannerParams:
     """The crawl's timing and geometry. The paper gives no values; ours are documented choices."""
 
     t_all_stance: float = 0.8
-    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.8."""
+    """s. All-stance phase t_a (Figure 3); CoM shifts into the next support triangle. Default 0.8.
+    Range [0, 10]: a crawl cycle of four phases then lasts at most a minute or so; longer phases
+    make the MPC's horizon (a cycle) too long to solve."""
     t_swing: float = 1.0
-    """s. Nominal swing duration t_s (Figure 3). Default 1.0."""
+    """s. Nominal swing duration t_s (Figure 3). Default 1.0. Range [0, 10]: as t_all_stance."""
     step_length: float = 0.20
     """m. Forward displacement of a foot per swing (and of the body per crawl cycle). Default 0.20
-    (on the steps terrain 0.15 m steps left the front wheels landing on the first riser's edge)."""
+    (on the steps terrain 0.15 m steps left the front wheels landing on the first riser's edge).
+    Range [0, 0.5]: the feet stand 0.9 m apart fore and aft, so a longer step puts a back foot
+    past its front neighbour's place."""
     swing_apex: float = 0.12
-    """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12."""
+    """m. Apex of the swing above the lift-off height; clears a 6 cm riser. Default 0.12.
+    Range [0, 0.3]: two and a half times the default, five times the 6 cm riser it clears; a
+    higher lift folds the swing leg up against the body (stance height 0.74 m)."""
     min_advance: float = 0.0
     """-. Fraction of a step length a foot advances at least, whatever the centroid rule says
     (a body held back by an unseen riser otherwise shortens the steps of the feet against it).
-    Default 0."""
+    Default 0. Range [0, 2]: a fraction of a step length."""
     lift_first: float = 0.45
     """-. Fraction of the swing spent lifting before the foot moves forward: by then the reference
     is 11.7 cm up and the lagging real foot still above a 6 cm riser that a wheel (radius 7.8 cm)
-    might otherwise hit. Default 0.45."""
+    might otherwise hit. Default 0.45. Range [0, 0.5]: a fraction of a swing (below 0.5: checked at
+    construction)."""
     search_speed: float = 0.05
-    """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05."""
+    """m/s. Descent speed of a foot searching for a late contact (Sec. 2.1.1). Default 0.05.
+    Range [0, 1]: a foot searching the ground faster than 1 m/s lands as an impact."""
     contact_window: float = 0.5
     """-. Fraction of the swing after which a contact counts as a touchdown (the landing
-    segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5."""
+    segment): before it, the lifting foot's filtered force estimate is still decaying. Default 0.5.
+    Range [0, 1]: a fraction of a swing (below 1: checked at construction)."""
     polygon_margin: float = 0.04
-    """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04."""
+    """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04.
+    Range [0, 0.2]: a support triangle of feet 0.9 m by 0.44 m apart has an inscribed circle of
+    0.17 m radius, so no ZMP region is left inside a larger margin."""
     com_anchor_radius: float = 0.03
     """m. The jerk MPC's initial CoM position is the reference's, pulled back to within this
     distance of the measured CoM when they diverge (our addition, `vsloco.controller.com_plan`).
     Default 0.03: above the 1 to 2 cm the CoM lags its plan in a steady crawl, far below the
-    5 to 20 cm a runaway plan reached. Infinite: the paper's plan from its own reference state."""
+    5 to 20 cm a runaway plan reached. Range [0.001, 1e9]: 1e9 is the paper's plan from its own
+    reference state."""
     step_up_reflex: bool = True
     """Place the foot once more after an early touchdown above the lift-off height (see the
     module doc). Default true; off, the FSM is the paper's."""
     step_up_height: float = 0.015
     """m. Height above the lift-off height of an early touchdown that triggers the step-up
-    reflex. Default 0.015 (touchdowns on flat ground stay within 5 mm)."""
+    reflex. Default 0.015 (touchdowns on flat ground stay within 5 mm). Range [0, 0.2]: higher than
+    the riser a step clears (swing_apex at most 0.3 m)."""
     step_up_lift: float = 0.08
     """m. Apex of the reflex's swing above the contact point. Default 0.08 (a wheel on an edge
-    sits at most a wheel radius, 0.078 m, below the tread, and the foot lags its reference)."""
+    sits at most a wheel radius, 0.078 m, below the tread, and the foot lags its reference).
+    Range [0, 0.3]: as swing_apex."""
     step_up_advance: float = 0.08
-    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08."""
+    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08.
+    Range [0, 0.5]: as step_length."""
     step_up_max: int = 1
     """-. Reflexes at most per step: each one extends the swing (a second one would measure the
-    height from the first one's contact, not from the lift-off). Default 1."""
+    height from the first one's contact, not from the lift-off). Default 1. Range [1, 10]: each
+    reflex extends the swing by step_up_time; ten are a swing longer than any crawl cycle."""
     step_up_time: float = 0.6
-    """s. Duration of the reflex's swing. Default 0.6."""
+    """s. Duration of the reflex's swing. Default 0.6. Range [0, 10]: as t_swing."""
     corner_reflex: bool = True
     """Place the foot once more after a late touchdown a little below the lift-off height, the
     mark of a wheel on the corner of a step down (our addition, see the module doc). Default true."""
     corner_drop_min: float = 0.005
     """m. Least drop below the lift-off height of a late touchdown that triggers the corner
-    reflex. Default 0.005 (touchdowns on flat ground stay within 5 mm)."""
+    reflex. Default 0.005 (touchdowns on flat ground stay within 5 mm). Range [0, 0.1]:
+    below corner_drop_max."""
     corner_drop_max: float = 0.03
     """m. Largest drop of a late touchdown taken for a corner. Default 0.03: a wheel of radius
     7.8 cm whose centre is 5.4 cm past an edge touches it 2.2 cm below the tread, and one
-    further past it falls off the corner at once."""
+    further past it falls off the corner at once. Range [0, 0.1]: a wheel radius (0.078 m)
+    is the deepest a corner can sit below the wheel's lowest point."""
     corner_lift: float = 0.03
     """m. Lift of the corner reflex's swing above the contact: the wheel, past the edge, only has
-    to leave the corner. Default 0.03."""
+    to leave the corner. Default 0.03. Range [0, 0.3]: as swing_apex."""
     corner_advance: float = 0.08
     """m. Forward move of the corner reflex's swing; at least the wheel radius (0.078 m), so the
-    wheel clears the corner. Default 0.08."""
+    wheel clears the corner. Default 0.08. Range [0, 0.5]: as step_length."""
     search_hold: float = 0.5
     """s. The MPC's horizon takes the swing foot to land this long from now at the earliest (in
     a swing's late part and in a contact search), so the plan keeps the CoM over the three feet
@@ -153,18 +171,22 @@ class PlannerParams:
     ahead of a touchdown that may come late (our addition). A reflex or a late touchdown that
     extends a swing otherwise finds the CoM already moving across the support's edge, and the
     unstable LIP (time constant 0.26 s) can then only be caught by a lunge. 0 gives the nominal
-    schedule. Default 0.5."""
+    schedule. Default 0.5. Range [0, 10]: as t_swing."""
     search_depth: float = 0.25
     """m. Deepest a late touchdown's search goes below the planned foothold (the leg's reach
-    below the nominal stance with the knee bent); the reference stops there. Default 0.25."""
+    below the nominal stance with the knee bent); the reference stops there. Default 0.25.
+    Range [0, 1]: longer than the legs."""
     support_guard: bool = True
     """Wait for, and abort swings on, support feet without contact (module doc). Default true."""
     support_wait: float = 1.0
-    """s. Longest extension of an all-stance phase by the support guard. Default 1.0."""
+    """s. Longest extension of an all-stance phase by the support guard. Default 1.0. Range [0, 10]:
+    as t_all_stance."""
     support_loss_time: float = 0.1
-    """s. A support foot without contact this long aborts a swing in its first half. Default 0.1."""
+    """s. A support foot without contact this long aborts a swing in its first half. Default 0.1.
+    Range [0, 10]: as t_swing."""
     abort_speed: float = 0.15
-    """m/s. Descent speed of an aborted swing's foot. Default 0.15."""
+    """m/s. Descent speed of an aborted swing's foot. Default 0.15. Range [0, 1]: as
+    search_speed."""
     touchdown_adaptation: bool = True
     """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
     foothold_tracking: bool = True
@@ -175,13 +197,15 @@ class PlannerParams:
     foothold_drift: float = 0.015
     """m. A settled stance foot this far from its foothold gets a new foothold. Default 0.015:
     above the few millimetres a loaded wheel moves on flat ground, below the 2 to 7 cm of a wheel
-    that rolled off a step's corner."""
+    that rolled off a step's corner. Range [0.001, 0.5]: as step_length."""
     settle_time: float = 0.15
     """s. Time a stance foot with contact must stay still (within 5 mm) to count as settled.
-    Default 0.15 (a landing's transient is over within about 0.1 s)."""
+    Default 0.15 (a landing's transient is over within about 0.1 s). Range [0, 10]: as
+    t_all_stance."""
     stance_search_depth: float = 0.15
     """m. Deepest a stance foot without contact searches below its foothold. Default 0.15: about
-    the depth the legs reach below the nominal stance with the knee kept bent."""
+    the depth the legs reach below the nominal stance with the knee kept bent. Range [0, 1]:
+    longer than the legs."""
 
     def __post_init__(self) -> None:
         for name in ("t_all_stance", "t_swing", "step_length", "swing_apex", "search_speed"):
