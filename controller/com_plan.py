@@ -1,20 +1,20 @@
-"""CoM planning (Sec. 2.1, Eq. 1-1a): the jerk MPC's inputs from the gait schedule, its
-retries, and the CoM reference between planner ticks.
+"""CoM planning (Sec. 2.1, Eq. 1-1a): the jerk MPC's inputs from the gait schedule, the plan
+it returns, and the CoM reference between planner ticks.
 
 At every planner tick the jerk MPC is solved over the planner's support schedule from the
 reference CoM state; between ticks the CoM reference is the MPC's triple integrator evaluated at
 the control time (`reference`). The polygon margin (Eq. 1a) shrinks each support polygon, but
 never by more than half the centroid's distance to its nearest edge: a thin triangle (feet that
-landed inward) would otherwise vanish and leave the MPC infeasible.
+landed inward) would otherwise vanish.
 
 The LIP is unstable (time constant sqrt(z/g) = 0.27 s): when the schedule changes late (a late
-touchdown, a step-up reflex) the reference CoM may be moving too fast to stay in its polygon,
-and over a 7 s horizon DAQP and clarabel also call some feasible instances infeasible. An
-infeasible solve is retried, each retry counted as such (not as a failure), in turn: every
-polygon enlarged (`RETRY_GROWTH`: the plan stays close to the support instead of leaving it);
-the plan re-anchored at the measured CoM at rest (a reference that ran away from the robot is
-dropped; counted as a re-anchor too); the later polygons dropped. When every retry fails the
-previous plan is kept and the failure is counted.
+touchdown, a step-up reflex) the reference CoM may be moving too fast for its ZMP to stay in
+its polygons. The jerk MPC softens Eq. 1a (`jerk_mpc.Params.soft_polygon`, an exact penalty):
+it then returns the plan whose ZMP leaves the shrunk polygons least, and its `zmp_violation`
+says by how much (metres); where Eq. 1a can be met the plan is the hard one. Each accepted
+plan's largest violation is kept, over its first step (the part of the plan followed until
+the next tick) and over its whole horizon, and how often a plan had any slack. A solve that
+fails all the same (numerically) keeps the previous plan and is counted as a failure.
 """
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ import numpy as np
 from vsloco.controller.planner import CrawlPlanner, convex_halfplanes
 from vsloco.controller.solvers import solved
 
-RETRY_GROWTH = (0.02, 0.05, 0.1)
-"""m. Enlargements of every support polygon tried, in turn, when the jerk MPC is infeasible."""
+SLACK_ACTIVE_M = 1e-6
+"""m. A plan whose ZMP leaves a shrunk polygon by more than this counts as using its slack."""
 
 
 class CoMPlan:
@@ -43,10 +43,14 @@ class CoMPlan:
         self.state[:, 0] = com_xy
         self.t0 = 0.0
         self.jerk = np.zeros((horizon, 2))
-        self.retries = 0
-        self.reanchors = 0
-        self.growth_max = 0.0
-        """m. Largest polygon enlargement of an accepted retry (summary: mpc_polygon_growth_max_m)."""
+        self.solves = 0
+        """Planner solves (successful or not)."""
+        self.slack_active = 0
+        """Accepted plans whose largest ZMP violation exceeds SLACK_ACTIVE_M."""
+        self.violation_max = 0.0
+        """m. Largest ZMP violation of an accepted plan's first step (summary: mpc_zmp_violation_max_m)."""
+        self.violation_horizon_max = 0.0
+        """m. The same over the whole horizon (summary: mpc_zmp_violation_horizon_max_m)."""
         self.failures = 0
 
     def reference(self, t: float) -> np.ndarray:
@@ -91,36 +95,24 @@ class CoMPlan:
         return dict(x0=self.reference(t), zmp_ref=zmp_ref, xb_ref=xb_ref, com_height=self.com_height,
                     com_offset=self.com_offset, polygon_a=A, polygon_b=b, margin=0.0)
 
-    def retry_inputs(self, args: dict, com_measured: np.ndarray) -> list[tuple[dict, float, bool]]:
-        """The retries in turn (module docstring): (inputs, polygon growth [m], re-anchored)."""
-        x0, A, b = args["x0"], args["polygon_a"], args["polygon_b"]
-        edges = np.any(A != 0.0, axis=1)
-        at_rest = np.zeros((2, 3))
-        at_rest[:, 0] = com_measured[:2]
-        out = [({**args, "polygon_b": np.where(edges, b + grow, b)}, grow, False) for grow in RETRY_GROWTH]
-        out += [({**args, "x0": at_rest, "polygon_b": np.where(edges, b + grow, b)}, grow, True)
-                for grow in (0.0, *RETRY_GROWTH)]
-        for keep in (self.n // 2, self.n // 3, self.n // 6):
-            A2, b2 = A.copy(), b.copy()
-            A2[keep * self.k:], b2[keep * self.k:] = 0.0, 1.0
-            out.append(({**args, "x0": x0, "polygon_a": A2, "polygon_b": b2}, 0.0, False))
-        return out
+    @property
+    def slack_active_fraction(self) -> float:
+        """Fraction of the planner solves whose accepted plan used its slack (0 before any)."""
+        return self.slack_active / self.solves if self.solves else 0.0
 
     def replan(self, t: float, planner: CrawlPlanner, com_measured: np.ndarray) -> None:
-        """Solve Eq. 1 at t, with the retries if needed; keep the previous plan if all fail."""
+        """Solve Eq. 1 at t; keep the previous plan if the solve fails (module docstring).
+        `com_measured` (m, the measured CoM) is not read: the plan starts from the reference."""
         args = self.inputs(t, planner)
         out = self.solver(**args)
-        if not solved(out, "jerk"):
-            for attempt, grow, reanchored in self.retry_inputs(args, com_measured):
-                out = self.solver(**attempt)
-                self.retries += 1
-                if solved(out, "jerk"):
-                    self.reanchors += int(reanchored)
-                    # the plan's ZMP may leave the real polygon by this much (Eq. 1a relaxed)
-                    self.growth_max = max(self.growth_max, grow)
-                    args = attempt
-                    break
+        self.solves += 1
         if not solved(out, "jerk"):
             self.failures += 1
             return  # keep following the previous plan
+        violation = np.asarray(out["zmp_violation"]).ravel()
+        first = float(np.max(violation[:self.k]))
+        whole = float(np.max(violation))
+        self.violation_max = max(self.violation_max, first)
+        self.violation_horizon_max = max(self.violation_horizon_max, whole)
+        self.slack_active += int(whole > SLACK_ACTIVE_M)
         self.state, self.t0, self.jerk = args["x0"], t, out["jerk"].reshape(self.n, 2)

@@ -38,8 +38,10 @@ class Report:
     """A controller's account of its run, read once by the runner after the loop."""
 
     summary: dict
-    """summary.json fields: solver_failures, solver_failures_by_name, mpc_retries,
-    mpc_reanchors, mpc_polygon_growth_max_m."""
+    """summary.json fields: solver_failures, solver_failures_by_name, mpc_zmp_violation_max_m
+    (m, the largest ZMP violation of an accepted plan's first step), mpc_zmp_violation_horizon_max_m
+    (m, the same over whole horizons), mpc_slack_active_fraction (planner solves whose plan used
+    its slack)."""
     touchdowns: list[dict] = field(default_factory=list)
     """Touchdowns as plain data (t, leg, kind, pos), saved in the log's meta."""
     solvers: dict = field(default_factory=dict)
@@ -70,8 +72,8 @@ class Controller(Protocol):
 
 def no_failures_summary() -> dict:
     """The report's summary fields of a controller without solvers."""
-    return {"solver_failures": 0, "solver_failures_by_name": {}, "mpc_retries": 0, "mpc_reanchors": 0,
-            "mpc_polygon_growth_max_m": 0.0}
+    return {"solver_failures": 0, "solver_failures_by_name": {}, "mpc_zmp_violation_max_m": 0.0,
+            "mpc_zmp_violation_horizon_max_m": 0.0, "mpc_slack_active_fraction": 0.0}
 
 
 def pitch_gains(params: ControllerParams, mode: str) -> tuple[np.ndarray, np.ndarray]:

@@ -71,10 +71,8 @@ class NamedCall:
     With `record_every` > 0 it keeps a copy of the inputs of every n-th successful call (at
     most `record_max`), so offline verification can re-solve the problems whose solutions the
     controller used in closed loop (a failed call's output never reaches the robot: it is
-    retried or replaced by a fallback, and counted by the caller). The inputs of the first
-    `record_max` unsuccessful calls are kept too (`failed`), for offline study: they include
-    calls that the caller then retried successfully (the jerk MPC's retries), which are not
-    counted as failures.
+    replaced by a fallback or the previous plan, and counted by the caller). The inputs of the first
+    `record_max` unsuccessful calls are kept too (`failed`), for offline study.
     """
 
     def __init__(self, fun, kind: str, params=None, record_every: int = 0, record_max: int = 50) -> None:

@@ -1,7 +1,7 @@
 """The blind crawl controller (Sec. 2): planner + jerk MPC at 10 Hz, whole-body IK and torque
 feedforward at 200 Hz, composed of named parts:
 
-- `com`: the CoM planning (`com_plan.CoMPlan`, Eq. 1-1a) with its retries;
+- `com`: the CoM planning (`com_plan.CoMPlan`, Eq. 1-1a) and its ZMP-violation counters;
 - `ik`: the whole-body IK's task stack and internal reference model (`ik_tasks.IKTaskStack`,
   Eq. 2), re-synced with the measured configuration on every touchdown (Sec. 2.1.1);
 - `feedforward`: the contact-force QP at the measured state (Eq. 6-8), or in mode "variable"
@@ -144,7 +144,9 @@ class WalkController:
 
     def report(self) -> Report:
         summary = {"solver_failures": self.total_solver_failures(),
-                   "solver_failures_by_name": self.failures_by_name(), "mpc_retries": self.com.retries,
-                   "mpc_reanchors": self.com.reanchors, "mpc_polygon_growth_max_m": self.com.growth_max}
+                   "solver_failures_by_name": self.failures_by_name(),
+                   "mpc_zmp_violation_max_m": self.com.violation_max,
+                   "mpc_zmp_violation_horizon_max_m": self.com.violation_horizon_max,
+                   "mpc_slack_active_fraction": self.com.slack_active_fraction}
         return Report(summary=summary, touchdowns=self.events.touchdowns(), solvers=self.solvers,
                       goal_x=self.goal_x)

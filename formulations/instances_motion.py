@@ -105,6 +105,24 @@ def random_jerk_mpc_instance(rng: np.random.Generator, params) -> dict[str, np.n
     }
 
 
+def random_infeasible_jerk_mpc_instance(rng: np.random.Generator, params) -> dict[str, np.ndarray]:
+    """A crawl instance (`random_jerk_mpc_instance`) that Eq. 1a's hard rows cannot satisfy:
+    the CoM starts at 1.5 to 2.5 m/s in a random direction (keeping the ZMP inside would need
+    jerks growing like e^{t/0.27}), and a run of 3 to 8 steps has its polygon moved in by
+    0.3 m on every edge, which empties it (the triangles' inradius is about 15 cm). Only the
+    softened jerk MPC (`jerk_mpc.Params.soft_polygon`) has a solution."""
+    inst = random_jerk_mpc_instance(rng, params)
+    heading = rng.uniform(-np.pi, np.pi)
+    inst["x0"][:, 1] = rng.uniform(1.5, 2.5) * np.array([np.cos(heading), np.sin(heading)])
+    n, k_rows = params.horizon, params.n_halfplanes
+    length = int(rng.integers(3, 9))
+    first = int(rng.integers(0, n - length + 1))
+    rows = slice(first * k_rows, (first + length) * k_rows)
+    norms = np.linalg.norm(inst["polygon_a"][rows], axis=1)
+    inst["polygon_b"][rows, 0] -= 0.3 * norms   # padded rows (zero normal) stay as they are
+    return inst
+
+
 def _skew(p):
     return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
 

@@ -18,11 +18,45 @@ Constraint (Eq. 1a): the support polygon of step k as K half-planes a_r . zmp_k 
 shrunk by ``margin`` (a_r . zmp_k <= b_r - margin |a_r|). Unused rows are padded by the
 caller with a zero normal and b_r >= 0 (always satisfied).
 
-Decision variables: the 2N jerks only (dynamics condensed), which gives a small dense QP
-(120 variables, 240 rows at the defaults) suited to DAQP. The QP data are written out in
+Soft support polygons (``soft_polygon``, an addition to the paper, default on). Every zmp_k
+can be placed anywhere by jerk_{k-1}, so Eq. 1a is infeasible only when a shrunk polygon is
+empty; but the LIP is unstable (time constant sqrt(z/g) = 0.27 s), and a CoM state moving
+away from its support needs jerks growing like e^{t/0.27} over the 6 to 7 s horizon to keep
+the ZMP inside: DAQP and clarabel then report such instances infeasible. With one slack
+s_k >= 0 (m) per step, every row of step k reads a_r . zmp_k <= b_r - margin |a_r| + |a_r| s_k
+(s_k is a distance: rows need not be unit normals), and the cost gains the term
+``polygon_slack_cost`` = rho_1 sum_k s_k + rho_2/2 sum_k s_k^2. One slack per step rather
+than per row: the QP has 2N + N variables instead of 2N + NK (180 instead of 360 at the
+defaults; DAQP's work grows with the variables and with every slack bound it activates, see
+"Solving"), and the penalty,
+rho_1 sum_k max_r(violation_r, 0), is still exact: where Eq. 1a is feasible with
+multipliers nu (of the unit-normal rows), the softened QP returns the hard optimum with
+s = 0 whenever rho_1 exceeds max_k sum_{r in step k} nu_r (the dual norm of this l1-of-max
+penalty). rho_2 keeps the Hessian positive definite on the slacks (DAQP needs it) and does
+not change that condition (its gradient vanishes at s = 0). Padded rows (zero normal) do not
+see the slack, which the penalty then holds at 0 where every real row is satisfied. Output
+``zmp_violation`` is each row's violation in metres, max((a_r . zmp_k - bound_r)/|a_r|, 0)
+(0 on a padded row), ``zmp_violation_max`` its largest value; ``zmp_slack`` the slacks
+themselves (equal to each step's largest row violation at the optimum; zeros with
+``soft_polygon`` off, which solves the paper's hard QP over the jerks alone).
+
+Decision variables: the 2N jerks (dynamics condensed) and the N slacks, a small dense QP
+(180 variables, 240 rows at the defaults) suited to DAQP. The QP data are written out in
 matrix form from constant condensed-LIP matrices (``declare(...).data``) rather than obtained
 by differentiating the cost: the generated C is then under 1 MB and compiles in about a
 second (differentiated SX data: 4.7 MB, two minutes of gcc -O2).
+
+Solving (``build``). DAQP, a dual active-set solver, starts from the unconstrained optimum
+(every slack at -rho_1/rho_2) and adds the constraints one at a time: on a feasible instance
+all N slack bounds end active, and the softened QP took 4 to 7 times as long as the hard one
+(generated, same instances). A first stage therefore solves the softened QP with one slack
+shared by every row (N K rows, 2N + 1 variables, weight ``SCREEN_L1``), about as fast as the
+hard QP and, unlike it, never infeasible (a generated conic that fails aborts the whole
+Function, so the hard QP itself cannot be tried first). When its slack is 0 its jerks are the
+hard QP's optimum, and with s = 0 they are the softened QP's optimum as well if, per step,
+the multipliers' sum is within rho_1 (the slack bounds' multipliers rho_1 - sum nu are then
+>= 0): that pair is returned. Otherwise the softened QP is solved (a conditional: only then).
+The KKT residuals and ``success`` are always those of the softened QP at the returned pair.
 
 Weights: the paper gives no values for Eq. 1. Defaults alpha 1e-2 (a larger alpha smooths
 the jerk at the cost of ZMP tracking, a smaller one lets the ZMP ride the shrunk polygon's
@@ -44,9 +78,10 @@ NAME = "jerk_mpc"
 INPUT_NAMES = ("x0", "zmp_ref", "xb_ref", "com_height", "com_offset", "polygon_a",
                "polygon_b", "margin")
 TRAJ_OUTPUTS = ("com_pos", "com_vel", "com_acc", "jerk", "zmp", "base_pos")
-TERM_NAMES = ("jerk_cost", "zmp_cost", "base_cost")
-OUTPUT_NAMES = TRAJ_OUTPUTS + TERM_NAMES + ("polygon_slack", "cost", "lam_g", "stationarity",
-                                            "primal_infeasibility", "complementarity", "success")
+TERM_NAMES = ("jerk_cost", "zmp_cost", "base_cost", "polygon_slack_cost")
+SLACK_OUTPUTS = ("zmp_slack", "zmp_violation", "zmp_violation_max")
+OUTPUT_NAMES = TRAJ_OUTPUTS + TERM_NAMES + SLACK_OUTPUTS + (
+    "cost", "lam_g", "lam_x", "stationarity", "primal_infeasibility", "complementarity", "success")
 
 
 @dataclass(frozen=True)
@@ -82,11 +117,29 @@ class Params:
     kkt_tol: float = 1e-6
     """-, KKT residual (inf-norm) under which the output ``success`` is 1; default 1e-6,
     project choice."""
+    soft_polygon: bool = True
+    """Soften Eq. 1a with one slack per step (module docstring), an addition to the paper.
+    Default True; False solves the paper's hard QP over the jerks alone (its infeasible
+    instances fail), a different generated solver (the cache key covers this field)."""
+    slack_l1: float = 1e4
+    """cost per m, rho_1: weight of the sum of the slacks (the exact L1 penalty). Exact where
+    it exceeds max_k sum_r nu_r, nu the multipliers of the hard problem's unit-normal rows
+    (module docstring). Measured on feasible instances: at most 60 on 300 random instances
+    (`random_instance`), at most 1.5e2 on 1,300 instances recorded in closed loop (40 s on
+    the built-in steps, variable and high modes). Default 1e4, 70 times the largest measured:
+    near-infeasible instances have larger multipliers; a larger rho_1 costs nothing measured
+    (the slack enters the cost linearly, the KKT check is absolute)."""
+    slack_l2: float = 1.0
+    """cost per m^2, rho_2: weight of half the sum of the squared slacks. Default 1.0, as
+    beta: it makes the Hessian positive definite on the slacks (DAQP needs it) and leaves the
+    exactness of the L1 term unchanged (its gradient vanishes at s = 0)."""
 
     def __post_init__(self):
         qp_build.validate_fields(
-            self, positive=("dt", "t_all_stance", "t_swing", "alpha", "beta", "gravity", "kkt_tol"),
-            nonnegative=("gamma",), positive_int=("n_legs", "horizon", "n_halfplanes"))
+            self, positive=("dt", "t_all_stance", "t_swing", "alpha", "beta", "gravity", "kkt_tol",
+                            "slack_l1", "slack_l2"),
+            nonnegative=("gamma",), positive_int=("n_legs", "horizon", "n_halfplanes"),
+            flags=("soft_polygon",))
         if self.n_halfplanes < 3:
             raise ValueError(f"n_halfplanes: a polygon needs >= 3 half-planes, got {self.n_halfplanes}")
         cycle = self.n_legs * (self.t_all_stance + self.t_swing)
@@ -98,6 +151,11 @@ class Params:
     def cycle_steps(self) -> int:
         """Planner steps in one crawl cycle n_legs (t_a + t_s) / dt."""
         return int(round(self.n_legs * (self.t_all_stance + self.t_swing) / self.dt))
+
+    @property
+    def n_slack(self) -> int:
+        """Slack variables: one per step with ``soft_polygon``, else none."""
+        return self.horizon if self.soft_polygon else 0
 
     @property
     def input_shapes(self) -> dict[str, tuple[int, int]]:
@@ -156,27 +214,45 @@ def _trajectories(params: Params, cm: _Condensed, p: dict, jerk):
 
 
 def _polygon_rows(params: Params, cm: _Condensed, p: dict, zmp):
-    """(a_r . zmp_k, b_r - margin |a_r|) for every half-plane row r (inside when <=)."""
+    """(a_r . zmp_k, b_r - margin |a_r|, |a_r|) for every half-plane row r (inside when <=)."""
     a = p["polygon_a"]
     dot = a[:, 0] * ca.mtimes(cm.sel, zmp[:, 0]) + a[:, 1] * ca.mtimes(cm.sel, zmp[:, 1])
-    return dot, p["polygon_b"] - p["margin"] * ca.sqrt(ca.sum2(a * a))
+    norm = ca.sqrt(ca.sum2(a * a))
+    return dot, p["polygon_b"] - p["margin"] * norm, norm
 
 
-def _problem(params: Params, cm: _Condensed, p: dict, jerk):
-    """Trajectories, named cost terms (Eq. 1) and polygon rows (Eq. 1a) for jerks ``jerk``."""
+def _slack_columns(params: Params, cm: _Condensed, norm):
+    """(N K x n_slack): the slack of step k enters row r of step k scaled by |a_r|."""
+    if not params.soft_polygon:
+        return ca.MX(params.horizon * params.n_halfplanes, 0)
+    return ca.repmat(norm, 1, params.horizon) * cm.sel
+
+
+def _problem(params: Params, cm: _Condensed, p: dict, jerk, slack):
+    """Trajectories, named cost terms (Eq. 1 and the slack penalty) and the polygon rows
+    (Eq. 1a) g <= ub with g = a . zmp - |a| s, for jerks ``jerk`` and slacks ``slack``."""
     tr = _trajectories(params, cm, p, jerk)
     terms = {
         "jerk_cost": 0.5 * params.alpha * ca.sumsqr(jerk),
         "zmp_cost": 0.5 * params.beta * ca.sumsqr(tr["zmp"] - p["zmp_ref"]),
         "base_cost": 0.5 * params.gamma * ca.sumsqr(tr["base_pos"] - p["xb_ref"]),
+        "polygon_slack_cost": (params.slack_l1 * ca.sum1(slack) + 0.5 * params.slack_l2 * ca.sumsqr(slack)
+                               if params.soft_polygon else ca.MX(0.0)),
     }
-    dot, ub = _polygon_rows(params, cm, p, tr["zmp"])
-    return tr, terms, dot, ub
+    dot, ub, norm = _polygon_rows(params, cm, p, tr["zmp"])
+    g = dot - ca.mtimes(_slack_columns(params, cm, norm), slack) if params.soft_polygon else dot
+    return tr, terms, g, ub
+
+
+def _violation(dot, ub, norm):
+    """Per row, metres: max((a . zmp - bound) / |a|, 0); 0 on a padded (zero-normal) row."""
+    return ca.if_else(norm > 0, ca.fmax(dot - ub, 0) / norm, 0)
 
 
 def _qp_data(params: Params, cm: _Condensed, p: dict) -> dict:
-    """Explicit QP data of Eq. 1-1a over x = vec(jerk) (x-axis jerks, then y-axis jerks)."""
-    n = params.horizon
+    """Explicit QP data of Eq. 1-1a over x = [vec(jerk); s] (x-axis jerks, y-axis jerks,
+    then the slacks when ``soft_polygon``)."""
+    n, ns = params.horizon, params.n_slack
     c = p["com_height"] / params.gravity
     alpha, beta, gamma = params.alpha, params.beta, params.gamma
     free = _trajectories(params, cm, p, ca.DM.zeros(n, 2))  # the response to x0 alone
@@ -189,49 +265,124 @@ def _qp_data(params: Params, cm: _Condensed, p: dict) -> dict:
     grad = beta * ca.mtimes(mz.T, e_zmp) + gamma * ca.mtimes(cm.m[0].T, e_base)
     smz = ca.mtimes(cm.sel, mz)
     a = p["polygon_a"]
-    a_mat = ca.horzcat(ca.repmat(a[:, 0], 1, n) * smz, ca.repmat(a[:, 1], 1, n) * smz)
-    dot0, ub = _polygon_rows(params, cm, p, free["zmp"])
-    nx = 2 * n
+    dot0, ub, norm = _polygon_rows(params, cm, p, free["zmp"])
+    a_mat = ca.horzcat(ca.repmat(a[:, 0], 1, n) * smz, ca.repmat(a[:, 1], 1, n) * smz,
+                       -_slack_columns(params, cm, norm))
+    nx = 2 * n + ns
     return {
-        "h": ca.diagcat(h_axis, h_axis), "c": ca.vec(grad), "a": a_mat,
+        "h": ca.diagcat(h_axis, h_axis, params.slack_l2 * ca.DM.eye(ns)),
+        "c": ca.vertcat(ca.vec(grad), params.slack_l1 * ca.DM.ones(ns)), "a": a_mat,
         "lba": -np.inf * ca.DM.ones(dot0.shape), "uba": ub - dot0,
-        "lbx": -np.inf * ca.DM.ones(nx), "ubx": np.inf * ca.DM.ones(nx),
+        "lbx": ca.vertcat(-np.inf * ca.DM.ones(2 * n), ca.DM.zeros(ns)), "ubx": np.inf * ca.DM.ones(nx),
         "f0": 0.5 * beta * ca.sumsqr(e_zmp) + 0.5 * gamma * ca.sumsqr(e_base),
     }
 
 
+def _split(params: Params, x):
+    """(jerk N x 2, slacks n_slack x 1) from the decision vector."""
+    n = params.horizon
+    return ca.reshape(x[:2 * n], n, 2), x[2 * n:]
+
+
 def declare(params: Params) -> QpDeclaration:
-    """Eq. 1 and 1a as a QP over the jerks (MX), parameters named as the Function's inputs;
-    carries the explicit QP data (``data``) that ``build`` solves."""
+    """Eq. 1 and 1a (softened with ``soft_polygon``) as a QP over the jerks and the slacks (MX),
+    parameters named as the Function's inputs; carries the explicit QP data (``data``) that
+    ``build`` solves."""
     cm = _Condensed(params)
     shapes = params.input_shapes
     p = {name: ca.MX.sym(name, *shapes[name]) for name in INPUT_NAMES}
-    x = ca.MX.sym("jerk", 2 * params.horizon)
-    jerk = ca.reshape(x, params.horizon, 2)
-    _, terms, dot, ub = _problem(params, cm, p, jerk)
-    n = x.numel()
+    n, ns = 2 * params.horizon, params.n_slack
+    x = ca.MX.sym("x", n + ns)
+    jerk, slack = _split(params, x)
+    _, terms, g, ub = _problem(params, cm, p, jerk, slack)
     return QpDeclaration(
-        x=x, p=p, f=terms["jerk_cost"] + terms["zmp_cost"] + terms["base_cost"],
-        g=dot, lbg=-np.inf * ca.DM.ones(dot.shape), ubg=ub,
-        lbx=-np.inf * ca.DM.ones(n), ubx=np.inf * ca.DM.ones(n), terms=terms,
-        data=_qp_data(params, cm, p))
+        x=x, p=p, f=sum(terms.values()),
+        g=g, lbg=-np.inf * ca.DM.ones(g.shape), ubg=ub,
+        lbx=ca.vertcat(-np.inf * ca.DM.ones(n), ca.DM.zeros(ns)), ubx=np.inf * ca.DM.ones(n + ns),
+        terms=terms, data=_qp_data(params, cm, p))
 
 
-def build(params: Params, solver: str = "daqp", solver_options: dict | None = None) -> ca.Function:
+_QP_KEYS = ("h", "c", "a", "lba", "uba", "lbx", "ubx")
+
+SCREEN_L1 = 1e6
+"""cost per m: weight of the first stage's single slack (module docstring, "Solving"). Its
+answer is used only when that slack is 0, so it sets which instances take the fast path, not
+the answer: 1e6 exceeds by 1e3 the sum over a horizon of the multipliers measured in closed
+loop (`Params.slack_l1`)."""
+
+
+def _screen(params: Params, d: dict, solver: str, solver_options: dict | None):
+    """The first stage: the softened QP ``d`` with one slack shared by every row (its column
+    the sum of the per-step ones), weighted by SCREEN_L1. Returns its answer as a pair of the
+    softened QP with s = 0, and whether that pair may be taken (its slack is 0, and per step
+    the multipliers' sum is within slack_l1)."""
+    n, ns = 2 * params.horizon, params.n_slack
+    a = ca.horzcat(d["a"][:, :n], ca.sum2(d["a"][:, n:]))
+    h = ca.diagcat(d["h"][:n, :n], ca.MX(params.slack_l2))
+    conic = qp_build.make_conic(NAME + "_screen_qp", n + 1, d["a"].size1(), solver, solver_options)
+    sol = conic(h=h, g=ca.vertcat(d["c"][:n], SCREEN_L1), a=a, lba=d["lba"], uba=d["uba"],
+                lbx=ca.vertcat(d["lbx"][:n], 0), ubx=d["ubx"][:n + 1])
+    # per step, the sum of |a_r| lam_r: the multipliers of the unit-normal rows (slack columns -|a_r|)
+    nu = -ca.mtimes(d["a"][:, n:].T, sol["lam_a"])
+    ok = ca.logic_and(sol["x"][n] <= 0, ca.mmax(nu) <= params.slack_l1)
+    pair = [ca.vertcat(sol["x"][:n], ca.MX.zeros(ns)), sol["lam_a"],
+            ca.vertcat(sol["lam_x"][:n], nu - params.slack_l1)]
+    return pair, ok
+
+
+def _solve_screened(params: Params, d: dict, solver: str, solver_options: dict | None):
+    """(x, lam_a, lam_x) of the softened QP with data ``d``: the first stage's pair when it
+    may be taken (`_screen`), else the softened QP solved (module docstring, "Solving")."""
+    pair, ok = _screen(params, d, solver, solver_options)
+    sym = [ca.MX.sym(k, d[k].sparsity()) for k in _QP_KEYS] + [ca.MX.sym(f"screen{i}", v.sparsity())
+                                                               for i, v in enumerate(pair)]
+    conic = qp_build.make_conic(NAME + "_qp", d["h"].size1(), d["a"].size1(), solver, solver_options)
+    soft = conic(**dict(zip(("h", "g", "a", "lba", "uba", "lbx", "ubx"), sym[:7])))
+    kept = ca.Function(NAME + "_screened", sym, sym[7:])
+    solved = ca.Function(NAME + "_soft", sym, [soft["x"], soft["lam_a"], soft["lam_x"]])
+    branch = ca.Function.conditional(NAME + "_soften", [kept], solved)
+    return branch(ca.logic_not(ok), *(d[k] for k in _QP_KEYS), *pair)
+
+
+def _solve(params: Params, decl: QpDeclaration, p_mx: list, solver: str, solver_options: dict | None,
+           screened: bool) -> qp_build.QpSolve:
+    """The declared QP solved inside the Function; residuals and cost of the declared QP."""
+    if not (params.soft_polygon and screened):
+        return qp_build.solve_declared(decl, NAME, p_mx, solver, solver_options)
+    d = qp_build.qp_data_function(decl, NAME + "_data").call(dict(zip(decl.p_names(), p_mx)))
+    x, lam_a, lam_x = _solve_screened(params, d, solver, solver_options)
+    residuals = qp_build.kkt_residuals(*(d[k] for k in _QP_KEYS), x, lam_a, lam_x)
+    cost = 0.5 * ca.dot(x, ca.mtimes(d["h"], x)) + ca.dot(d["c"], x) + d["f0"]
+    return qp_build.QpSolve(x, lam_a, lam_x, cost, *residuals)
+
+
+def build(params: Params, solver: str = "daqp", solver_options: dict | None = None,
+          screened: bool = True) -> ca.Function:
     """casadi Function ``jerk_mpc``: named inputs INPUT_NAMES, outputs the trajectories
-    (N x 2 each), ``cost`` and its terms, ``lam_g`` (polygon multipliers), ``polygon_slack``
-    (b - margin|a| - a.zmp per row, >= 0 inside), KKT residuals and ``success``."""
+    (N x 2 each), ``cost`` and its terms, the slack outputs (SLACK_OUTPUTS, module docstring),
+    ``lam_g`` (polygon multipliers), ``lam_x`` (bound multipliers: zero on the jerks, the
+    slacks' lower bounds), KKT residuals and ``success`` of the declared QP. ``screened``
+    (with ``soft_polygon``): a first stage returns the hard QP's optimum when it exists (module
+    docstring, "Solving"); False solves the softened QP directly (the same answer, slower; for
+    tests and benchmarks)."""
     decl = declare(params)
     cm = _Condensed(params)
-    p_mx = decl.p_list()
-    res = qp_build.solve_declared(decl, NAME, p_mx, solver, solver_options)
-    jerk = ca.reshape(res.x, params.horizon, 2)
-    tr, terms, dot, ub = _problem(params, cm, decl.p, jerk)
+    res = _solve(params, decl, decl.p_list(), solver, solver_options, screened)
+    # DAQP can leave a variable at an active bound off it by ~1e-13: the slacks are projected
+    # on s >= 0 (an inactive slack then reads exactly 0)
+    jerk, slack = _split(params, res.x)
+    slack = ca.fmax(slack, 0)
+    tr, terms, _, ub = _problem(params, cm, decl.p, jerk, slack)
+    dot, _, norm = _polygon_rows(params, cm, decl.p, tr["zmp"])
     out = {k: tr[k] for k in TRAJ_OUTPUTS}
     out.update({k: terms[k] for k in TERM_NAMES})
-    out["polygon_slack"] = ub - dot
-    out["cost"] = res.cost
+    violation = _violation(dot, ub, norm)
+    out["zmp_slack"] = slack if params.soft_polygon else ca.MX.zeros(params.horizon, 1)
+    out["zmp_violation"] = violation
+    out["zmp_violation_max"] = ca.mmax(violation)
+    out["cost"] = sum(terms.values())  # the objective at the answer (no cancellation against f0)
     out["lam_g"] = res.lam_g
+    out["lam_x"] = res.lam_x
     out.update(qp_build.kkt_outputs(res, params.kkt_tol))
     return qp_build.function(NAME, decl.p, out, INPUT_NAMES, OUTPUT_NAMES)
 
@@ -246,3 +397,11 @@ def random_instance(rng: np.random.Generator, params: Params) -> dict[str, np.nd
     from vsloco.formulations.instances_motion import random_jerk_mpc_instance
 
     return random_jerk_mpc_instance(rng, params)
+
+
+def random_infeasible_instance(rng: np.random.Generator, params: Params) -> dict[str, np.ndarray]:
+    """A random instance that only the softened QP solves (instances_motion.random_infeasible_jerk_mpc_instance);
+    `vsloco verify` adds some to the random feasible ones."""
+    from vsloco.formulations.instances_motion import random_infeasible_jerk_mpc_instance
+
+    return random_infeasible_jerk_mpc_instance(rng, params)

@@ -325,12 +325,16 @@ def check_inputs(name: str, shapes: dict[str, tuple[int, int]], instance: dict) 
     return out
 
 
-def validate_fields(params, positive=(), nonnegative=(), positive_int=()) -> None:
-    """Params checks shared by the motion formulations: every field a finite number (not a
-    bool), the named ones > 0, >= 0, or positive integers. Raises ValueError("<field>: ...")."""
+def validate_fields(params, positive=(), nonnegative=(), positive_int=(), flags=()) -> None:
+    """Params checks shared by the motion formulations: the ``flags`` fields bools, every other
+    field a finite number (not a bool), the named ones > 0, >= 0, or positive integers.
+    Raises ValueError("<field>: ...")."""
     for f in fields(params):
         v = getattr(params, f.name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        if f.name in flags:
+            if not isinstance(v, bool):
+                raise ValueError(f"{f.name}: must be true or false, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
             raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
     for name in positive:
         if getattr(params, name) <= 0:

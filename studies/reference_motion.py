@@ -45,7 +45,9 @@ class JerkMpcReference:
 
     States s_k = [x, xd, xdd] per axis at t_{k0}, ..., t_{k0+N} are variables, the exact
     integration of a constant jerk over one period is an equality per step, the ZMP is a
-    variable tied to the LIP relation, and each polygon row is a . zmp_k <= b - margin |a|.
+    variable tied to the LIP relation, and each polygon row is a . zmp_k <= b - margin |a|
+    (+ |a| s_k with ``soft_polygon``: one nonnegative slack per step, in metres, penalized by
+    slack_l1 sum(s) + slack_l2/2 sum(s^2)).
     """
 
     def __init__(self, params: jerk_mpc.Params):
@@ -69,14 +71,24 @@ class JerkMpcReference:
             acc[1:] == acc[:-1] + dt * jerk,
             zmp == pos[1:] - self.z_over_g * acc[1:],  # LIP: x_zmp = x_com - z / g xdd_com
         ]
-        # Eq. 1a: row r of the polygon constrains the ZMP of step r // K
+        # Eq. 1a: row r of the polygon constrains the ZMP of step r // K, softened (when
+        # params.soft_polygon) by the slack of that step times |a_r|: s_k is a distance in metres
         step_of_row = np.kron(np.eye(n), np.ones((kh, 1)))
-        cons.append(cp.sum(cp.multiply(self.normals, step_of_row @ zmp), axis=1) <= self.bound)
+        self.row_norm = cp.Parameter(n * kh, nonneg=True)
+        self.slack = cp.Variable(n, nonneg=True)
+        rows = cp.sum(cp.multiply(self.normals, step_of_row @ zmp), axis=1)
+        if params.soft_polygon:
+            cons.append(rows <= self.bound + cp.multiply(self.row_norm, step_of_row @ self.slack))
+        else:
+            cons += [rows <= self.bound, self.slack == 0]
         base = pos[1:] - np.ones((n, 1)) @ self.offset  # base centre = CoM - offset
         self.terms = {
             "jerk_cost": params.alpha / 2 * cp.sum_squares(jerk),
             "zmp_cost": params.beta / 2 * cp.sum_squares(zmp - self.zmp_ref),
             "base_cost": params.gamma / 2 * cp.sum_squares(base - self.xb_ref),
+            # exact L1 penalty plus a small quadratic term
+            "polygon_slack_cost": params.slack_l1 * cp.sum(self.slack)
+            + params.slack_l2 / 2 * cp.sum_squares(self.slack),
         }
         self.problem = cp.Problem(cp.Minimize(sum(self.terms.values())), cons)
         assert self.problem.is_dpp()
@@ -89,17 +101,22 @@ class JerkMpcReference:
         self.zmp_ref.value, self.xb_ref.value = inst["zmp_ref"], inst["xb_ref"]
         a = inst["polygon_a"]
         bound = inst["polygon_b"].ravel() - float(inst["margin"][0, 0]) * np.linalg.norm(a, axis=1)
-        self.normals.value, self.bound.value = a, bound
+        norm = np.linalg.norm(a, axis=1)
+        self.normals.value, self.bound.value, self.row_norm.value = a, bound, norm
         _solve(self.problem)
         pos = self.pos.value[1:]
         zmp = pos - self.z_over_g.value * self.acc.value[1:]
         kh = self.params.n_halfplanes
+        excess = np.sum(a * np.repeat(zmp, kh, axis=0), axis=1) - bound
+        # metres outside each row's half-plane; a padded row (zero normal) is never violated
+        violation = np.where(norm > 0, np.maximum(excess, 0.0) / np.where(norm > 0, norm, 1.0), 0.0)
         return {
             "com_pos": pos, "com_vel": self.vel.value[1:], "com_acc": self.acc.value[1:],
             "jerk": self.jerk.value, "zmp": zmp, "base_pos": pos - self.offset.value,
             **{k: float(t.value) for k, t in self.terms.items()},
             "cost": float(self.problem.value),
-            "polygon_slack": bound - np.sum(a * np.repeat(zmp, kh, axis=0), axis=1),
+            "zmp_slack": np.maximum(self.slack.value, 0.0), "zmp_violation": violation,
+            "zmp_violation_max": float(violation.max()),
         }
 
 
@@ -239,6 +256,9 @@ def _ipopt_solvers(name: str, params):
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
             "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes",
             "ipopt.jac_d_constant": "yes", "ipopt.mu_strategy": "adaptive",
+            # no bound relaxation (default 1e-8): the MPC's slacks (s >= 0, weighted 1e4 per m)
+            # would otherwise sit at -1e-8 and shift the cost by 1e-3
+            "ipopt.bound_relax_factor": 0.0,
         })
         bounds = ca.Function("bounds", [decl.p_vec()], [decl.lbg, decl.ubg, decl.lbx, decl.ubx])
         out.append((decl, solver, bounds))
@@ -262,7 +282,9 @@ def solve_ipopt_jerk_mpc(params: jerk_mpc.Params, instance: dict) -> dict[str, n
     inst = jerk_mpc.check_instance(params, instance)
     (level,) = _ipopt_solvers(jerk_mpc.NAME, params)
     x, f = _ipopt(level, inst)
-    return {"jerk": x.reshape(params.horizon, 2, order="F"), "cost": f}
+    n = params.horizon
+    return {"jerk": x[:2 * n].reshape(n, 2, order="F"), "zmp_slack": x[2 * n:] if params.soft_polygon else np.zeros(n),
+            "cost": f}
 
 
 def solve_ipopt_ik_cascade(params: ik_cascade.Params, instance: dict) -> dict[str, np.ndarray]:

@@ -4,7 +4,8 @@
 printed steps per formulation, with paths). ``verify_all`` compares each formulation's solver
 (the generated library when one is cached or can be built, else the interpreted Function,
 which is then said) with an independent cvxpy + clarabel model written from the paper on
-seeded random feasible instances, reports the maximum relative differences of the solution
+seeded random feasible instances (and, for a formulation that softens its constraints, instances
+only the softened form solves), reports the maximum relative differences of the solution
 and the objective, the solver's own KKT residuals (computed inside the Function from the QP
 data and the solver's multipliers), Ipopt as a third opinion where a model exists (MPC, IK),
 and returns 1 on any mismatch.
@@ -28,6 +29,9 @@ SOLUTION_TOL = 1e-5
 OBJECTIVE_TOL = 1e-5
 KKT_TOL = 1e-6
 KKT_PREFIXES = ("stationarity", "primal_infeasibility", "complementarity")
+INFEASIBLE_SHARE = 4
+"""One instance that only a softened formulation solves (``random_infeasible_instance``, the
+jerk MPC's) per this many random feasible ones."""
 
 
 def generate_all(cache_dir=None, formulations=None, solver: str = "daqp", force: bool = False,
@@ -116,6 +120,10 @@ def verify_formulation(name: str, n_instances: int = 200, seed: int = 0, cache_d
     ipopt = refs.third_opinion(name, params)
     rng = np.random.default_rng(seed)
     instances = [module.random_instance(rng, params) for _ in range(n_instances)]
+    # a formulation with softened constraints also gives instances only the softened form solves
+    infeasible = getattr(module, "random_infeasible_instance", None)
+    if infeasible is not None:
+        instances += [infeasible(rng, params) for _ in range(max(1, n_instances // INFEASIBLE_SHARE))]
     instances += list(extra_instances or [])
     for inst in instances:  # FormulationError (exit 2) on an instance the Function cannot take
         module.check_instance(params, inst)

@@ -1,5 +1,5 @@
 """CoM planning (controller/com_plan.py) with a stand-in jerk MPC: the margin, the plan's
-reference between ticks, the retries in turn and what they count."""
+reference between ticks, a failed solve, and the ZMP-violation counters."""
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -42,40 +42,45 @@ def test_the_margin_shrinks_each_polygon_by_at_most_half_its_depth():
     assert depth(0.02) == pytest.approx(0.5 * depth(0.0), rel=1e-9)  # a thin triangle keeps half
 
 
+def solved_plan(jerk, violation=None):
+    """A stand-in MPC answer over 6 steps of 4 rows, its ZMP violation per row (m)."""
+    return ok(jerk=jerk, zmp_violation=np.zeros(24) if violation is None else violation)
+
+
 def test_a_solved_plan_is_followed_by_its_triple_integrator():
     jerk = np.tile([1.0, -2.0], (6, 1))
-    c = plan(Solver(ok(jerk=jerk)))
+    c = plan(Solver(solved_plan(jerk)))
     c.replan(0.0, planner(SQUARE), np.zeros(3))
     x = c.reference(0.1)
     np.testing.assert_allclose(x[:, 0], [0.1 ** 3 / 6, -2 * 0.1 ** 3 / 6])
     np.testing.assert_allclose(x[:, 2], [0.1, -0.2])
-    assert (c.retries, c.failures) == (0, 0)
+    assert (c.solves, c.failures, c.slack_active, c.violation_max) == (1, 0, 0, 0.0)
 
 
-def test_retries_grow_the_polygons_then_reanchor_then_drop_later_polygons():
-    calls = Solver(FAILED)
+def test_a_failed_solve_keeps_the_previous_plan_and_counts_one_failure():
+    calls = Solver(solved_plan(np.ones((6, 2))), FAILED)
     c = plan(calls)
-    c.jerk[:] = 1.0
-    c.replan(0.5, planner(SQUARE), np.array([0.05, -0.02, 0.9]))
-    base = calls.calls[0]
-    edges = np.any(base["polygon_a"] != 0.0, axis=1)
-    grows = [float(np.max(k["polygon_b"][edges] - base["polygon_b"][edges])) for k in calls.calls[1:]]
-    n_grow = len(com_plan.RETRY_GROWTH)
-    np.testing.assert_allclose(grows[:n_grow], com_plan.RETRY_GROWTH)
-    np.testing.assert_allclose(grows[n_grow:2 * n_grow + 1], (0.0, *com_plan.RETRY_GROWTH))
-    at_rest = np.array([[0.05, 0.0, 0.0], [-0.02, 0.0, 0.0]])
-    for k in calls.calls[n_grow + 1:2 * n_grow + 2]:
-        np.testing.assert_array_equal(k["x0"], at_rest)
-    dropped = [int(np.sum(np.any(k["polygon_a"] != 0.0, axis=1))) for k in calls.calls[2 * n_grow + 2:]]
-    assert dropped == [3 * 4, 2 * 4, 1 * 4]  # half, a third, a sixth of the 6 polygons kept
-    assert c.retries == len(calls.calls) - 1 and c.failures == 1 and c.reanchors == 0
+    c.replan(0.0, planner(SQUARE), np.zeros(3))
+    c.replan(0.1, planner(SQUARE), np.array([0.05, -0.02, 0.9]))
+    assert len(calls.calls) == 2  # no retry
+    assert (c.solves, c.failures) == (2, 1)
     np.testing.assert_array_equal(c.jerk, 1.0)  # the previous plan is kept
+    assert c.t0 == 0.0
 
 
-def test_an_accepted_reanchor_is_counted_with_its_growth():
-    n_grow = len(com_plan.RETRY_GROWTH)
-    c = plan(Solver(*[FAILED] * (n_grow + 2), ok(jerk=np.zeros((6, 2)))))
-    c.replan(0.0, planner(SQUARE), np.array([0.05, -0.02, 0.9]))
-    assert (c.retries, c.reanchors, c.failures) == (n_grow + 2, 1, 0)
-    assert c.growth_max == com_plan.RETRY_GROWTH[0]
-    np.testing.assert_array_equal(c.state[:, 0], [0.05, -0.02])
+def test_the_violation_counters_keep_the_largest_first_step_and_horizon_values():
+    first = np.zeros(24)
+    first[2] = 0.03       # step 0 (rows 0-3): 3 cm outside one edge
+    first[13] = 0.08      # step 3: 8 cm
+    later = np.zeros(24)
+    later[20] = 0.05      # only beyond the first step
+    tiny = np.full(24, 5e-7)  # within SLACK_ACTIVE_M: not counted as active
+    c = plan(Solver(solved_plan(np.zeros((6, 2)), first), solved_plan(np.zeros((6, 2)), later),
+                    solved_plan(np.zeros((6, 2)), tiny), FAILED))
+    for k in range(4):
+        c.replan(0.1 * k, planner(SQUARE), np.zeros(3))
+    assert c.violation_max == pytest.approx(0.03)
+    assert c.violation_horizon_max == pytest.approx(0.08)
+    assert (c.solves, c.slack_active, c.failures) == (4, 2, 1)
+    assert c.slack_active_fraction == pytest.approx(0.5)
+    assert 5e-7 < com_plan.SLACK_ACTIVE_M

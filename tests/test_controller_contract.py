@@ -17,12 +17,14 @@ def test_the_runner_reads_the_controller_only_through_its_report(tmp_path, monke
 
     class Reporting(StandController):
         def report(self):
-            return Report(summary={"solver_failures": 3, "solver_failures_by_name": {"x": 3}, "mpc_retries": 5,
-                                   "mpc_reanchors": 1, "mpc_polygon_growth_max_m": 0.05})
+            return Report(summary={"solver_failures": 3, "solver_failures_by_name": {"x": 3},
+                                   "mpc_zmp_violation_max_m": 0.05, "mpc_zmp_violation_horizon_max_m": 0.07,
+                                   "mpc_slack_active_fraction": 0.25})
     monkeypatch.setattr(runner, "StandController", Reporting)
     summary = runner.run(RunConfig(scenario="stand", duration=0.05), tmp_path, progress=False)
-    assert (summary["solver_failures"], summary["mpc_retries"], summary["mpc_reanchors"]) == (3, 5, 1)
-    assert summary["solver_failures_by_name"] == {"x": 3} and summary["mpc_polygon_growth_max_m"] == 0.05
+    assert (summary["solver_failures"], summary["mpc_slack_active_fraction"]) == (3, 0.25)
+    assert summary["solver_failures_by_name"] == {"x": 3} and summary["mpc_zmp_violation_max_m"] == 0.05
+    assert summary["mpc_zmp_violation_horizon_max_m"] == 0.07
 
 
 def test_the_stand_controller_keeps_the_controller_contract(robot):
@@ -49,7 +51,8 @@ def test_the_walk_composes_its_parts_into_one_command(robot, mode):
     model.update(q0, np.zeros(26))
     f_ls = least_squares_forces(model)
     kp = np.tile(ctrl.gains.kp_high, 4)
-    solvers = {"jerk_mpc": Solver(ok(jerk=np.zeros((60, 2)))), "ik_cascade": Solver(ok(qd=np.zeros((26, 1)))),
+    solvers = {"jerk_mpc": Solver(ok(jerk=np.zeros((60, 2)), zmp_violation=np.zeros(240))),
+               "ik_cascade": Solver(ok(qd=np.zeros((26, 1)))),
                "force_qp": Solver(ok(f_contact=f_ls)),
                "stiffness_qp": Solver(ok(f_contact=f_ls, kp_dot=np.zeros(12), kp_pitch=kp,
                                          tau_limit_slack=np.zeros(12)))}
@@ -67,5 +70,6 @@ def test_the_walk_composes_its_parts_into_one_command(robot, mode):
     assert ("e_tank" in walk.LOG_CHANNELS) == (mode == "variable")
     report = walk.report()
     assert report.summary["solver_failures"] == 0 and report.goal_x == 1.0
+    assert (report.summary["mpc_zmp_violation_max_m"], report.summary["mpc_slack_active_fraction"]) == (0.0, 0.0)
     assert set(report.summary["solver_failures_by_name"]) == ({"jerk_mpc", "ik_cascade", "force_qp"}
                                                               | ({"stiffness_qp"} if mode == "variable" else set()))
