@@ -43,8 +43,9 @@ themselves (equal to each step's largest row violation at the optimum; zeros wit
 Decision variables: the 2N jerks (dynamics condensed) and the N slacks, a small dense QP
 (180 variables, 240 rows at the defaults) suited to DAQP. The QP data are written out in
 matrix form from constant condensed-LIP matrices (``declare(...).data``) rather than obtained
-by differentiating the cost: the generated C is then under 1 MB and compiles in about a
-second (differentiated SX data: 4.7 MB, two minutes of gcc -O2).
+by differentiating the cost: the generated C is then 1.4 MB (two conics, see "Solving") and
+compiles in about a second (differentiated SX data of the hard QP alone: 4.7 MB, two minutes
+of gcc -O2).
 
 Solving (``build``). DAQP, a dual active-set solver, starts from the unconstrained optimum
 (every slack at -rho_1/rho_2) and adds the constraints one at a time: on a feasible instance
@@ -57,6 +58,9 @@ hard QP's optimum, and with s = 0 they are the softened QP's optimum as well if,
 the multipliers' sum is within rho_1 (the slack bounds' multipliers rho_1 - sum nu are then
 >= 0): that pair is returned. Otherwise the softened QP is solved (a conditional: only then).
 The KKT residuals and ``success`` are always those of the softened QP at the returned pair.
+Measured side by side in one process (generated, DAQP, horizon 72): 1.08 times the hard
+MPC's median solve time on random feasible instances, 1.15 times on 100 instances recorded in
+closed loop; 2.7 times on instances only the softened QP solves (where the hard QP fails).
 
 Weights: the paper gives no values for Eq. 1. Defaults alpha 1e-2 (a larger alpha smooths
 the jerk at the cost of ZMP tracking, a smaller one lets the ZMP ride the shrunk polygon's
@@ -124,11 +128,12 @@ class Params:
     slack_l1: float = 1e4
     """cost per m, rho_1: weight of the sum of the slacks (the exact L1 penalty). Exact where
     it exceeds max_k sum_r nu_r, nu the multipliers of the hard problem's unit-normal rows
-    (module docstring). Measured on feasible instances: at most 60 on 300 random instances
-    (`random_instance`), at most 1.5e2 on 1,300 instances recorded in closed loop (40 s on
-    the built-in steps, variable and high modes). Default 1e4, 70 times the largest measured:
-    near-infeasible instances have larger multipliers; a larger rho_1 costs nothing measured
-    (the slack enters the cost linearly, the KKT check is absolute)."""
+    (module docstring). Measured on feasible instances: at most 71 on 600 random instances
+    (`random_instance`, two seeds), at most 3.5e2 on 800 instances recorded in closed loop
+    (every solve of 40 s on the built-in steps, variable and high modes); at most one row per
+    step was active at that maximum. Default 1e4, 28 times the largest measured, since
+    near-infeasible instances have larger multipliers; the KKT residuals stayed below 1e-10 at
+    1e4 (the slack enters the cost linearly)."""
     slack_l2: float = 1.0
     """cost per m^2, rho_2: weight of half the sum of the squared slacks. Default 1.0, as
     beta: it makes the Hessian positive definite on the slacks (DAQP needs it) and leaves the
@@ -307,8 +312,8 @@ _QP_KEYS = ("h", "c", "a", "lba", "uba", "lbx", "ubx")
 SCREEN_L1 = 1e6
 """cost per m: weight of the first stage's single slack (module docstring, "Solving"). Its
 answer is used only when that slack is 0, so it sets which instances take the fast path, not
-the answer: 1e6 exceeds by 1e3 the sum over a horizon of the multipliers measured in closed
-loop (`Params.slack_l1`)."""
+the answer. Exact for that stage where it exceeds the sum of the hard multipliers over the
+whole horizon: at most 1.1e3 on the 800 closed-loop instances of `Params.slack_l1`."""
 
 
 def _screen(params: Params, d: dict, solver: str, solver_options: dict | None):

@@ -259,6 +259,9 @@ def _ipopt_solvers(name: str, params):
             # no bound relaxation (default 1e-8): the MPC's slacks (s >= 0, weighted 1e4 per m)
             # would otherwise sit at -1e-8 and shift the cost by 1e-3
             "ipopt.bound_relax_factor": 0.0,
+            # no parameter multipliers: they are not compared, and the slack columns' |a_r| has no
+            # derivative on a padded (zero-normal) row
+            "calc_lam_p": False,
         })
         bounds = ca.Function("bounds", [decl.p_vec()], [decl.lbg, decl.ubg, decl.lbx, decl.ubx])
         out.append((decl, solver, bounds))
