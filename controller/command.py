@@ -39,7 +39,8 @@ class Report:
 
     summary: dict
     """summary.json fields: solver_failures, solver_failures_by_name, mpc_zmp_violation_max_m
-    (m, the largest ZMP violation of an accepted plan's first step), mpc_zmp_violation_horizon_max_m
+    (m, the largest ZMP violation of an accepted plan's first step, beyond the margin-shrunk
+    support polygon), mpc_zmp_violation_horizon_max_m
     (m, the same over whole horizons), mpc_slack_active_fraction (planner solves whose plan used
     its slack)."""
     touchdowns: list[dict] = field(default_factory=list)

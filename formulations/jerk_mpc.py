@@ -58,9 +58,10 @@ hard QP's optimum, and with s = 0 they are the softened QP's optimum as well if,
 the multipliers' sum is within rho_1 (the slack bounds' multipliers rho_1 - sum nu are then
 >= 0): that pair is returned. Otherwise the softened QP is solved (a conditional: only then).
 The KKT residuals and ``success`` are always those of the softened QP at the returned pair.
-Measured side by side in one process (generated, DAQP, horizon 72): 1.08 times the hard
-MPC's median solve time on random feasible instances, 1.15 times on 100 instances recorded in
-closed loop; 2.7 times on instances only the softened QP solves (where the hard QP fails).
+Measured side by side in one process (generated, DAQP, interleaved on the same instances):
+1.08 to 1.18 times the hard MPC's median solve time on random feasible instances (horizons 60
+and 72), 1.05 to 1.15 times on 100 instances recorded in closed loop; 2.3 to 2.8 times on
+instances only the softened QP solves (where the hard QP fails).
 
 Weights: the paper gives no values for Eq. 1. Defaults alpha 1e-2 (a larger alpha smooths
 the jerk at the cost of ZMP tracking, a smaller one lets the ZMP ride the shrunk polygon's
