@@ -32,20 +32,31 @@ N_TASK1 = IK_LEVEL1_ROWS
 
 @dataclass(frozen=True)
 class WalkGains:
-    """Closed-loop gains of the IK's task references (xd = xd_ref + K (x_ref - x)), 1/s."""
+    """The IK's task stack: closed-loop gains of its task references (xd = xd_ref + K (x_ref -
+    x)), its joint bounds, and the reach limit and terrain pitch of its CoM and base references
+    (config `ik_tasks.*`)."""
 
     knee_min_bend: float = 0.35
     """rad. The IK keeps every knee at least this bent (on the side of its nominal bend): a
-    straight knee is a singularity where the IK's least squares turns erratic."""
+    straight knee is a singularity where the IK's least squares turns erratic. Range [0, 1.5]:
+    the nominal stance bends the knees by 1.54 rad."""
     hip_yaw_max: float = 0.8
-    """rad. |hip yaw| bound in the IK (a shift of 0.1 m sideways needs about 0.5 rad here)."""
+    """rad. |hip yaw| bound in the IK (a shift of 0.1 m sideways needs about 0.5 rad here).
+    Range [0, 2]: the joints' own limits are about 2 rad."""
     ankle_yaw_max: float = 0.3
-    """rad. |ankle yaw| bound in the IK: no task needs it, its gains are soft."""
+    """rad. |ankle yaw| bound in the IK: no task needs it, its gains are soft. Range [0, 2.5]: the
+    joints' own limits are about 2.5 rad."""
     com: float = 20.0
+    """1/s. CoM task gain. Range [0, 200]: the IK runs at 200 Hz, and a gain times its period
+    above 1 overshoots."""
     base_orientation: float = 20.0
+    """1/s. Base orientation task gain. Range [0, 200]: as com."""
     feet: float = 50.0
+    """1/s. Feet task gain. Range [0, 200]: as com."""
     shank: float = 20.0
+    """1/s. Shank pitch task gain. Range [0, 200]: as com."""
     posture: float = 2.0
+    """1/s. Posture task gain (level 2). Range [0, 200]: as com."""
     reach_limit: bool = True
     """Lower the CoM height reference while a leg's hip-to-ankle distance would exceed its reach
     (our addition, `IKTaskStack.reach_drop`): a body moving forward over a hind foot far behind,
@@ -55,18 +66,21 @@ class WalkGains:
     reach_knee: float = 0.6
     """rad. Knee bend at which a leg counts as at its reach: 0.25 rad more than knee_min_bend,
     0.479 m from hip to ankle on CENTAURO against 0.493 m at the bound and 0.366 m in the nominal
-    stance. Default 0.6."""
+    stance. Default 0.6. Range [0, 1.5]: as knee_min_bend."""
     reach_drop_max: float = 0.05
     """m. Most the reach limit lowers the CoM height reference: a leg reaching far behind (or
     ahead) is helped little by a lower body, and a crouch deeper than this bends the other legs'
-    knees to their bound. Default 0.05."""
+    knees to their bound. Default 0.05. Range [0, 0.3]: the legs' reach below the nominal
+    stance."""
     reach_tau: float = 0.3
     """s. Time constant with which the height reference comes back up once the legs are inside
-    their reach (it goes down at once). Default 0.3."""
+    their reach (it goes down at once). Default 0.3. Range [0.005, 10]: at least one control
+    period."""
     terrain_pitch_tau: float = 0.5
     """s. Time constant with which the base pitch reference follows the slope of the footholds
     (front feet against back feet): on a step, a level base would leave the lower legs short of
-    the ground (knees straight, feet in the air). 0 keeps the base level. Default 0.5."""
+    the ground (knees straight, feet in the air). 0 keeps the base level. Default 0.5. Range
+    [0, 10]: as t_all_stance."""
 
 
 def rot_error(R: np.ndarray) -> np.ndarray:

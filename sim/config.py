@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from vsloco.controller.params import ControllerParams, check_non_negative, check_positive
 from vsloco.controller.robot_description import RobotParams
+from vsloco.controller.ik_tasks import WalkGains
 from vsloco.controller.planner import PlannerParams
 from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
 
@@ -165,6 +166,9 @@ class RunConfig:
     sim: SimParams = field(default_factory=SimParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
+    ik_tasks: WalkGains = field(default_factory=WalkGains)
+    """The whole-body IK's task stack (Eq. 2): task gains, joint bounds, the reach limit and the
+    terrain pitch of the body (`vsloco.controller.ik_tasks.WalkGains`)."""
     mpc: jerk_mpc.Params = field(default_factory=jerk_mpc.Params)
     """Jerk MPC (Eq. 1). Resolved before the run (`vsloco.sim.resolve`): t_all_stance / t_swing
     from `planner`, dt from `sim.planner_rate_hz`, n_legs and gravity from the robot and the

@@ -111,7 +111,7 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain) 
     goal = cfg.steps_goal_x if terrain.name == "steps" else q0[0] + cfg.distance
     # The goal is on the base's x (the planner stops once the base has reached it).
     return WalkController(model, cfg.controller, cfg.planner, q0, cfg.mode, solvers, goal_x=goal,
-                          mpc_params=cfg.mpc, stiffness_params=params.get("stiffness_qp"))
+                          mpc_params=cfg.mpc, stiffness_params=params.get("stiffness_qp"), gains=cfg.ik_tasks)
 
 
 class Interrupted(KeyboardInterrupt):
