@@ -90,7 +90,8 @@ class CoMPlan:
                 Ai, bi = convex_halfplanes(sup, k)
                 edges = np.any(Ai != 0.0, axis=1)
                 depth = np.min(bi[edges] - Ai[edges] @ sup.mean(axis=0))
-                bi[edges] -= min(margin, 0.5 * depth)
+                shrink = max(margin, planner.p.swing_margin) if len(sup) == 3 else margin
+                bi[edges] -= min(shrink, 0.5 * depth)
                 polygons[key] = Ai, bi
             A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = polygons[key]
             zmp_ref[i] = ref

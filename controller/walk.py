@@ -103,10 +103,10 @@ class WalkController:
         m, ff = self.model, self.feedforward
         m.update(q, v)
         measured_feet = m.feet_positions()
-        if self.events.step(t, contact, measured_feet, base_x=q[0]):
+        com_measured = self.com_measured = m.com()
+        if self.events.step(t, contact, measured_feet, base_x=q[0], com_xy=com_measured[:2]):
             self.ik.resync(q)
         # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
-        com_measured = self.com_measured = m.com()
         jc_act = m.contact_jacobian(copy=False)[:, 6:]  # read only
         h = m.nonlinear_effects()
         com_ref = self.com.reference(t)
