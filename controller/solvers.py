@@ -171,7 +171,7 @@ def save_recorded(path, solvers: dict[str, NamedCall], which: str = "recorded") 
     if entries:  # to a temporary name, renamed: an interrupted write leaves no truncated file
         import os
         from pathlib import Path
-        tmp = Path(path).with_name(Path(path).name + ".tmp")
+        tmp = Path(path).with_name(f".{Path(path).name}.{os.getpid()}.tmp")  # one per process
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **entries)
         os.replace(tmp, path)

@@ -120,8 +120,8 @@ def profile_run(cfg, progress: bool = False) -> dict:
     setup = runner.build(cfg, terrain, {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name})
     timers = Timers()
     instrument(setup, timers)
-    with runner._Signals() as signals:
-        signals.defer = True
+    from vsloco.sim.processes import Signals
+    with Signals(defer=True) as signals:
         state = runner.loop(setup, signals, progress)
     if state.error is not None:
         raise state.error

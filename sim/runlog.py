@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import platform
 import sys
 import time
@@ -159,7 +158,7 @@ class RunLog:
     def save(self, path: Path | str, complete: bool = True, **meta: Any) -> Path:
         """Write the rows so far to `path` (.npz); `complete=False` marks a partial log (fall
         stops are complete: the run ended as designed). The file is written to a temporary
-        name and renamed, so an interrupted save never leaves a truncated log."""
+        name of this process and renamed, so an interrupted save never leaves a truncated log."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         full_meta = {**self.meta, **meta, "rows": self.rows, "complete": bool(complete)}
@@ -167,10 +166,9 @@ class RunLog:
         entries = {name: arr[: self.rows] for name, arr in self._arrays.items()}
         entries["schema"] = np.array(json.dumps(self.schema, sort_keys=True))
         entries["meta"] = np.array(json.dumps(jsonable(full_meta), sort_keys=True))
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
+        from vsloco.sim.folders import atomic_file
+        with atomic_file(path) as fh:
             np.savez_compressed(fh, **entries)
-        os.replace(tmp, path)
         return path
 
 
@@ -228,10 +226,8 @@ def write_summary(path: Path | str, summary: Mapping[str, Any]) -> Path:
     path = Path(path)
     ordered = {k: summary[k] for k in SUMMARY_KEYS if k in summary}
     ordered.update({k: summary[k] for k in sorted(summary) if k not in ordered})
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(jsonable(ordered), indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    from vsloco.sim.folders import write_atomic
+    return write_atomic(path, json.dumps(jsonable(ordered), indent=2) + "\n")
 
 
 # --------------------------------------------------------------------------- fall check

@@ -17,7 +17,6 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 import signal
-import threading
 import time
 from pathlib import Path
 
@@ -30,6 +29,8 @@ from vsloco.controller.stance import nominal_stance
 from vsloco.controller.stand import StandController
 from vsloco.controller.walk import WalkController
 from vsloco.sim.config import RunConfig
+from vsloco.sim.folders import hold
+from vsloco.sim.processes import Interrupted, Signals
 from vsloco.sim.resolve import resolve
 from vsloco.sim.runlog import (
     LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, standard_channels, write_summary,
@@ -114,42 +115,6 @@ def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain) 
                           mpc_params=cfg.mpc, stiffness_params=params.get("stiffness_qp"))
 
 
-class Interrupted(KeyboardInterrupt):
-    """The run was stopped by a signal (SIGINT or SIGTERM); its partial log was saved."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-class _Signals:
-    """SIGINT and SIGTERM while a run is set up raise `Interrupted` at once; once `defer` is
-    set (the loop and the save), they only record `signum` (the first one received): the loop
-    stops at its next physics step and the log is saved whatever else arrives (a second Ctrl-C
-    during the save, a SIGTERM). Outside the main thread, a no-op."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.signum = 0
-        self.defer = False
-        self._old: dict = {}
-
-    def _handle(self, signum, frame) -> None:
-        if not self.defer:
-            raise Interrupted(signum)
-        self.signum = self.signum or signum
-
-    def __enter__(self) -> "_Signals":
-        if threading.current_thread() is threading.main_thread():
-            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for s, handler in self._old.items():
-            signal.signal(s, handler)
-
-
 @dataclass
 class Setup:
     """What a run is built from (`build`)."""
@@ -201,12 +166,15 @@ class LoopState:
 def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     """Run one scenario; writes log.npz and summary.json to `out_dir` and returns the summary.
     `cfg` is resolved first (`vsloco.sim.resolve`; a no-op on a resolved config, which is what
-    the CLI saves): a bad value or terrain raises ValueError before anything is built."""
+    the CLI saves): a bad value or terrain raises ValueError before anything is built. The run
+    holds `out_dir` as its only writer (`vsloco.sim.folders.hold`: FolderBusy if another
+    process does). SIGINT and SIGTERM (`vsloco.sim.processes.Signals`) stop it with its
+    partial log saved, then raise `Interrupted`."""
     out_dir = Path(out_dir)
     terrain = get_terrain(cfg.terrain)
     cfg = resolve(cfg, terrain=terrain)
     meta = {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name, "config": dataclasses.asdict(cfg)}
-    with _Signals() as signals:
+    with hold(out_dir, "a vsloco run"), Signals() as signals:
         try:
             setup = build(cfg, terrain, meta)
         except Interrupted as exc:  # during set-up (solvers may be compiling): an empty partial log
@@ -263,7 +231,7 @@ def build(cfg: RunConfig, terrain, meta: dict) -> Setup:
     return Setup(cfg, terrain, model, world, controller, estimator, log, q0)
 
 
-def loop(s: Setup, signals: _Signals, progress: bool) -> LoopState:
+def loop(s: Setup, signals: Signals, progress: bool) -> LoopState:
     """The multi-rate loop (module doc) until the duration, a fall, the goal, a signal or a
     non-finite torque."""
     sp, world, st = s.cfg.sim, s.world, LoopState()

@@ -133,8 +133,8 @@ def bench_closed_loop_mode(mode: str, duration: float = CLOSED_LOOP_SECONDS, ter
     cfg = resolve(RunConfig(scenario="walk", mode=mode, terrain=terrain, duration=duration), terrain=world_terrain)
     setup = runner.build(cfg, world_terrain, {"scenario": "walk", "seed": cfg.seed, "terrain": terrain})
     cpu0 = time.process_time()
-    with runner._Signals() as signals:
-        signals.defer = True
+    from vsloco.sim.processes import Signals
+    with Signals(defer=True) as signals:
         state = runner.loop(setup, signals, progress=False)
     cpu = time.process_time() - cpu0
     if state.error is not None:

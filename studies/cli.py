@@ -23,7 +23,9 @@ input errors are fast and do not need DART.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -216,10 +218,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         return _fail("a command is required: sim, replay, generate, verify, bench, profile or study "
                      "(see vsloco --help)")
+    from vsloco.sim.processes import Signals, exit_status
     try:
-        return int(args.func(args))
+        with Signals():  # SIGINT/SIGTERM: Interrupted, said in one line below; a second one is ignored
+            return int(args.func(args))
     except BadInput as exc:
         return _fail(str(exc))
+    except KeyboardInterrupt as exc:  # outside the parts that say what they kept
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return exit_status(exc)
 
 
 # --------------------------------------------------------------------------- sim
@@ -291,9 +298,6 @@ def default_out_dir(scenario: str, root: Path = Path("runs")) -> Path:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
-    from vsloco.studies.config_io import save_run_config
-
     cfg = resolve_config(args)
     if args.replay:
         _replay("rerun_module")  # a missing SDK is said before the run, not after it
@@ -305,14 +309,24 @@ def cmd_sim(args: argparse.Namespace) -> int:
             runner.check_start_state(cfg)
     except runner.SetupError as exc:
         raise BadInput(f"config: {exc}") from None
-    out_dir = fresh_out_dir(args.out if args.out is not None else default_out_dir(cfg.scenario))
+    out_dir = args.out if args.out is not None else default_out_dir(cfg.scenario)
+    with writing_into(out_dir, "vsloco sim", fresh=True):
+        return _sim_into(out_dir, cfg, args, runner)
+
+
+def _sim_into(out_dir: Path, cfg, args: argparse.Namespace, runner: ModuleType) -> int:
+    """The run, its figures and replay, in the folder `out_dir` this process holds."""
+    from vsloco.sim.processes import exit_status
+    from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME
+    from vsloco.studies.config_io import save_run_config
+
     cfg = save_run_config(cfg, out_dir / CONFIG_NAME)  # resolved already: saved as it runs
     terrain_errors = _terrain_error_types()
     try:
         summary = runner.run(cfg, out_dir, progress=not args.no_progress)
     except KeyboardInterrupt as exc:
         print(f"interrupted: partial log in {out_dir}", file=sys.stderr)
-        return _interrupt_status(exc)
+        return exit_status(exc)
     except NotImplementedError as exc:
         return _fail(str(exc) or f"scenario {cfg.scenario!r} is not implemented yet")
     except terrain_errors as exc:  # the world builder may reject a terrain the loader accepted
@@ -324,9 +338,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from vsloco.studies.figures import make_figures
         try:
             figures = make_figures(log_path, out_dir)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:  # the GIF's process is stopped with it
             print(f"interrupted while drawing figures: log in {out_dir}", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return exit_status(exc)
     print(format_summary(summary or {}, out_dir, len(figures)))
     if args.replay and log_path.exists():
         print(f"replay: {_write_replay(out_dir)}")
@@ -336,30 +350,27 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
-def _interrupt_status(exc: KeyboardInterrupt) -> int:
-    """130 for Ctrl-C, 128 + the signal's number for a signal the runner deferred (SIGTERM: 143)."""
-    return 128 + exc.signum if isinstance(getattr(exc, "signum", None), int) else EXIT_INTERRUPTED
-
-
-def _is_sweep_folder(path: Path) -> bool:
-    """A folder a sweep has written into (its results table, or a run folder's config.toml)."""
+@contextlib.contextmanager
+def writing_into(out_dir: Path, command: str, fresh: bool):
+    """Hold `out_dir` (created) as its only writer while the block runs (`vsloco.sim.folders.hold`);
+    with `fresh`, a folder that already holds files (another run's log, figures or GIF) is
+    refused rather than mixed with this run's. Raises BadInput: another live process holds the
+    folder (named), it is not empty, or it cannot be made or written."""
+    from vsloco.sim.folders import LOCK_NAME, FolderBusy, hold
+    if out_dir.exists() and not out_dir.is_dir():
+        raise BadInput(f"--out: {out_dir} is a file, not a folder")
+    stack = contextlib.ExitStack()
     try:
-        return path.is_dir() and ((path / "results.csv").is_file() or any(path.glob("*/config.toml")))
-    except OSError:
-        return False
-
-
-def fresh_out_dir(out_dir: Path) -> Path:
-    """`out_dir`, created; a folder that already holds files (another run's log, figures or
-    GIF) is refused rather than mixed with this run's. Raises BadInput."""
-    try:
-        if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        folder = stack.enter_context(hold(out_dir, command))
+    except FolderBusy as exc:
+        raise BadInput(f"--out: {exc}") from None
+    except OSError as exc:  # a folder this user cannot make or write in
+        raise BadInput(f"--out: cannot create or write in {out_dir}: {exc.strerror or exc}") from None
+    with stack:
+        if fresh and any(p.name != LOCK_NAME for p in folder.iterdir()):
             raise BadInput(f"--out: {out_dir} is not an empty folder (another run's files would sit "
                            f"beside this one's); choose a new folder")
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadInput(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
-    return out_dir
+        yield folder
 
 
 def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -> str:
@@ -592,7 +603,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
     if args.replay:
         _replay("rerun_module")
-    from vsloco.studies.sweep import StudyInputError, SweepError, SweepOptions
+    from vsloco.studies.sweep import StudyInputError, SweepError, SweepOptions, check_engine, claim_study_folder
     if args.name != "population" and (args.n is not None or args.modes or args.reference):
         return _fail(f"--n/--modes/--reference: only the population study takes them, not {args.name!r}")
     if args.quick and args.name not in ("population", "tank"):
@@ -623,22 +634,34 @@ def cmd_study(args: argparse.Namespace) -> int:
         extra = {"n": args.n, "quick": args.quick, "modes": modes, "reference": args.reference}
     elif args.name == "tank":
         extra = {"quick": args.quick}
+    try:
+        check_engine(sweep)  # Ray missing or its address not answering: before any folder is made
+    except SweepError as exc:
+        return _fail(str(exc))
     out_dir = args.out if args.out is not None else default_out_dir(f"study-{args.name}")
-    if _is_sweep_folder(out_dir):  # resumed on purpose: the sweep skips the runs it already holds
-        pass
-    else:
-        out_dir = fresh_out_dir(out_dir)
+    made = not out_dir.exists()
+    with writing_into(out_dir, f"vsloco study {args.name}", fresh=False):
+        try:  # resumed only if the folder holds this study with these options
+            claim_study_folder(out_dir, args.name, base, extra)
+            return _study_into(out_dir, runner, base, args, sweep, extra)
+        except (SweepError, StudyInputError, BadInput) as exc:
+            if made:  # refused: the folder this command made goes again (no other writer could use it)
+                shutil.rmtree(out_dir, ignore_errors=True)
+            raise BadInput(str(exc)) from None
+
+
+def _study_into(out_dir: Path, runner, base, args: argparse.Namespace, sweep, extra: dict) -> int:
+    """The study's runs and pages, in the folder `out_dir` this process holds."""
+    from vsloco.sim.processes import exit_status
     from vsloco.studies.config_io import ConfigError
     try:
         runner(base, out_dir, progress=not args.no_progress, figures=not args.no_figures, log=print,
                sweep=sweep, **{k: v for k, v in extra.items() if v is not None})
-    except (SweepError, StudyInputError) as exc:  # Ray missing or unreachable; a --reference that does not fit
-        return _fail(str(exc))
     except ConfigError as exc:  # a run's own config (the study's changes to the base) is refused
         raise BadInput(str(exc)) from None
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # its workers are stopped already (the sweep's close)
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
-        return _interrupt_status(exc)
+        return exit_status(exc)
     if args.replay:
         paths = write_replays(out_dir)
         print(f"replays: {len(paths)} written (replay.rrd in each run folder under {out_dir})")

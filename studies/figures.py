@@ -109,22 +109,64 @@ FIGURES: dict[str, tuple[tuple[tuple[str, ...], ...], Callable[[dict[str, Any]],
 GIF_NAME = "walk.gif"
 
 
-def _gif_in_child(log_path: Path, gif_path: Path) -> Path:
-    from vsloco.studies.animation import make_gif
-    return make_gif(log_path, gif_path)
+def _gif_child(conn, log_path: Path, gif_path: Path) -> None:
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent decides
+    try:
+        from vsloco.studies.animation import make_gif
+        make_gif(log_path, gif_path)
+    except BaseException as exc:  # sent to the parent, raised there
+        try:
+            conn.send(exc)
+        except Exception:  # not picklable
+            conn.send(RuntimeError(f"{gif_path.name}: {type(exc).__name__}: {' '.join(str(exc).split())}"))
+    else:
+        conn.send(None)
+    conn.close()
 
 
-def _gif_process():
-    """A one-process pool for the GIF, drawn while this process draws the PNGs; None where a
-    second process cannot help or cannot start (one CPU, no fork, a daemonic sweep worker)."""
+class _GifProcess:
+    """The GIF drawn in a child process while this one draws the PNGs. The child is started by
+    `vsloco.sim.processes.start_child` (SIGKILL when this process ends, however it ends) and
+    ignores Ctrl-C; `close` kills it if it is still drawing (this process was interrupted)."""
+
+    def __init__(self, ctx, log_path: Path, gif_path: Path) -> None:
+        import signal
+        from vsloco.sim.processes import start_child
+        self.path = gif_path
+        self.conn, child = ctx.Pipe(duplex=False)
+        self.proc = start_child(ctx, _gif_child, (child, log_path, gif_path), name="vsloco-gif",
+                                death_signal=signal.SIGKILL)
+        child.close()
+
+    def result(self) -> Path:
+        try:
+            error = self.conn.recv()
+        except EOFError:
+            self.proc.join()
+            error = RuntimeError(f"the process drawing {self.path.name} ended with status "
+                                 f"{self.proc.exitcode} before it was done")
+        if error is not None:
+            raise error
+        return self.path
+
+    def close(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join()
+        self.conn.close()
+
+
+def _gif_process(log_path: Path, gif_path: Path) -> _GifProcess | None:
+    """The GIF's process, started; None where a second process cannot help or cannot start
+    (one CPU, no fork, a daemonic sweep worker)."""
     import multiprocessing as mp
     import os
-    from concurrent.futures import ProcessPoolExecutor
     if (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1) < 2:
         return None
     if mp.current_process().daemon or "fork" not in mp.get_all_start_methods():
         return None
-    return ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+    return _GifProcess(mp.get_context("fork"), log_path, gif_path)
 
 
 def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
@@ -141,8 +183,7 @@ def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
         return []
     walk = all(ch in log for ch in WALK_CHANNELS)
     gif = walk and animation and all(ch in log for ch in ("base_quat", "q"))
-    pool = _gif_process() if gif and parallel else None
-    pending = pool.submit(_gif_in_child, Path(log_path), out_dir / GIF_NAME) if pool is not None else None
+    pending = _gif_process(Path(log_path), out_dir / GIF_NAME) if gif and parallel else None
     try:
         written = []
         for name, (needs, build) in FIGURES.items():
@@ -158,6 +199,6 @@ def make_figures(log_path: Path | str, out_dir: Path | str, dpi: int = 100,
             from vsloco.studies.animation import make_gif  # pinocchio: only when drawn
             written.append(make_gif(log, out_dir / GIF_NAME))
     finally:
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if pending is not None:
+            pending.close()
     return written

@@ -39,6 +39,7 @@ true and estimated, the planner's phase and swing leg; touchdowns as markers
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import uuid
@@ -416,7 +417,7 @@ def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
     if len(log["t"]) == 0:
         raise ReplayError(f"{log_path}: the log has no rows")
     out = Path(out) if out is not None else run_dir / REPLAY_NAME
-    tmp = out.with_name(out.name + ".tmp")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")  # one per process
     strict = rr.strict_mode()
     rr.set_strict_mode(True)  # an SDK complaint is an error here, not a warning and a gap in the file
     try:

@@ -41,6 +41,7 @@ import json
 import multiprocessing as mp
 import os
 import shutil
+import socket
 import sys
 import tempfile
 import time
@@ -48,6 +49,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from vsloco.sim.folders import hold, write_atomic  # noqa: F401 (write_atomic: part of this module's API)
+from vsloco.sim.processes import Signals, start_child, stop
 
 ENGINES = ("local", "ray")
 RESULTS_NAME = "results.csv"
@@ -160,22 +164,59 @@ def complete_summary(run_dir: Path, digest: str) -> dict | None:
     return summary if isinstance(summary, dict) and summary.get(HASH_KEY) == digest else None
 
 
-def write_atomic(path: Path, data: bytes | str) -> Path:
-    """Write `data` to `path` through a temporary file in the same folder and a rename, so a
-    reader sees the old file or the whole new one."""
-    path = Path(path)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+STUDY_NAME = "study.json"
+"""A study's folder: the study's name, its options and its base configuration, written before
+its first run; a later study resumes the folder only if they match."""
+
+
+def _study_identity(study: str, base: Any, options: Mapping[str, Any]) -> dict:
+    from vsloco.studies.config_io import config_to_dict
+    opts = {k: (str(Path(v).resolve()) if isinstance(v, Path) else v) for k, v in options.items()
+            if v is not None}
+    return json.loads(json.dumps({"study": study, "options": opts, "config_hash": config_hash(base),
+                                  "config": config_to_dict(base)}, sort_keys=True, default=str))
+
+
+def _differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
+    a: dict[str, Any] = {}
+    b: dict[str, Any] = {}
+    _flatten("", {**saved.get("config", {}), **{f"--{k}": v for k, v in saved.get("options", {}).items()}}, a)
+    _flatten("", {**now.get("config", {}), **{f"--{k}": v for k, v in now.get("options", {}).items()}}, b)
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    diffs = [f"{k} {json.dumps(a.get(k))} there, {json.dumps(b.get(k))} now" for k in keys]
+    return diffs or ["the contents of the terrain file it names"]
+
+
+def claim_study_folder(out_dir: Path, study: str, base: Any, options: Mapping[str, Any]) -> None:
+    """Make `out_dir` the folder of `study` run from configuration `base` with `options` (the
+    study's own flags: those that change its results), or check that it is: a folder holding
+    this study with the same options is resumed (its complete runs are kept); one holding
+    another study, the same study with other options, or other files is refused with
+    StudyInputError (one line) and nothing in it is changed. An empty folder gets STUDY_NAME."""
+    from vsloco.sim.folders import LOCK_NAME
+    out_dir = Path(out_dir)
+    now = _study_identity(study, base, options)
+    path = out_dir / STUDY_NAME
+    if not path.exists():
+        if any(p.name != LOCK_NAME for p in out_dir.iterdir()):
+            raise StudyInputError(f"--out: {out_dir} is not an empty folder and holds no {STUDY_NAME} "
+                                  f"(another command's files, or a study from before vsloco saved its "
+                                  f"options); choose a new folder")
+        write_atomic(path, json.dumps(now, indent=2, sort_keys=True) + "\n")
+        return
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(raw)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+        saved = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise StudyInputError(f"--out: {path} cannot be read ({one_line(exc)}); choose a new folder") from None
+    if not isinstance(saved, dict) or saved.get("study") != study:
+        other = saved.get("study") if isinstance(saved, dict) else None
+        raise StudyInputError(f"--out: {out_dir} holds a {other!r} study, not {study!r}; choose a new folder")
+    if saved.get("config_hash") != now["config_hash"] or saved.get("options") != now["options"]:
+        diffs = _differences(saved, now)
+        more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""
+        raise StudyInputError(f"--out: {out_dir} holds a {study!r} study made with other settings "
+                              f"({'; '.join(diffs[:3])}{more}); resume it with the same settings or "
+                              f"choose a new folder")
 
 
 def one_line(exc: BaseException) -> str:
@@ -279,9 +320,8 @@ class _LocalEngine:
 
     def submit(self, task: _Task) -> None:
         parent, child = self.ctx.Pipe(duplex=False)
-        proc = self.ctx.Process(target=_child, args=(child, task), daemon=True,
-                                name=f"vsloco-sweep-{task.label}")
-        proc.start()
+        # SIGTERM when this process ends, however it ends: the run saves its partial log
+        proc = start_child(self.ctx, _child, (child, task), name=f"vsloco-sweep-{task.label}")
         child.close()
         self.running[proc.sentinel] = (task, proc, parent)
 
@@ -313,11 +353,9 @@ class _LocalEngine:
         return done
 
     def close(self) -> None:
-        for task, proc, conn in self.running.values():
-            proc.join(timeout=5.0)  # an interrupted run saves its partial log first
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
+        # SIGTERM, then 5 s for an interrupted run to save its partial log, then SIGKILL
+        stop([proc for _, proc, _ in self.running.values()], grace_s=5.0)
+        for _, _, conn in self.running.values():
             conn.close()
         self.running.clear()
 
@@ -359,11 +397,15 @@ class _RayEngine:
         self.ray = ray
         self.started = False
         if not ray.is_initialized():
+            check_ray_address(address)
             kwargs: dict[str, Any] = {"address": address} if address else {"num_cpus": jobs or default_jobs()}
+            handlers = _signal_handlers()
             try:
                 ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
             except Exception as exc:  # unreachable cluster, bad address
                 raise SweepError(f"--engine ray: cannot start or reach Ray: {one_line(exc)}") from None
+            finally:  # ray.init sets its own SIGTERM handler; the sweep's stops the tasks
+                _restore_signal_handlers(handlers)
             self.started = True
         self.remote = ray.remote(num_cpus=1, max_retries=0)(_ray_run)
         cpus = int(ray.cluster_resources().get("CPU", 1))
@@ -412,6 +454,57 @@ class _RayEngine:
         self.running.clear()
         if self.started:
             self.ray.shutdown()
+
+
+def _signal_handlers() -> dict:
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _restore_signal_handlers(handlers: dict) -> None:
+    import signal
+    for s, handler in handlers.items():
+        if handler is not None:
+            signal.signal(s, handler)
+
+
+RAY_CONNECT_TIMEOUT_S = 5.0
+"""s. How long a Ray address gets to accept a TCP connection (ray.init itself retries for minutes)."""
+
+
+def check_ray_address(address: str | None, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """SweepError (one line) unless the HOST:PORT of a Ray address (or ray://HOST:PORT) accepts
+    a TCP connection within `timeout_s`. None, 'auto' and 'local' are left to Ray."""
+    if address is None or address.strip() in ("", "auto", "local"):
+        return
+    target = address.split("://", 1)[1] if "://" in address else address
+    host, sep, port = target.strip().rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SweepError(f"--address {address!r}: expected HOST:PORT (e.g. 127.0.0.1:6379)")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except socket.timeout:
+        raise SweepError(f"--address {address}: no answer within {timeout_s:g} s; is the Ray cluster up?") from None
+    except OSError as exc:
+        raise SweepError(f"--address {address}: cannot connect ({exc.strerror or exc}); "
+                         f"is the Ray cluster up?") from None
+
+
+def check_engine(options: SweepOptions) -> None:
+    """SweepError (one line) if the engine cannot run: Ray not installed, or its address does not
+    answer. Checked before any folder is made."""
+    if options.engine != "ray":
+        return
+    try:
+        import ray
+    except ImportError:
+        raise SweepError("--engine ray: Ray is not installed (pip install \"vsloco[cluster]\")") from None
+    if not ray.is_initialized():
+        check_ray_address(options.address)
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -535,12 +628,24 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path | str, options: SweepOptio
     Table columns: label, status ('ok' or 'error'), reused (complete from an earlier sweep),
     attempts, wall_s (the run's wall time, figures excluded), error (one-line reason), run_dir,
     `config.<key>` for each configuration key that varies between the runs, the runs' tags,
-    then every summary field (tables flattened to dotted names)."""
+    then every summary field (tables flattened to dotted names).
+
+    The sweep holds out_dir as its only writer (`vsloco.sim.folders.hold`: FolderBusy, one
+    line, if another process does). SIGINT or SIGTERM stops its workers (SIGTERM, 5 s to save
+    their partial logs, then SIGKILL; a Ray engine's tasks are cancelled) and raises
+    `vsloco.sim.processes.Interrupted`."""
     out_dir = Path(out_dir)
     labels = [r.label for r in runs]
     if len(set(labels)) != len(labels):
         raise SweepError("sweep: run labels must be unique")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_engine(options)  # before any folder is made
+    with hold(out_dir, "a vsloco sweep"):
+        return _run_held(runs, out_dir, options, runner, post, describe, log, table_name)
+
+
+def _run_held(runs: Sequence[SweepRun], out_dir: Path, options: SweepOptions, runner: RunFn | None,
+              post: PostFn | None, describe: Callable[[str, dict, dict], str] | None,
+              log: Callable[[str], None], table_name: str) -> SweepResult:
     varying = varying_keys([r.config for r in runs])
     rows: dict[str, dict[str, Any]] = {}
     summaries: dict[str, dict | None] = {}
@@ -581,6 +686,13 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path | str, options: SweepOptio
         write_table(rows.values(), table)
         return SweepResult(rows, summaries, table, out_dir)
 
+    with Signals():  # a signal raises Interrupted here; the engine's close stops the workers
+        return _engine_loop(runs, out_dir, options, runner, log, describe, rows, summaries, todo,
+                            attempts, digests, table)
+
+
+def _engine_loop(runs, out_dir, options, runner, log, describe, rows, summaries, todo, attempts,
+                 digests, table) -> SweepResult:
     jobs = options.jobs or default_jobs()
     if options.engine == "ray":
         engine: Any = _RayEngine(options.jobs, options.address)
