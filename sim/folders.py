@@ -63,11 +63,16 @@ def hold(folder: Path | str, command: str, say: Callable[[str], None] = _say) ->
 
 
 def owner_text(owner: dict) -> str:
-    """'vsloco sim (pid 123 on host)', and whether that process still runs when it is on this host."""
-    text = f"{owner.get('command') or 'a process'} (pid {owner.get('pid', '?')} on {owner.get('host', '?')})"
-    if owner.get("host") == socket.gethostname() and isinstance(owner.get("pid"), int) and not _alive(owner["pid"]):
-        text += ", which has ended but left processes that still hold it"
-    return text
+    """'vsloco sim (pid 123 on host)' from a lock file's contents."""
+    return f"{owner.get('command') or 'a process'} (pid {owner.get('pid', '?')} on {owner.get('host', '?')})"
+
+
+def _holder_text(owner: dict) -> str:
+    """Who holds a lock: its owner, or the processes it left behind (it ended, its children did not)."""
+    pid = owner.get("pid")
+    if owner.get("host") == socket.gethostname() and isinstance(pid, int) and not _alive(pid):
+        return f"processes left behind by {owner_text(owner)}, which has ended"
+    return owner_text(owner)
 
 
 def _alive(pid: int) -> bool:
@@ -97,7 +102,7 @@ def _acquire(folder: Path, command: str, say: Callable[[str], None]) -> int:
         except BlockingIOError:
             owner = _read(fd)
             os.close(fd)
-            raise FolderBusy(f"{folder}: in use by {owner_text(owner)}; wait for it to end or "
+            raise FolderBusy(f"{folder}: in use by {_holder_text(owner)}; wait for it to end or "
                              f"choose another folder") from None
         except BaseException:
             os.close(fd)
@@ -112,7 +117,7 @@ def _acquire(folder: Path, command: str, say: Callable[[str], None]) -> int:
         previous = _read(fd)
         if previous:  # an owner that ended without releasing: the kernel dropped its flock
             say(f"vsloco: {folder}: taking over the lock left by {owner_text(previous)}, "
-                f"which is no longer running")
+                f"which ended without releasing it")
         mine = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "command": command,
                            "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode("utf-8")
         os.ftruncate(fd, 0)

@@ -13,6 +13,12 @@ The policy, in one place (the runner, the sweep's workers, the GIF's process and
   parent; it starts with the default handlers and no inherited signal state.
 - `stop(procs)`: SIGTERM to each live child, a grace period for it to end (a run saves its
   partial log), then SIGKILL; every child is reaped.
+- `descendants()`, `kill_left(tree)`: the processes under this one (Linux /proc), and SIGKILL to
+  those of them still running, for a library's process tree (a local Ray instance) that its
+  own shutdown may leave behind when it was stopped half-way.
+- `exit_at_once_on_signals()`: outside every `Signals` (a command starting up), a signal ends
+  the process at once with 128 + its number, its output flushed, no traceback;
+  `ignore_signals()` once the command is done and the interpreter only has to exit.
 """
 from __future__ import annotations
 
@@ -41,9 +47,13 @@ class Interrupted(KeyboardInterrupt):
 
 
 def exit_status(exc: BaseException) -> int:
-    """130 for Ctrl-C (a KeyboardInterrupt without a signal), 128 + signum for `Interrupted`."""
+    """128 + the signal's number: `exc.signum` for `Interrupted`; for a KeyboardInterrupt that a
+    library raised in its place (Ray's wait does), the first signal an entered `Signals` got;
+    else SIGINT's (130)."""
     signum = getattr(exc, "signum", None)
-    return 128 + (signum if isinstance(signum, int) else int(signal.SIGINT))
+    if not isinstance(signum, int):
+        signum = _tree["first"] or int(signal.SIGINT)
+    return 128 + signum
 
 
 class Signals:
@@ -77,6 +87,83 @@ class Signals:
         _tree["depth"] -= 1
         if _tree["depth"] <= 0:
             _tree.update(depth=0, first=0)
+
+
+def _start_time(pid: int) -> str | None:
+    """The start time of `pid` (clock ticks since boot, /proc/PID/stat), None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def descendants(pid: int | None = None) -> dict[int, str]:
+    """Every process under `pid` (default: this one), from /proc, as pid -> its start time
+    (which tells it from a later process given the same pid); {} where there is no /proc."""
+    out: dict[int, str] = {}
+    todo = [os.getpid() if pid is None else pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            tasks = os.listdir(f"/proc/{parent}/task")
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                with open(f"/proc/{parent}/task/{task}/children") as f:
+                    kids = [int(k) for k in f.read().split()]
+            except (OSError, ValueError):
+                continue
+            for kid in kids:
+                started = _start_time(kid)
+                if started is not None and kid not in out:
+                    out[kid] = started
+                    todo.append(kid)
+    return out
+
+
+def kill_left(tree: dict[int, str]) -> None:
+    """SIGKILL each process of `tree` (from `descendants`) that still runs: the same pid with the
+    same start time."""
+    for pid, started in tree.items():
+        if _start_time(pid) == started:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+def exit_now(status: int) -> None:
+    """End this process at once with `status`, its standard output and error flushed (no
+    interpreter shutdown: no atexit handlers, no finalizers)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # a closed pipe: nothing more can be said
+            pass
+    os._exit(status)
+
+
+def _exit_now(signum, frame) -> None:
+    exit_now(128 + signum)
+
+
+def exit_at_once_on_signals() -> None:
+    """SIGINT and SIGTERM end this process at once (status 128 + signum) wherever no `Signals`
+    is entered: for a command-line process, whose `Signals` contexts restore this handler."""
+    if threading.current_thread() is threading.main_thread():
+        for s in SIGNALS:
+            signal.signal(s, _exit_now)
+
+
+def ignore_signals() -> None:
+    """SIGINT and SIGTERM ignored from here on: for a process that is done and exits now (the
+    interpreter resets Python handlers to the default while it shuts down, so a late signal
+    would otherwise kill it and replace its exit status)."""
+    if threading.current_thread() is threading.main_thread():
+        for s in SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
 
 
 def die_with_parent(signum: int = signal.SIGTERM) -> None:

@@ -229,6 +229,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exit_status(exc)
 
 
+def console_main() -> int:
+    """The `vsloco` program: `main`, with a signal that comes while the process starts or ends
+    (outside the commands' own handling) ending it at once with 128 + its number, or ignored
+    once the command is done, so no traceback and no other exit status. An interrupted command
+    (its children stopped, its files written) exits without the interpreter's shutdown, where a
+    library stopped half-way (Ray) can still crash the process and replace its status."""
+    from vsloco.sim.processes import exit_at_once_on_signals, exit_now, ignore_signals
+    exit_at_once_on_signals()
+    status = main()
+    ignore_signals()
+    if status > 128:
+        exit_now(status)
+    return status
+
+
 # --------------------------------------------------------------------------- sim
 
 
@@ -669,4 +684,4 @@ def _study_into(out_dir: Path, runner, base, args: argparse.Namespace, sweep, ex
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

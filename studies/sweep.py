@@ -399,18 +399,45 @@ class _RayEngine:
         if not ray.is_initialized():
             check_ray_address(address)
             kwargs: dict[str, Any] = {"address": address} if address else {"num_cpus": jobs or default_jobs()}
-            handlers = _signal_handlers()
-            try:
-                ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
-            except Exception as exc:  # unreachable cluster, bad address
-                raise SweepError(f"--engine ray: cannot start or reach Ray: {one_line(exc)}") from None
-            finally:  # ray.init sets its own SIGTERM handler; the sweep's stops the tasks
-                _restore_signal_handlers(handlers)
+            self._init(kwargs)
             self.started = True
         self.remote = ray.remote(num_cpus=1, max_retries=0)(_ray_run)
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.jobs = max(1, cpus)
         self.running: dict[Any, _Task] = {}
+
+    def _init(self, kwargs: dict) -> None:
+        """ray.init, with the sweep's signal handling kept: ray.init sets a SIGTERM handler of its
+        own (sys.exit), undone here, and a SIGTERM while it starts becomes `Interrupted`. Its C++
+        core would also install, in this process only, a SIGTERM handler that aborts the process
+        (status -6): the flag of Ray's own that turns it off (RAY_DISABLE_FAILURE_SIGNAL_HANDLER,
+        read when the driver connects) is set while it starts."""
+        import signal
+        from vsloco.sim.processes import Interrupted
+        ray, handlers = self.ray, _signal_handlers()
+        try:
+            from ray._private import ray_constants
+            flag = ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER
+            ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = True
+        except (ImportError, AttributeError):  # another Ray: its handler stays
+            ray_constants = flag = None
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        except SystemExit as exc:  # Ray's own SIGTERM handler ran while it started
+            _shutdown(ray)
+            if exc.code != signal.SIGTERM:
+                raise
+            raise Interrupted(signal.SIGTERM) from None
+        except Exception as exc:  # unreachable cluster, bad address
+            _shutdown(ray)
+            raise SweepError(f"--engine ray: cannot start or reach Ray: {one_line(exc)}") from None
+        except BaseException:  # a signal while it started (Interrupted)
+            _shutdown(ray)
+            raise
+        finally:
+            _restore_signal_handlers(handlers)
+            if ray_constants is not None:
+                ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = flag
 
     def capacity(self) -> int:
         # Submitting a few more than the CPUs keeps workers busy; Ray queues the rest.
@@ -453,7 +480,20 @@ class _RayEngine:
             self.ray.cancel(ref, force=True)
         self.running.clear()
         if self.started:
-            self.ray.shutdown()
+            _shutdown(self.ray)
+
+
+def _shutdown(ray) -> None:
+    """Stop what ray.init started on this machine, also when it was stopped half-way: ray.shutdown,
+    then SIGKILL to the processes it left under this one (its agents outlive a raylet that was
+    killed while starting)."""
+    from vsloco.sim.processes import descendants, kill_left
+    tree = descendants()
+    try:
+        ray.shutdown()
+    except Exception:  # nothing started: nothing to stop
+        pass
+    kill_left(tree)
 
 
 def _signal_handlers() -> dict:
