@@ -93,6 +93,17 @@ def _read(fd: int) -> dict:
     return data if isinstance(data, dict) else {}
 
 
+def _read_owner(fd: int, wait_s: float = 1.0) -> dict:
+    """The lock file's owner; an owner that has just locked it writes its name right after, so
+    an empty file is read again for up to `wait_s`."""
+    deadline = time.monotonic() + wait_s
+    owner = _read(fd)
+    while not owner and time.monotonic() < deadline:
+        time.sleep(0.02)
+        owner = _read(fd)
+    return owner
+
+
 def _acquire(folder: Path, command: str, say: Callable[[str], None]) -> int:
     path = folder / LOCK_NAME
     for _ in range(20):
@@ -100,7 +111,7 @@ def _acquire(folder: Path, command: str, say: Callable[[str], None]) -> int:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            owner = _read(fd)
+            owner = _read_owner(fd)
             os.close(fd)
             raise FolderBusy(f"{folder}: in use by {_holder_text(owner)}; wait for it to end or "
                              f"choose another folder") from None
