@@ -207,3 +207,19 @@ def test_a_half_started_library_tree_is_killed(tmp_path):
     processes.kill_left(tree)
     assert sleeper.wait(timeout=10) == -signal.SIGKILL
     processes.kill_left(tree)  # gone (or its pid reused): nothing is sent
+
+
+def test_ctrl_c_as_a_run_ends_is_one_line_not_a_traceback(capsys, monkeypatch, tmp_path):
+    """A KeyboardInterrupt after the run, outside the parts that say what they kept (here while
+    the summary is formatted): one line, 130."""
+    from test_cli import FakeRunner
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    module = type(sys)("vsloco.sim.runner")
+    module.run = FakeRunner(None).run
+    monkeypatch.setitem(sys.modules, "vsloco.sim.runner", module)
+    monkeypatch.setattr(cli, "format_summary", interrupted)
+    assert cli.main(["sim", "--out", str(tmp_path / "run"), "--no-figures"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["vsloco: interrupted"]
+    assert (tmp_path / "run" / "log.npz").is_file()
