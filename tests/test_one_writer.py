@@ -18,7 +18,7 @@ from vsloco.sim.folders import LOCK_NAME, FolderBusy, atomic_file, hold
 from vsloco.studies import cli
 from vsloco.studies.sweep import STUDY_NAME, StudyInputError, SweepOptions, claim_study_folder, run_sweep
 from test_population_study import fake_run
-from test_sweep import calls_of, counting_runner, runs
+from test_sweep import DRIVER, calls_of, counting_runner, runs
 
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "MPLBACKEND": "Agg"}
 SIM = [sys.executable, "-m", "vsloco.studies.cli", "sim", "--scenario", "stand", "--no-progress", "--no-figures"]
@@ -133,34 +133,15 @@ def test_two_sims_started_together_leave_one_run(tmp_path):
     assert json.loads((out / "summary.json").read_text())["interrupted"] is False
 
 
-SWEEP_DRIVER = """
-import sys, time
-from pathlib import Path
-from vsloco.sim.config import RunConfig
-from vsloco.sim.runlog import SUMMARY_NAME, write_summary
-from vsloco.studies.sweep import SweepOptions, SweepRun, run_sweep
-
-out, calls = Path(sys.argv[1]), Path(sys.argv[2])
-
-def run(cfg, out_dir, progress=False):
-    with open(calls, "a") as f:
-        f.write(Path(out_dir).name + "\\n")
-    time.sleep(60)
-
-runs = [SweepRun(f"r{k}", RunConfig(scenario="stand", seed=k)) for k in range(2)]
-run_sweep(runs, out, SweepOptions(jobs=2, progress=False), runner=run)
-"""
-
-
 def test_a_second_sweep_on_a_folder_in_use_runs_nothing(tmp_path):
     script = tmp_path / "driver.py"
-    script.write_text(textwrap.dedent(SWEEP_DRIVER))
+    script.write_text(textwrap.dedent(DRIVER))  # a sweep whose first run takes a minute
     out, calls = tmp_path / "s", tmp_path / "calls.txt"
-    first = subprocess.Popen([sys.executable, str(script), str(out), str(calls)], env=ENV,
+    first = subprocess.Popen([sys.executable, str(script), str(out), str(calls), "r0"], env=ENV,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
-        while calls_of(calls) != ["r0", "r1"] and time.monotonic() < deadline:
+        while calls_of(calls) != ["r0"] and time.monotonic() < deadline:
             assert first.poll() is None
             time.sleep(0.05)
         mine = tmp_path / "mine.txt"
