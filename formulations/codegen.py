@@ -117,6 +117,11 @@ def compile_shared(c_path: Path, plugin: str) -> Path:
         tmp_so.unlink(missing_ok=True)
         raise CodegenError(f"compile {c_path.name}: {cc} took more than {timeout:g} s "
                            f"(VSLOCO_CC_TIMEOUT)") from None
+    except BaseException:  # a signal (Interrupted): the compiler, in its own session, goes too
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        tmp_so.unlink(missing_ok=True)
+        raise
     log_path.write_text(" ".join(cmd) + "\n" + out + err)
     if proc.returncode != 0:
         first = next((ln for ln in err.splitlines() if "error" in ln.lower()),
