@@ -660,9 +660,15 @@ def cmd_study(args: argparse.Namespace) -> int:
             claim_study_folder(out_dir, args.name, base, extra)
             return _study_into(out_dir, runner, base, args, sweep, extra)
         except (SweepError, StudyInputError, BadInput) as exc:
-            if made:  # refused: the folder this command made goes again (no other writer could use it)
+            if made and not _holds_results(out_dir):  # refused before any run: the folder goes again
                 shutil.rmtree(out_dir, ignore_errors=True)
             raise BadInput(str(exc)) from None
+
+
+def _holds_results(folder: Path) -> bool:
+    """A run's log or summary anywhere under `folder`."""
+    from vsloco.sim.runlog import LOG_NAME, SUMMARY_NAME
+    return any(p.name in (LOG_NAME, SUMMARY_NAME) for p in folder.rglob("*"))
 
 
 def _study_into(out_dir: Path, runner, base, args: argparse.Namespace, sweep, extra: dict) -> int:
