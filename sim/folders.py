@@ -30,8 +30,8 @@ class FolderBusy(RuntimeError):
     """Another live process writes into the folder; the message is one line naming it."""
 
 
-_HELD: dict[tuple[int, str], list] = {}
-"""(pid, real path) -> [lock fd, depth]: the folders this process holds."""
+_HELD: dict[tuple[int, str], int] = {}
+"""(pid, real path) -> lock fd: the folders this process holds (a forked child holds none)."""
 
 
 def _say(line: str) -> None:
@@ -46,15 +46,10 @@ def hold(folder: Path | str, command: str, say: Callable[[str], None] = _say) ->
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     key = (os.getpid(), os.path.realpath(folder))
-    if key in _HELD:  # this process holds it already
-        _HELD[key][1] += 1
-        try:
-            yield folder
-        finally:
-            _HELD[key][1] -= 1
+    if key in _HELD:  # this process holds it already: the outer hold releases it
+        yield folder
         return
-    fd = _acquire(folder, command, say)
-    _HELD[key] = [fd, 1]
+    fd = _HELD[key] = _acquire(folder, command, say)
     try:
         yield folder
     finally:
