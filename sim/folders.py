@@ -13,6 +13,7 @@ the runner holds it again). Temporary files are named per process and call
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
@@ -110,6 +111,13 @@ def _acquire(folder: Path, command: str, say: Callable[[str], None]) -> int:
             os.close(fd)
             raise FolderBusy(f"{folder}: in use by {_holder_text(owner)}; wait for it to end or "
                              f"choose another folder") from None
+        except OSError as exc:
+            if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP):
+                os.close(fd)
+                raise
+            say(f"vsloco: {folder}: this file system cannot lock files ({exc.strerror}); a second "
+                f"writer would not be refused")
+            return fd
         except BaseException:
             os.close(fd)
             raise

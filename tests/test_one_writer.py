@@ -210,3 +210,16 @@ def test_a_refused_study_leaves_no_folder(tmp_path, capsys):
                      "--quick", "--out", str(out), "--no-progress"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_file_system_without_locks_is_said_and_the_run_goes_on(tmp_path, monkeypatch):
+    import errno
+    import fcntl
+
+    def no_locks(fd, how):
+        raise OSError(errno.ENOLCK, "No locks available")
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    said = []
+    with hold(tmp_path / "f", "vsloco test", say=said.append):
+        pass
+    assert len(said) == 1 and "cannot lock files" in said[0]
