@@ -19,6 +19,8 @@ from vsloco.sim.processes import Interrupted, Signals, descendants, exit_status
 from vsloco.studies import cli
 from vsloco.studies.sweep import SweepError, check_ray_address
 
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the process tree is read from /proc, the parent-death signal is Linux's")
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "MPLBACKEND": "Agg"}
 CLI = [sys.executable, "-m", "vsloco.studies.cli"]
 
@@ -136,12 +138,14 @@ def test_a_signal_while_the_figures_draw_ends_the_gif_process_too(tmp_path, how)
     two Ctrl-C 30 ms apart exit 130 at once, SIGTERM 143, each with one line and the log kept;
     after a SIGKILL of the parent the GIF's process ends too."""
     pytest.importorskip("dartpy")
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("the GIF is drawn in a process of its own only with a second CPU")
     out = tmp_path / "run"
     proc = subprocess.Popen(CLI + ["sim", "--duration", "2", "--no-progress", "--out", str(out)], env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         _wait_for(lambda: (out / "summary.json").exists(), 180, proc)
-        _wait_for(lambda: descendants(proc.pid), 30, proc)  # the GIF's process (the machine has 2 CPUs)
+        _wait_for(lambda: descendants(proc.pid), 30, proc)  # the GIF's process
         children = list(descendants(proc.pid))
         if how == "double ctrl-c":  # as a terminal sends them: to the whole group
             os.killpg(proc.pid, signal.SIGINT)
