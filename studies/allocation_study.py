@@ -34,6 +34,13 @@ LATE_WINDOW_S = 20.0
 
 FIXED_KEYS = ("scenario", "mode", "terrain", "stiffness_qp.null_space_target")
 """Configuration keys the study sets per run."""
+SUMMARY = ("the variable mode up the steps per nullspace target: "
+           "how Eq. 18 splits a leg's stiffness over its joints")
+"""One line for `vsloco study --help`."""
+RUN_COUNT = len(VARIANTS)
+"""Runs of the study with its defaults."""
+TYPICAL_TIME = "about 30 s with --jobs 2 (30 s measured)"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 COLUMNS = ("success", "fell", "peak_landing_force_N", "landing_force_median_N", "joint_tracking_rms_rad",
            "min_tank_energy_J", "passivity_ok", "solver_failures")
 """Per-run columns of allocation.md: summary.json keys."""

@@ -7,16 +7,19 @@
     vsloco replay RUN_DIR [--out FILE] [--spawn]
     vsloco generate | verify [--instances N] | bench [--json FILE] [--instances N] [--sweep | --closed-loop]
     vsloco profile [--mode M] [--terrain T] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--json FILE]
-    vsloco study paper|steps-offsets|late-swing|population|contact-stiffness|allocation|tank|step-height
-                 [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures]
+    vsloco study NAME [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures]
                  [--figures] [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
-                 [--modes LABELS] [--reference DIR] [--replay]
+                 [--modes LABELS] [--reference DIR] [--replay]      (`vsloco study --help` lists the studies)
+    vsloco falls DIR... [--out DIR]
+    vsloco config [KEY] [--config FILE] [--set KEY=VALUE ...]
+    vsloco --version
 
 Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
 kept), 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
 terminated (SIGTERM; the partial log is kept either way).
-Flags override `--set`, which overrides the `--config` TOML file, which overrides the defaults of
-`RunConfig`.
+Flags and `--set` override the `--config` TOML file, which overrides the defaults of `RunConfig`;
+a flag and a `--set` of the same key together are refused (exit 2). `vsloco config` lists every
+key `--set` takes, with its unit, default, range and docstring.
 Heavy modules (the DART runner, solvers) are imported inside the commands, so `--help` and
 input errors are fast and do not need DART.
 """
@@ -28,7 +31,7 @@ import sys
 import time
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Sequence
+from typing import Any, Collection, Sequence
 
 PROG = "vsloco"
 EXIT_BAD_INPUT = 2
@@ -41,10 +44,64 @@ class BadInput(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage block): 'vsloco: error: ...', status 2."""
+    """argparse with one-line errors (no usage block): 'vsloco: error: ...', status 2. An
+    `epilog_fn` writes the epilog when the help is asked for (the study listing imports the
+    study modules, which the other commands do not need)."""
+
+    epilog_fn: Any = None
+    command_names: tuple[str, ...] = ()
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_BAD_INPUT, f"{PROG}: error: {' '.join(message.split())}\n")
+
+    def format_help(self) -> str:
+        if self.epilog_fn is not None:
+            self.epilog = self.epilog_fn()
+        return super().format_help()
+
+
+def git_commit(package_dir: Path) -> str | None:
+    """The commit of the checkout `package_dir` is in (short hash, "+changes" when tracked files
+    differ from it), or None when it is not a checkout of this project or git is missing."""
+    import subprocess
+
+    def git(*argv: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(package_dir), *argv], capture_output=True, text=True,
+                                 timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    top = git("rev-parse", "--show-toplevel")
+    if top is None or Path(top).resolve() / package_dir.name != package_dir.resolve():
+        return None  # installed elsewhere (a folder that merely sits inside some repository)
+    commit = git("rev-parse", "--short=12", "HEAD")
+    if commit is None:
+        return None
+    return commit + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def version_text() -> str:
+    """'vsloco X.Y.Z', and the git commit when run from a checkout."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        text = f"{PROG} {version('vsloco')}"
+    except PackageNotFoundError:
+        text = f"{PROG} (not installed)"
+    commit = git_commit(Path(__file__).resolve().parent)
+    return text + (f" (git {commit})" if commit else "")
+
+
+class _Version(argparse.Action):
+    """--version: the text is made only when asked for (it may call git)."""
+
+    def __init__(self, option_strings, dest, help=None) -> None:  # noqa: A002 (argparse's name)
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(version_text())
+        parser.exit(0)
 
 
 def _fail(message: str) -> int:
@@ -81,6 +138,9 @@ _instances = _number(int, 1, "an integer", MAX_INSTANCES)
 _seed = _number(int, 0, "an integer", MAX_SEED)
 
 
+PROFILE_DURATION_S = 8.0
+"""s. Simulated time of `vsloco profile` unless --duration or --set duration says otherwise."""
+
 SET_HELP = ("override one configuration key (dotted, e.g. controller.cartesian_stiffness.kz_late_swing"
             "=30000; the value is read as TOML, else as text); repeatable")
 
@@ -90,6 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = _Parser(prog=PROG, description="Variable-stiffness quadruped locomotion "
                      "(Zhao et al. 2022) in simulation.")
+    parser.add_argument("--version", action=_Version, help="the version (and git commit, in a checkout)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     sim = sub.add_parser("sim", help="run one closed-loop simulation, leave a run folder")
@@ -162,28 +223,24 @@ def build_parser() -> argparse.ArgumentParser:
     prof = sub.add_parser("profile", help="run a short walk and split its loop's wall time into physics, "
                           "impedance, contact, estimator, planner and MPC, IK, QP, model, logging")
     prof.add_argument("--scenario", choices=SCENARIOS, default=None, help="scenario (default 'walk')")
-    prof.add_argument("--duration", type=_number(float, 0.01, "a number"), default=8.0, metavar="S",
+    prof.add_argument("--duration", type=_number(float, 0.01, "a number"), default=None, metavar="S",
                       help="simulated time in seconds, at least 0.01 (default 8)")
     prof.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode (default 'variable')")
-    prof.add_argument("--terrain", default="steps", metavar="flat|steps|FILE.toml",
+    prof.add_argument("--terrain", default=None, metavar="flat|steps|FILE.toml",
                       help="built-in terrain name or a TOML terrain file (default steps)")
     prof.add_argument("--config", type=Path, default=None, metavar="FILE",
                       help="TOML file overriding the default configuration")
     prof.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_", help=SET_HELP)
     prof.add_argument("--seed", type=_seed, default=None, metavar="N", help="random seed")
     prof.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the breakdown as JSON")
-    prof.set_defaults(func=cmd_profile, distance=None, no_touchdown_adaptation=False)
+    prof.set_defaults(func=cmd_profile, distance=None, no_touchdown_adaptation=False,
+                      flag_defaults={"duration": PROFILE_DURATION_S, "terrain": "steps"})
 
-    study = sub.add_parser("study", help="run a named study as a sweep: 'paper' (Sec. 4.2 comparison on "
-                           "the steps), 'steps-offsets' (the steps shifted along x), 'late-swing', "
-                           "'population' (the comparison over a terrain family), 'contact-stiffness', "
-                           "'allocation' (the variable mode's nullspace targets), 'tank' (variable mode "
-                           "with and without the tank rows under pushes) or 'step-height' (success "
-                           "against the height of one step up or down)")
-    study.add_argument("name", metavar="NAME", help="study name: paper, steps-offsets, late-swing, "
-                       "population, contact-stiffness, allocation, tank or step-height (by default 480 "
-                       "runs: 8 heights x up/down x 5 riser shifts x 2 seeds x 3 modes, about 30 s of "
-                       "CPU per successful run and up to 85 s per stalled one, 4 to 11 CPU-hours in all)")
+    study = sub.add_parser("study", help=f"run a named study as a sweep ({', '.join(STUDY_NAMES)}; "
+                           "`vsloco study --help` says what each does, its runs and time)",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    study.epilog_fn = study_listing
+    study.add_argument("name", metavar="NAME", help="study name (listed below)")
     study.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="study folder (default runs/study-<name>-<YYYYmmdd-HHMMSS>/)")
     study.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
@@ -206,22 +263,29 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--address", default=None, metavar="ADDR",
                        help="Ray cluster address (default: start a local Ray instance)")
     study.add_argument("--n", type=_positive_int, default=None, metavar="N",
-                       help="population study: runs per mode (default 20)")
+                       help="runs per mode (the studies that take it: listed below)")
     study.add_argument("--quick", action="store_true",
-                       help="population study: a smoke test (a few short runs); tank study: two "
-                            "push phases instead of eight; step-height study: a smoke test (4 and "
-                            "12 cm up and down, one shift, one seed, mode high, runs stopped at 3 s)")
+                       help="a smoke test: a few short runs (the studies that take it: listed below)")
     study.add_argument("--modes", default=None, metavar="LABELS",
-                       help="population and step-height studies: comma-separated mode labels to run "
-                            "(of variable,high,low,variable_no_adaptation; default all for the "
-                            "population, high,low,variable for step-height)")
+                       help="comma-separated mode labels to run, of variable,high,low,variable_no_adaptation "
+                            "(the studies that take it: listed below)")
     study.add_argument("--reference", type=Path, default=None, metavar="DIR",
-                       help="population study: take the modes not run from this earlier population "
-                            "folder (same --n and --seed), to compare a variant with runs already made")
+                       help="take the modes not run from this earlier study folder (same --n and --seed), "
+                            "to compare a variant with runs already made (the studies that take it: listed below)")
     study.add_argument("--replay", action="store_true",
                        help="write each run's Rerun replay into its folder (needs vsloco[replay]); "
                             "a study writes none unless asked")
     study.set_defaults(func=cmd_study)
+
+    config = sub.add_parser("config", help="print the resolved configuration: every key --set and --config "
+                            "take, with its value, unit, default, range and docstring")
+    config.add_argument("key", nargs="?", default=None, metavar="KEY",
+                        help="only this dotted key (e.g. sim.physics_dt) or section (e.g. controller.gains)")
+    config.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help="TOML file overriding the default configuration")
+    config.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_", help=SET_HELP)
+    config.set_defaults(func=cmd_config)
+    parser.command_names = tuple(sub.choices)
     return parser
 
 
@@ -232,8 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
         return int(exc.code or 0)
     if args.command is None:
-        return _fail("a command is required: sim, replay, generate, verify, bench, profile or study "
-                     "(see vsloco --help)")
+        *most, last = parser.command_names
+        return _fail(f"a command is required: {', '.join(most)} or {last} (see vsloco --help)")
     try:
         return int(args.func(args))
     except BadInput as exc:
@@ -248,9 +312,7 @@ def resolve_config(args: argparse.Namespace):
     from vsloco.studies.config_io import ConfigError, find_key, load_config, load_run_config
 
     overrides: dict[str, Any] = set_overrides(args.set_)
-    flags = {"scenario": args.scenario, "mode": args.mode, "terrain": args.terrain,
-             "duration": args.duration, "seed": args.seed}
-    overrides |= {key: value for key, value in flags.items() if value is not None}
+    flags = {f"--{key}": (key, getattr(args, key)) for key in ("scenario", "mode", "terrain", "duration", "seed")}
     flag_keys = (("--distance", "distance", args.distance),
                  ("--no-touchdown-adaptation", "touchdown_adaptation",
                   False if args.no_touchdown_adaptation else None))
@@ -260,7 +322,10 @@ def resolve_config(args: argparse.Namespace):
         key = find_key(name)
         if key is None:
             raise BadInput(f"{flag}: the configuration has no '{name}' key yet")
-        overrides[key] = value
+        flags[flag] = (key, value)
+    overrides |= flag_overrides(flags, overrides)
+    for key, value in getattr(args, "flag_defaults", {}).items():  # a command's own defaults (profile)
+        overrides.setdefault(key, value)
     try:
         cfg = load_config(args.config, overrides)
     except ConfigError as exc:
@@ -417,6 +482,22 @@ def format_summary(summary: dict[str, Any], out_dir: Path, n_figures: int = 0) -
         stats = f"max base drift {num('base_max_drift_m', '.3g')} m | {speed}"
     figs = f" ({n_figures} figures)" if n_figures else ""
     return f"{head}\n{stats}\nrun folder: {out_dir}{figs}"
+
+
+# --------------------------------------------------------------------------- config
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    from vsloco.studies.config_io import ConfigError, describe_config, load_run_config
+    overrides = set_overrides(args.set_)
+    try:
+        cfg = load_run_config(args.config, overrides)
+        defaults = load_run_config(None, {})
+        text = describe_config(cfg, defaults, args.key)
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
+    print(text)
+    return 0
 
 
 # --------------------------------------------------------------------------- replay
@@ -609,6 +690,22 @@ def _study(name: str) -> ModuleType:
     return importlib.import_module(f"vsloco.studies.{STUDIES[name][0]}")
 
 
+def study_listing() -> str:
+    """The epilog of `vsloco study --help`: per study its one line (SUMMARY), runs by default
+    (RUN_COUNT), typical time (TYPICAL_TIME) and the flags it takes (CLI_FLAGS), from each
+    study's module."""
+    lines = ["studies (runs by default; wall time on a 2-core machine):"]
+    width = max(map(len, STUDY_NAMES))
+    for name in STUDY_NAMES:
+        module = _study(name)
+        flags = ", ".join(f"--{f}" for f in getattr(module, "CLI_FLAGS", ()))
+        lines.append(f"  {name:<{width}}  {module.SUMMARY}")
+        lines.append(f"  {'':<{width}}  {module.RUN_COUNT} runs, {module.TYPICAL_TIME}"
+                     + (f"; takes {flags}" if flags else ""))
+    lines.append(f"example: {PROG} study paper --jobs 2 --out runs/paper")
+    return "\n".join(lines)
+
+
 def _study_flags(args: argparse.Namespace) -> dict[str, Any]:
     """The study-specific flags given (STUDY_FLAGS; --modes split at commas)."""
     modes = [m.strip() for m in args.modes.split(",") if m.strip()] if args.modes is not None else None
@@ -622,6 +719,19 @@ def _set_value(key: str, text: str) -> Any:
         return parse_value(text, f"--set {key}")
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
+
+
+def flag_overrides(flags: dict[str, tuple[str, Any]], set_keys: Collection[str]) -> dict[str, Any]:
+    """{key: value} of the flags given (`flags`: flag -> (dotted key, value or None)); a flag
+    whose key a --set also gives is refused (BadInput): neither silently beats the other."""
+    out = {}
+    for flag, (key, value) in flags.items():
+        if value is None:
+            continue
+        if key in set_keys:
+            raise BadInput(f"{flag} and --set {key}: the same key twice; give one of them")
+        out[key] = value
+    return out
 
 
 def set_overrides(items: Sequence[str] | None, fixed_keys: Sequence[str] = ()) -> dict[str, Any]:
@@ -643,7 +753,8 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
     from vsloco.studies.config_io import ConfigError, load_run_config
 
     overrides = set_overrides(args.set_, fixed_keys)
-    overrides.update({"duration": args.duration, "seed": args.seed})
+    overrides |= flag_overrides({"--duration": ("duration", args.duration), "--seed": ("seed", args.seed)},
+                                overrides)
     try:
         return load_run_config(args.config, overrides)
     except ConfigError as exc:

@@ -446,3 +446,95 @@ def find_key(name: str, cls: type = RunConfig) -> str | None:
             if sub is not None:
                 queue.append((sub, _join(prefix, f.name)))
     return None
+
+
+# --------------------------------------------------------------------------- describing
+
+UNIT_PATTERN = re.compile(r"([^\s,'\"][^\s,]*?|\([^)]*\)[^\s,]*|cost per [^\s,]+)[.,](?:\s|$)")
+"""How a field docstring starts with its unit: "m. ...", "Nm/rad. ...", "-. ..." (the run's
+fields), "s, ...", "(N/m / (Nm/rad))^2, ...", "cost per m^2, ..." (the formulations')."""
+MAX_UNIT_CHARS = 24
+"""The longest unit ("(N/m / (Nm/rad))^2" has 18 characters); a longer first word is not one."""
+DOC_WIDTH = 100
+
+
+@dataclasses.dataclass(frozen=True)
+class KeyDoc:
+    """One configuration key as `vsloco config` prints it."""
+
+    key: str
+    value: Any
+    """The resolved value (`MISSING` for the fields of an array of tables' entries)."""
+    default: Any
+    unit: str | None
+    range: tuple[float, float] | None
+    doc: str
+
+
+MISSING = object()
+
+
+def field_unit(doc: str) -> str | None:
+    """The unit a field docstring starts with, or None (a text field, a flag)."""
+    match = UNIT_PATTERN.match(doc)
+    return match.group(1) if match is not None and len(match.group(1)) <= MAX_UNIT_CHARS else None
+
+
+def key_docs(cfg: Any, defaults: Any, prefix: str = "") -> list[KeyDoc]:
+    """Every leaf key of the tree `cfg` with its default (the same key in `defaults`), unit,
+    range and docstring (`sim.resolve.field_docs`, `field_ranges`); the fields of an array of
+    tables' entries are listed once as KEY[].FIELD, with the entry class's defaults."""
+    from vsloco.sim.resolve import field_docs, field_ranges, tree_fields
+    out: list[KeyDoc] = []
+    cls = type(cfg)
+    docs, ranges = field_docs(cls), field_ranges(cls)
+    for name, _tp, sub in tree_fields(cls):
+        key, value = _join(prefix, name), getattr(cfg, name)
+        default = getattr(defaults, name) if defaults is not None else MISSING
+        if sub is not None and dataclasses.is_dataclass(value):
+            out += key_docs(value, None if default is MISSING else default, key)
+            continue
+        doc = docs.get(name, "")
+        unit = field_unit(doc)
+        if unit is not None:
+            doc = doc[len(unit) + 1:].lstrip()
+        out.append(KeyDoc(key, value, default, unit, ranges.get(name), doc))
+        if sub is not None:  # an array of tables ([[sim.pushes]]): its entries' fields
+            out += key_docs(sub(), sub(), f"{key}[]")
+    return out
+
+
+def _shown_value(value: Any) -> str:
+    return "-" if value is MISSING else _toml_value(_plain(value))
+
+
+def _format_key(entry: KeyDoc, with_value: bool) -> list[str]:
+    import textwrap
+    facts = ([f"unit {entry.unit}"] if entry.unit else []) + [f"default {_shown_value(entry.default)}"]
+    if entry.range is not None:
+        facts.append("range [" + ", ".join(str(b) if isinstance(b, int) else f"{b:g}" for b in entry.range) + "]")
+    head = f"{entry.key} = {_shown_value(entry.value)}" if with_value else entry.key
+    lines = [head, "    " + " | ".join(facts)]
+    lines += textwrap.wrap(entry.doc, DOC_WIDTH, initial_indent="    ", subsequent_indent="    ")
+    return lines
+
+
+def describe_config(cfg: RunConfig, defaults: RunConfig, key: str | None = None) -> str:
+    """The text of `vsloco config [KEY]`: every key of `cfg` (or the one dotted `key`, or the
+    keys of the section `key`) with its value, unit, default, range and docstring. An unknown
+    key is a ConfigError naming it (and the nearest known keys)."""
+    import difflib
+    entries = key_docs(cfg, defaults)
+    if key is not None:
+        key = key.strip()
+        chosen = [e for e in entries if e.key == key or e.key.startswith(key + ".") or e.key.startswith(key + "[]")]
+        if not chosen:
+            near = difflib.get_close_matches(key, [e.key for e in entries], n=3)
+            hint = f" (nearest: {', '.join(near)})" if near else ""
+            raise ConfigError(f"config KEY {key!r}: no such key or section{hint}; `vsloco config` lists them")
+        entries = chosen
+    lines = ["# the resolved configuration (defaults < --config FILE < --set); per key: unit, default, "
+             "range, docstring"]
+    for entry in entries:
+        lines += _format_key(entry, with_value=entry.value is not MISSING)
+    return "\n".join(lines)

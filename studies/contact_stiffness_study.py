@@ -25,6 +25,12 @@ CONTACT_MODEL = "compliant"
 
 FIXED_KEYS = ("scenario", "mode", "terrain", "sim.contact.model", "sim.contact.stiffness")
 """Configuration keys the study sets per run."""
+SUMMARY = "high and variable up the steps at three compliant-contact stiffnesses: landing forces"
+"""One line for `vsloco study --help`."""
+RUN_COUNT = len(STIFFNESSES_N_M) * len(MODES)
+"""Runs of the study with its defaults."""
+TYPICAL_TIME = "about 1.5 min with --jobs 2 (1.4 min measured)"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 
 COLUMNS = ("success", "fell", "peak_landing_force_N", "landing_force_median_N", "peak_touchdown_force_N",
            "peak_touchdown_force_step_N", "stance_force_chatter", "joint_tracking_rms_rad", "solver_failures")

@@ -32,6 +32,13 @@ to the stance value, and the stance value 3e4 itself (no softening)."""
 FIXED_KEYS = ("scenario", "mode", "controller.cartesian_stiffness.kz_late_swing",
               "controller.cartesian_stiffness.target")
 """Configuration keys the study sets per run (the target is "absolute": the study sweeps N/m)."""
+SUMMARY = ("the variable mode at three late-swing z-stiffnesses, and "
+           "fixed high, on the steps: touchdown forces and tracking")
+"""One line for `vsloco study --help`."""
+RUN_COUNT = len(KZ_LATE_SWING) + 1
+"""Runs of the study with its defaults."""
+TYPICAL_TIME = "about 1 min with --jobs 2 (four walks up the steps, as paper: not timed)"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 
 COLUMNS = ("success", "fell", "peak_touchdown_force_N", "peak_touchdown_force_est_N",
            "median_landing_force_N", "median_landing_descent_m_s", "joint_tracking_rms_rad",

@@ -56,6 +56,13 @@ COMPARED = ("variable", "high", "low")
 
 FIXED_KEYS = ("scenario", "mode", "terrain", "planner.touchdown_adaptation")
 """Configuration keys the study sets per run (a --set of them is refused)."""
+SUMMARY = ("the comparative tests of Sec. 4.2 on the steps: variable, "
+           "high, low and variable without touchdown adaptation")
+"""One line for `vsloco study --help`."""
+RUN_COUNT = len(RUNS)
+"""Runs of the study with its defaults."""
+TYPICAL_TIME = "about 1 min with --jobs 2 (47 s measured)"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 
 
 def study_configs(base: RunConfig) -> dict[str, RunConfig]:

@@ -76,6 +76,11 @@ FIXED_KEYS = ("scenario", "mode", "terrain", "distance", "planner.touchdown_adap
               "sim.friction", "sim.torque_noise_std")
 """Configuration keys the study sets per run (a --set of them is refused); --seed picks the
 terrain family."""
+SUMMARY = ("the paper's comparison over a population of terrains "
+           "(shifted, 3 to 8 cm steps up or down, friction, noise)")
+"""One line for `vsloco study --help`."""
+TYPICAL_TIME = "about 10 min with --jobs 2 (10 min 19 s measured); --quick: 8 runs of 3 s"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 CLI_FLAGS = ("n", "quick", "modes", "reference")
 """The study-specific flags of `vsloco study` this study takes."""
 
@@ -145,6 +150,10 @@ def terrain_toml(sample: TerrainSample) -> str:
 def mode_counts(n: int) -> dict[str, int]:
     """Terrains per mode: n for variable, high and low; fewer without touchdown adaptation."""
     return {label: (min(n, max(2, n // 4)) if label == "variable_no_adaptation" else n) for label in MODES}
+
+
+RUN_COUNT = sum(mode_counts(DEFAULT_N).values())
+"""Runs of the study with its defaults (for `vsloco study --help`)."""
 
 
 def run_label(mode: str, index: int) -> str:

@@ -28,6 +28,12 @@ START_CLEARANCE_M = 0.02
 
 FIXED_KEYS = ("scenario", "terrain", "distance")
 """Configuration keys the study sets per run."""
+SUMMARY = "the steps shifted along x by -5 to +15 cm: how success depends on where the blind footholds fall"
+"""One line for `vsloco study --help`."""
+RUN_COUNT = len(OFFSETS_M)
+"""Runs of the study with its defaults."""
+TYPICAL_TIME = "about 1 min with --jobs 2 (52 s measured)"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 
 COLUMNS = ("success", "fell", "duration_s", "distance_m", "base_height_gain_m", "step_up_reflexes",
            "peak_touchdown_force_N", "joint_tracking_rms_rad", "solver_failures")

@@ -82,6 +82,12 @@ HALF = 0.5
 FIXED_KEYS = ("scenario", "mode", "terrain", "distance", "planner.touchdown_adaptation",
               "sim.torque_noise_std")
 """Configuration keys the study sets per run (a --set of them is refused); --seed moves the seeds."""
+SUMMARY = "success against the height of one step up or down (2 to 16 cm), per mode"
+"""One line for `vsloco study --help`."""
+RUN_COUNT = len(DEFAULT_MODES) * len(DIRECTIONS) * len(HEIGHTS_M) * N_SHIFTS * N_SEEDS
+"""Runs of the study with its defaults."""
+TYPICAL_TIME = "2 to 6 h with --jobs 2 (4 to 11 CPU-hours); --quick: 4 runs of 3 s"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 CLI_FLAGS = ("quick", "modes")
 """The study-specific flags of `vsloco study` this study takes."""
 

@@ -68,6 +68,11 @@ VARIANTS = {"tank": True, "no_tank": False}
 """Variant -> stiffness_qp.tank_rows."""
 FIXED_KEYS = ("scenario", "mode", "terrain", "stiffness_qp.tank_rows")
 """Configuration keys the study sets per run."""
+SUMMARY = ("the variable mode under pushes with and without the "
+           "tank rows (Eq. 18e): the passivity guarantee on runs")
+"""One line for `vsloco study --help`."""
+TYPICAL_TIME = "about 1 min with --jobs 2 (63 s measured); --quick: 4 runs (two phases)"
+"""Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 CLI_FLAGS = ("quick",)
 """The study-specific flags of `vsloco study` this study takes."""
 TERRAIN = "flat"
@@ -80,6 +85,8 @@ PUSH_S = 0.3
 PUSH_PHASES_S = (2.0, 2.25, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75)
 """s. Start of the first push, one phase of the study each (the walk is under way by 2 s); the
 phases span one push period (`PUSH_EVERY_S`) in steps of 0.25 s."""
+RUN_COUNT = len(VARIANTS) * len(PUSH_PHASES_S)
+"""Runs of the study with its defaults (for `vsloco study --help`)."""
 QUICK_PHASES_S = (2.0, 3.0)
 """s. The phases of `--quick` (a smoke test: four runs)."""
 PUSH_EVERY_S = 2.0

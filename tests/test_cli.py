@@ -6,6 +6,7 @@ fraction of a second and are skipped when it cannot be imported.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 import types
@@ -196,17 +197,48 @@ def test_sim_leaves_run_folder(capsys, fake_runner, tmp_path):
     assert str(out) in stdout and "no fall" in stdout and "3.00x" in stdout
 
 
-def test_sim_set_overrides_the_file_and_flags_override_set(fake_runner, tmp_path):
+def test_sim_set_and_flags_override_the_file(fake_runner, tmp_path):
     runner = fake_runner()
     config = tmp_path / "in.toml"
-    config.write_text('mode = "low"\n[controller.cartesian_stiffness]\nkz_stance = 40000.0\n')
+    config.write_text('mode = "low"\nseed = 3\n[controller.cartesian_stiffness]\nkz_stance = 40000.0\n')
     argv = ["sim", "--config", str(config), "--set", "controller.cartesian_stiffness.kz_late_swing=30000",
-            "--set", "mode=high", "--set", "seed=3", "--seed", "5", "--no-figures", "--no-progress"]
+            "--set", "mode=high", "--seed", "5", "--no-figures", "--no-progress"]
     assert cli.main(argv + ["--out", str(tmp_path / "a")]) == 0
     cfg = runner.calls[-1][0]
     stiffness = cfg.controller.cartesian_stiffness
     assert (stiffness.kz_stance, stiffness.kz_late_swing) == (40000.0, 30000.0)  # file, then --set
-    assert (cfg.mode, cfg.seed) == ("high", 5)                                      # --set beats file, flag beats --set
+    assert (cfg.mode, cfg.seed) == ("high", 5)                                      # --set and the flag beat the file
+
+
+@pytest.mark.parametrize("argv, flag, key", [
+    (["sim", "--scenario", "walk", "--set", "scenario=stand"], "--scenario", "scenario"),
+    (["sim", "--mode", "high", "--set", "mode=low"], "--mode", "mode"),
+    (["sim", "--duration", "2", "--set", "duration=3"], "--duration", "duration"),
+    (["sim", "--seed", "1", "--set", "seed=1"], "--seed", "seed"),  # the same value too: one key, one place
+    (["sim", "--terrain", "flat", "--set", "terrain=steps"], "--terrain", "terrain"),
+    (["sim", "--distance", "1", "--set", "distance=2"], "--distance", "distance"),
+    (["sim", "--no-touchdown-adaptation", "--set", "planner.touchdown_adaptation=true"],
+     "--no-touchdown-adaptation", "planner.touchdown_adaptation"),
+    (["profile", "--mode", "high", "--set", "mode=low"], "--mode", "mode"),
+    (["study", "paper", "--duration", "2", "--set", "duration=3"], "--duration", "duration"),
+    (["study", "paper", "--seed", "2", "--set", "seed=3"], "--seed", "seed"),
+])
+def test_a_flag_and_a_set_of_the_same_key_are_refused(capsys, fake_runner, argv, flag, key):
+    runner = fake_runner()
+    line = _bad(capsys, argv, flag, f"--set {key}")
+    assert "twice" in line
+    assert runner.calls == []
+
+
+def test_profile_defaults_give_way_to_set(monkeypatch):
+    """profile's own defaults (8 s on the steps) apply unless a flag or a --set gives the key."""
+    seen = []
+    monkeypatch.setattr(cli, "check_terrain", lambda spec: spec)
+    args = cli.build_parser().parse_args(["profile", "--set", "duration=2", "--set", "terrain=flat"])
+    seen.append(cli.resolve_config(args))
+    args = cli.build_parser().parse_args(["profile"])
+    seen.append(cli.resolve_config(args))
+    assert [(c.duration, c.terrain) for c in seen] == [(2.0, "flat"), (cli.PROFILE_DURATION_S, "steps")]
 
 
 def test_default_out_dir_and_no_figures(fake_runner, tmp_path, monkeypatch):
@@ -298,3 +330,109 @@ def test_real_stand_run_reproduces_from_saved_config(capsys, real_runner, tmp_pa
 def test_unstable_contact_is_refused_naming_the_bound(capsys, override):
     _bad(capsys, ["sim", "--set", override], override.split("=")[0], "must stay below",
          "sim.physics_dt")
+
+
+# --------------------------------------------------------------------------- the CLI explains itself
+
+
+def test_no_command_lists_every_command(capsys):
+    parser = cli.build_parser()
+    commands = [a for a in parser._subparsers._group_actions[0].choices]  # argparse's own registry
+    line = _bad(capsys, [], *commands)
+    assert {"falls", "config", "study", "sim"} <= set(commands)
+    assert line.count(",") == len(commands) - 2  # "a, b, ..., y or z"
+
+
+def test_version(capsys):
+    from importlib.metadata import version
+    with pytest.raises(SystemExit) as exc:
+        cli.build_parser().parse_args(["--version"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out.strip()
+    assert out.startswith(f"vsloco {version('vsloco')}")
+    assert cli.main(["--version"]) == 0
+
+
+def test_version_names_the_commit_of_a_checkout_only(tmp_path):
+    import shutil
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    package = tmp_path / "repo" / "studies"
+    package.mkdir(parents=True)
+    assert cli.git_commit(package) is None  # not a repository
+    git = ["git", "-C", str(package.parent), "-c", "user.email=t@t", "-c", "user.name=t"]
+    subprocess.run(git + ["init", "-q"], check=True)
+    (package / "cli.py").write_text("x = 1\n")
+    subprocess.run(git + ["add", "."], check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "one"], check=True)
+    head = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert cli.git_commit(package) == head[:12]
+    (package / "cli.py").write_text("x = 2\n")
+    assert cli.git_commit(package) == head[:12] + "+changes"
+    inner = package / "site-packages" / "studies"  # an install inside a repository is not its checkout
+    inner.mkdir(parents=True)
+    assert cli.git_commit(inner) is None
+
+
+def test_study_help_lists_each_study_from_its_module(capsys):
+    import importlib
+    assert cli.main(["study", "--help"]) == 0
+    out = capsys.readouterr().out
+    for name, (module_name, _) in cli.STUDIES.items():
+        module = importlib.import_module(f"vsloco.studies.{module_name}")
+        assert isinstance(module.RUN_COUNT, int) and module.RUN_COUNT > 0
+        line = next(line for line in out.splitlines() if line.split()[:1] == [name])
+        assert module.SUMMARY in line
+        assert f"{module.RUN_COUNT} runs, {module.TYPICAL_TIME}" in out
+
+
+def test_study_run_counts_are_the_studies_plans():
+    """RUN_COUNT, as listed, against each study's own plan with the defaults."""
+    from vsloco.sim.config import RunConfig
+    from vsloco.studies import (allocation_study, contact_stiffness_study, late_swing_study, paper_study,
+                                population_study, robustness_study, step_height_study, tank_study)
+    base = RunConfig()
+    for module in (allocation_study, contact_stiffness_study, late_swing_study, paper_study, tank_study):
+        assert module.RUN_COUNT == len(module.study_configs(base)), module.__name__
+    assert robustness_study.RUN_COUNT == len(robustness_study.OFFSETS_M)
+    assert population_study.RUN_COUNT == len(population_study.study_runs(base, Path("p"), population_study.DEFAULT_N))
+    assert step_height_study.RUN_COUNT == step_height_study.study_plan(base).n_runs == 480
+
+
+def test_config_lists_every_key_with_unit_default_range_and_doc(capsys):
+    from vsloco.sim.resolve import field_ranges
+    from vsloco.sim.config import SimParams
+    assert cli.main(["config"]) == 0
+    out = capsys.readouterr().out
+    lo, hi = field_ranges(SimParams)["physics_dt"]
+    block = out.split("\nsim.physics_dt = ")[1].split("\nsim.")[0].splitlines()
+    assert block[0] == "0.0005"
+    assert block[1].split(" | ") == ["    unit s", "default 0.0005", f"range [{lo:g}, {hi:g}]"]
+    assert "Physics step" in block[2]
+    for key in ("scenario = ", "controller.gains.kp_high = ", "mpc.horizon = ", "sim.pushes[].force_N"):
+        assert "\n" + key in out
+
+
+def test_config_key_and_section(capsys, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[sim]\nfriction = 0.6\n")
+    assert cli.main(["config", "sim.friction", "--config", str(path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1] == "sim.friction = 0.6" and out[2].startswith("    unit - | default 0.8 | range [0, 5]")
+    assert cli.main(["config", "controller.gains", "--set", "controller.gains.kp_low=[500, 500, 250]"]) == 0
+    out = capsys.readouterr().out
+    keys = [line.split(" = ")[0] for line in out.splitlines() if line and not line.startswith((" ", "#"))]
+    assert keys and all(k.startswith("controller.gains.") for k in keys) and "controller.gains.kp_low" in keys
+    assert "controller.gains.kp_low = [500.0, 500.0, 250.0]" in out
+    # a derived key shows the value it resolves to
+    assert cli.main(["config", "mpc.dt", "--set", "sim.planner_rate_hz=20"]) == 0
+    assert "mpc.dt = 0.05\n" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["config", "sim.fricton"], ["sim.fricton", "sim.friction"]),
+    (["config", "nothing"], ["nothing"]),
+    (["config", "--set", "sim.friction=9"], ["sim.friction"]),
+])
+def test_config_bad_key(capsys, argv, names):
+    _bad(capsys, argv, *names)
