@@ -56,7 +56,8 @@ class Controller(Protocol):
     """The contract between a controller and the multi-rate loop."""
 
     LOG_CHANNELS: dict
-    """Extra log channels: name -> (per-row shape, unit, description)."""
+    """Extra log channels: name -> (per-row shape, unit, description[, column labels]): the
+    labels name a channel's components in the log's schema (`vsloco.sim.runlog`)."""
 
     def planner_tick(self, t: float) -> None:
         """Planner rate (10 Hz): replan."""

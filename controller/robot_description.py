@@ -100,6 +100,32 @@ def joint_names() -> list[str]:
     return [f"{j}_{leg}" for leg in (1, 2, 3, 4) for j in JOINTS_PER_LEG]
 
 
+AXES = ("x", "y", "z")
+"""World-frame axes, the components of a 3-vector."""
+
+
+def leg_labels() -> list[str]:
+    """The legs as column labels (lower-case LEG_NAMES): lf, rf, lb, rb."""
+    return [leg.lower() for leg in LEG_NAMES]
+
+
+def joint_labels() -> list[str]:
+    """The 20 actuated joints as column labels, in the order of `joint_names`: lf_hip_yaw, ...,
+    rb_ankle_yaw (leg label, then the joint's name in the leg)."""
+    return [f"{leg}_{joint}" for leg in leg_labels() for joint in JOINTS_PER_LEG]
+
+
+def pitch_joint_labels() -> list[str]:
+    """The 12 pitch joints as column labels (`joint_labels` at `pitch_joint_indices`)."""
+    labels = joint_labels()
+    return [labels[i] for i in pitch_joint_indices()]
+
+
+def leg_axis_labels() -> list[str]:
+    """Per-leg 3-vectors, leg by leg, as column labels: lf.x, lf.y, lf.z, rf.x, ..., rb.z."""
+    return [f"{leg}.{axis}" for leg in leg_labels() for axis in AXES]
+
+
 def pitch_joint_indices() -> list[int]:
     """Actuated indices of the 12 pitch joints (hip, knee, ankle pitch of each leg)."""
     return [leg * len(JOINTS_PER_LEG) + k for leg in range(4) for k in PITCH_IN_LEG]

@@ -17,7 +17,7 @@ class StandController:
     """A `Controller` (`vsloco.controller.command`) without plan or solvers."""
 
     LOG_CHANNELS: dict = {}
-    """Extra log channels: name -> (per-row shape, unit, description)."""
+    """Extra log channels: name -> (per-row shape, unit, description[, column labels])."""
 
     def __init__(self, model: RobotModel, params: ControllerParams, q_nominal: np.ndarray,
                  mode: str = "high") -> None:

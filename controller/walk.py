@@ -27,18 +27,20 @@ from vsloco.controller.ik_tasks import IKTaskStack, WalkGains
 from vsloco.controller.model import RobotModel
 from vsloco.controller.params import ControllerParams
 from vsloco.controller.planner import CrawlPlanner, PlannerParams
+from vsloco.controller.robot_description import AXES, leg_axis_labels
 from vsloco.controller.variable_stiffness import VariableStiffness
 
 LOG_CHANNELS = {
-    "feet_pos": ((12,), "m", "measured contact points, world frame, LF RF LB RB"),
-    "feet_des": ((12,), "m", "planner's foot references, world frame"),
-    "com_pos": ((3,), "m", "measured CoM, world frame"),
-    "com_des": ((3,), "m", "CoM reference (jerk MPC, Eq. 1), world frame"),
+    "feet_pos": ((12,), "m", "measured contact points, world frame, LF RF LB RB", tuple(leg_axis_labels())),
+    "feet_des": ((12,), "m", "planner's foot references, world frame", tuple(leg_axis_labels())),
+    "com_pos": ((3,), "m", "measured CoM, world frame", AXES),
+    "com_des": ((3,), "m", "CoM reference (jerk MPC, Eq. 1), world frame", AXES),
     "phase": ((), "-", "planner phase: 0 all-stance, 1 swing, 2 contact search, 3 done"),
     "swing_leg": ((), "-", "leg in swing (0 LF, 1 RF, 2 LB, 3 RB), -1 none"),
     "solver_failures": ((), "-", "failed solves so far, all solvers (each fell back safely)"),
 }
-"""The walk's log channels; its feedforward adds its own (`feedforward`)."""
+"""The walk's log channels, name -> (per-row shape, unit, description[, column labels]); its
+feedforward adds its own (`feedforward`)."""
 
 
 @dataclass

@@ -7,7 +7,9 @@ Log file schema (`log.npz` in the run folder, `numpy.load(path, allow_pickle=Fal
 -------------------------------------------------------------------------------------------------
 One array per channel, first axis = control ticks (N rows, t strictly increasing), float64.
 Two extra entries are 0-d unicode arrays holding JSON:
-- `schema`: {channel: {"shape": [...per-row shape...], "unit": str, "description": str}};
+- `schema`: {channel: {"shape": [...per-row shape...], "unit": str, "description": str,
+             "columns": [a label per component, row-major; absent for a scalar channel or
+             one whose components have no names]}};
 - `meta`:   {"config": <resolved run config as a dict>, "seed": int, "versions": {...},
              "rows": N, "complete": bool, ...anything the runner adds}.
 A row a channel was not given in holds NaN.
@@ -39,7 +41,14 @@ leg * 3 + (x, y, z), world frame):
 | kc_z     | (4,)    | N/m     | achieved Cartesian z-stiffness per leg (Eq. 19)               |
 | kc_z_des | (4,)    | N/m     | desired Cartesian z-stiffness per leg (Sec. 4.2.1)            |
 
-Other channels may be added by a scenario: give their unit and description through `info`.
+Other channels may be added by a scenario: give their unit, description and column labels
+through `info`.
+
+Column labels come from `controller.robot_description` (`joint_labels`: lf_hip_yaw ...
+rb_ankle_yaw; `leg_axis_labels`: lf.x ... rb.z; `leg_labels`: lf ... rb; `AXES`), so
+`to_frame` (pandas, `pip install "vsloco[analysis]"`) names every scalar of the log:
+`q.lf_hip_pitch`, `f_true.rb.z`, `feet_pos.lf.x`, `base_rpy.roll`; a channel without labels
+gets `name.0`, `name.1`, ...
 """
 from __future__ import annotations
 
@@ -52,40 +61,52 @@ import time
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Any, Mapping, TextIO
+from typing import TYPE_CHECKING, Any, Mapping, TextIO
 
 import numpy as np
+
+from vsloco.controller.robot_description import (
+    AXES, JOINTS_PER_LEG, LEG_NAMES, joint_labels, leg_axis_labels, leg_labels,
+)
+
+if TYPE_CHECKING:  # pandas is optional (vsloco[analysis]) and imported by `to_frame` only
+    import pandas
 
 LOG_NAME = "log.npz"
 SUMMARY_NAME = "summary.json"
 CONFIG_NAME = "config.toml"
 
-LEGS = ("LF", "RF", "LB", "RB")
-JOINTS = ("hip yaw", "hip pitch", "knee pitch", "ankle pitch", "ankle yaw")
+LEGS = LEG_NAMES
+JOINTS = tuple(joint.replace("_", " ") for joint in JOINTS_PER_LEG)
+"""The joints of a leg as figure labels: hip yaw, hip pitch, knee pitch, ankle pitch, ankle yaw."""
 N_JOINTS = len(LEGS) * len(JOINTS)
 
-STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str]] = {
-    "t": ((), "s", "simulated time at the control tick"),
-    "base_pos": ((3,), "m", "pelvis origin, world frame"),
-    "base_quat": ((4,), "-", "pelvis orientation quaternion (x, y, z, w)"),
-    "base_rpy": ((3,), "rad", "pelvis roll, pitch, yaw (ZYX)"),
-    "q": ((N_JOINTS,), "rad", "measured actuated joint positions"),
-    "qd": ((N_JOINTS,), "rad/s", "measured actuated joint velocities"),
-    "q_des": ((N_JOINTS,), "rad", "joint position references (whole-body IK, Eq. 2)"),
-    "qd_des": ((N_JOINTS,), "rad/s", "joint velocity references"),
-    "tau_ff": ((N_JOINTS,), "Nm", "feedforward torques (Eq. 8)"),
-    "tau": ((N_JOINTS,), "Nm", "torques applied in the last physics step of the tick (Eq. 9)"),
-    "kp": ((N_JOINTS,), "Nm/rad", "joint stiffness gains in use"),
-    "kd": ((N_JOINTS,), "Nms/rad", "joint damping gains in use"),
-    "f_des": ((12,), "N", "desired contact forces, world frame (Eq. 6 / Eq. 18)"),
-    "f_est": ((12,), "N", "estimated contact forces, world frame (Eq. 10)"),
-    "f_true": ((12,), "N", "ground-truth contact forces (evaluation only)"),
-    "contact": ((4,), "-", "contact state per leg used by the planner (1 contact, 0 swing)"),
-    "phase": ((), "-", "planner phase code (Figure 3)"),
-    "e_tank": ((4,), "J", "tank energy per leg (Eq. 15-18d)"),
-    "kc_z": ((4,), "N/m", "achieved Cartesian z-stiffness per leg (Eq. 19)"),
-    "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)"),
+_JOINT_COLUMNS = tuple(joint_labels())
+_FOOT_COLUMNS = tuple(leg_axis_labels())
+_LEG_COLUMNS = tuple(leg_labels())
+STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str, tuple[str, ...] | None]] = {
+    "t": ((), "s", "simulated time at the control tick", None),
+    "base_pos": ((3,), "m", "pelvis origin, world frame", AXES),
+    "base_quat": ((4,), "-", "pelvis orientation quaternion (x, y, z, w)", ("x", "y", "z", "w")),
+    "base_rpy": ((3,), "rad", "pelvis roll, pitch, yaw (ZYX)", ("roll", "pitch", "yaw")),
+    "q": ((N_JOINTS,), "rad", "measured actuated joint positions", _JOINT_COLUMNS),
+    "qd": ((N_JOINTS,), "rad/s", "measured actuated joint velocities", _JOINT_COLUMNS),
+    "q_des": ((N_JOINTS,), "rad", "joint position references (whole-body IK, Eq. 2)", _JOINT_COLUMNS),
+    "qd_des": ((N_JOINTS,), "rad/s", "joint velocity references", _JOINT_COLUMNS),
+    "tau_ff": ((N_JOINTS,), "Nm", "feedforward torques (Eq. 8)", _JOINT_COLUMNS),
+    "tau": ((N_JOINTS,), "Nm", "torques applied in the last physics step of the tick (Eq. 9)", _JOINT_COLUMNS),
+    "kp": ((N_JOINTS,), "Nm/rad", "joint stiffness gains in use", _JOINT_COLUMNS),
+    "kd": ((N_JOINTS,), "Nms/rad", "joint damping gains in use", _JOINT_COLUMNS),
+    "f_des": ((12,), "N", "desired contact forces, world frame (Eq. 6 / Eq. 18)", _FOOT_COLUMNS),
+    "f_est": ((12,), "N", "estimated contact forces, world frame (Eq. 10)", _FOOT_COLUMNS),
+    "f_true": ((12,), "N", "ground-truth contact forces (evaluation only)", _FOOT_COLUMNS),
+    "contact": ((4,), "-", "contact state per leg used by the planner (1 contact, 0 swing)", _LEG_COLUMNS),
+    "phase": ((), "-", "planner phase code (Figure 3)", None),
+    "e_tank": ((4,), "J", "tank energy per leg (Eq. 15-18d)", _LEG_COLUMNS),
+    "kc_z": ((4,), "N/m", "achieved Cartesian z-stiffness per leg (Eq. 19)", _LEG_COLUMNS),
+    "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)", _LEG_COLUMNS),
 }
+"""name -> (per-row shape, unit, description, column labels or None)."""
 
 # The channels every closed-loop run logs (stand and walk); add e_tank etc. for variable mode.
 BASIC_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des",
@@ -106,7 +127,8 @@ class RunLog:
 
     `channels` maps a channel name to its per-row shape (() for a scalar). `capacity` is the
     expected number of rows; the log grows (doubling) if a run writes more.
-    `info` gives (unit, description) for channels that are not standard.
+    `info` gives (unit, description) or (unit, description, column labels) for channels
+    that are not standard (labels: one per component, row-major; None or absent: unnamed).
     """
 
     def __init__(self, channels: Mapping[str, tuple[int, ...]], capacity: int,
@@ -115,15 +137,7 @@ class RunLog:
         if "t" not in channels:
             raise ValueError("RunLog: a log needs the time channel 't'")
         self.shapes = {name: tuple(int(d) for d in shape) for name, shape in channels.items()}
-        self.schema: dict[str, dict[str, Any]] = {}
-        for name, shape in self.shapes.items():
-            if info and name in info:
-                unit, description = info[name]
-            elif name in STANDARD_CHANNELS:
-                _, unit, description = STANDARD_CHANNELS[name]
-            else:
-                unit, description = "?", ""
-            self.schema[name] = {"shape": list(shape), "unit": unit, "description": description}
+        self.schema = {name: channel_schema(name, shape, info) for name, shape in self.shapes.items()}
         self.meta: dict[str, Any] = dict(meta or {})
         self._capacity = max(int(capacity), 1)
         self._arrays = {name: np.full((self._capacity, *shape), np.nan)
@@ -176,6 +190,26 @@ class RunLog:
         return path
 
 
+def channel_schema(name: str, shape: tuple[int, ...],
+                   info: Mapping[str, tuple] | None = None) -> dict[str, Any]:
+    """One channel's schema entry (module doc) from `info` (unit, description[, labels]), else
+    STANDARD_CHANNELS; labels that do not fit the shape are a ValueError."""
+    if info and name in info:
+        unit, description, *rest = info[name]
+        columns = rest[0] if rest else None
+    elif name in STANDARD_CHANNELS:
+        _, unit, description, columns = STANDARD_CHANNELS[name]
+    else:
+        unit, description, columns = "?", "", None
+    entry: dict[str, Any] = {"shape": list(shape), "unit": unit, "description": description}
+    if columns is not None and shape:
+        if len(columns) != math.prod(shape) or len(set(columns)) != len(columns):
+            raise ValueError(f"RunLog: channel {name!r}: {len(columns)} column labels for shape {shape}, "
+                             f"need {math.prod(shape)} distinct ones")
+        entry["columns"] = [str(c) for c in columns]
+    return entry
+
+
 class DamagedFileError(ValueError):
     """A run folder's file that is not what it should be (truncated, random bytes, another
     file's contents); the message is one line naming the file."""
@@ -210,6 +244,51 @@ def load_log(path: Path | str) -> dict[str, Any]:
     if t is None or t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
         raise DamagedFileError(f"{path}: not a run log (no time channel t)")
     return out
+
+
+def column_names(name: str, entry: Mapping[str, Any]) -> list[str]:
+    """The frame columns of one channel from its schema entry: `name` for a scalar, else
+    `name.<label>` per component (its "columns"; `name.0`, `name.1`, ... without them, `name.i.j`
+    for a 2-D row)."""
+    shape = tuple(entry.get("shape") or ())
+    if not shape:
+        return [name]
+    labels = entry.get("columns") or [".".join(map(str, ix)) for ix in np.ndindex(*shape)]
+    return [f"{name}.{label}" for label in labels]
+
+
+def to_frame(source: "Path | str | Mapping[str, Any] | RunLog") -> "pandas.DataFrame":
+    """A run log as a pandas DataFrame (`pip install "vsloco[analysis]"`), one row per control
+    tick and one named column per scalar (`column_names`), `t` first. `source`: a log file, a
+    run folder holding one, what `load_log` returned, or a RunLog. `frame.attrs` holds "units"
+    ({column: unit}) and "meta" (the log's meta, when read from a file)."""
+    try:
+        import pandas as pd
+    except ModuleNotFoundError:
+        raise ModuleNotFoundError('vsloco.sim.runlog.to_frame needs pandas: pip install "vsloco[analysis]"') from None
+    if isinstance(source, RunLog):
+        schema, meta, arrays = source.schema, dict(source.meta), {name: source[name] for name in source.shapes}
+    else:
+        data = source if isinstance(source, Mapping) else load_log(_log_path(Path(source)))
+        schema, meta = data["schema"], data["meta"]
+        arrays = {name: value for name, value in data.items() if name not in ("schema", "meta")}
+    names = ["t"] + [name for name in arrays if name != "t"]
+    rows = len(arrays["t"])
+    columns, blocks, units = [], [], {}
+    for name in names:
+        entry = schema.get(name) or {"shape": list(arrays[name].shape[1:])}
+        cols = column_names(name, entry)
+        columns += cols
+        blocks.append(np.asarray(arrays[name], dtype=float).reshape(rows, len(cols)))
+        units.update(dict.fromkeys(cols, entry.get("unit", "?")))
+    frame = pd.DataFrame(np.hstack(blocks) if blocks else np.empty((rows, 0)), columns=columns)
+    frame.attrs.update(units=units, meta=meta)
+    return frame
+
+
+def _log_path(path: Path) -> Path:
+    """The log file of `path`: the file itself, or a run folder's LOG_NAME."""
+    return path / LOG_NAME if path.is_dir() else path
 
 
 def load_summary(path: Path | str) -> dict[str, Any]:

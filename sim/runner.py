@@ -26,6 +26,7 @@ import numpy as np
 from vsloco.controller.command import Command, Controller, Report
 from vsloco.controller.estimator import ContactEstimator
 from vsloco.controller.model import RobotModel
+from vsloco.controller.robot_description import leg_labels
 from vsloco.controller.stance import nominal_stance
 from vsloco.controller.stand import StandController
 from vsloco.controller.walk import WalkController
@@ -41,9 +42,9 @@ LOG_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "q
                 "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact")
 PEAK_CHANNEL = {
     "fz_true_peak": ((4,), "N", "largest ground-truth vertical force per foot over the physics "
-                     "steps since the previous tick (impacts last a few ms)"),
+                     "steps since the previous tick (impacts last a few ms)", tuple(leg_labels())),
     "fz_true_mean": ((4,), "N", "ground-truth vertical force per foot averaged over the physics "
-                     "steps since the previous tick (impulse / control period)"),
+                     "steps since the previous tick (impulse / control period)", tuple(leg_labels())),
 }
 
 
@@ -255,11 +256,11 @@ def build(cfg: RunConfig, terrain, meta: dict) -> Setup:
     controller = make_controller(cfg, model, q0, terrain)
     estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)
     n_steps = int(round(cfg.duration / dt))
-    extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}
+    extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}  # name -> (shape, unit, description[, labels])
     channels = standard_channels(*LOG_CHANNELS)
-    channels.update({name: shape for name, (shape, _, _) in extra.items()})
+    channels.update({name: spec[0] for name, spec in extra.items()})
     log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
-                 info={name: (unit, desc) for name, (_, unit, desc) in extra.items()}, meta=meta)
+                 info={name: spec[1:] for name, spec in extra.items()}, meta=meta)
     return Setup(cfg, terrain, model, world, controller, estimator, log, q0)
 
 

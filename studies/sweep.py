@@ -47,7 +47,10 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
+
+if TYPE_CHECKING:  # pandas is optional (vsloco[analysis]): `results_frame` imports it
+    import pandas
 
 ENGINES = ("local", "ray")
 RESULTS_NAME = "results.csv"
@@ -483,6 +486,25 @@ def write_table(rows: Iterable[Mapping[str, Any]], path: Path) -> Path:
 def read_table(path: Path) -> list[dict[str, str]]:
     with open(path, newline="", encoding="utf-8") as f:
         return list(csv.DictReader(f))
+
+
+def results_frame(path: Path | str, table_name: str = RESULTS_NAME) -> "pandas.DataFrame":
+    """A sweep's results table (`path`: the CSV, or the sweep's folder holding `table_name`) as a
+    pandas DataFrame (`pip install "vsloco[analysis]"`), one row per run: numbers and booleans
+    typed by pandas, empty cells missing, and the columns `write_table` wrote as JSON (lists,
+    tables) decoded."""
+    try:
+        import pandas as pd
+    except ModuleNotFoundError:
+        raise ModuleNotFoundError('vsloco.studies.sweep.results_frame needs pandas: '
+                                  'pip install "vsloco[analysis]"') from None
+    path = Path(path)
+    frame = pd.read_csv(path / table_name if path.is_dir() else path)
+    for column in frame.columns:
+        cells = frame[column].dropna()
+        if len(cells) and all(isinstance(c, str) and c[:1] in "[{" for c in cells):
+            frame[column] = [json.loads(c) if isinstance(c, str) else None for c in frame[column]]
+    return frame
 
 
 class _Bar:

@@ -56,7 +56,11 @@ def test_schema_present(tmp_path):
     schema = load_log(path)["schema"]
     assert set(schema) == set(BASIC_CHANNELS) | {"e_tank"}
     assert schema["q"] == {"shape": [20], "unit": "rad",
-                           "description": "measured actuated joint positions"}
+                           "description": "measured actuated joint positions",
+                           "columns": [f"{leg}_{joint}" for leg in ("lf", "rf", "lb", "rb")
+                                       for joint in ("hip_yaw", "hip_pitch", "knee_pitch", "ankle_pitch", "ankle_yaw")]}
+    assert schema["f_true"]["columns"][-3:] == ["rb.x", "rb.y", "rb.z"]
+    assert "columns" not in schema["t"] and "columns" not in schema["phase"]  # scalars
     assert schema["t"]["shape"] == [] and schema["t"]["unit"] == "s"
     assert schema["f_true"]["unit"] == "N"
 
