@@ -142,7 +142,7 @@ PROFILE_DURATION_S = 8.0
 """s. Simulated time of `vsloco profile` unless --duration or --set duration says otherwise."""
 
 SET_HELP = ("override one configuration key (dotted, e.g. controller.cartesian_stiffness.kz_late_swing"
-            "=30000; the value is read as TOML, else as text); repeatable")
+            "=30000; the value is read as TOML, else as text); repeatable; `vsloco config` lists the keys")
 
 
 def build_parser() -> argparse.ArgumentParser:
