@@ -499,8 +499,8 @@ def key_docs(cfg: Any, defaults: Any, prefix: str = "") -> list[KeyDoc]:
         if unit is not None:
             doc = doc[len(unit) + 1:].lstrip()
         out.append(KeyDoc(key, value, default, unit, ranges.get(name), doc))
-        if sub is not None:  # an array of tables ([[sim.pushes]]): its entries' fields
-            out += key_docs(sub(), sub(), f"{key}[]")
+        if sub is not None:  # an array of tables ([[sim.pushes]]): its entries' fields, with no value
+            out += [dataclasses.replace(e, value=MISSING) for e in key_docs(sub(), sub(), f"{key}[]")]
     return out
 
 

@@ -409,7 +409,8 @@ def test_config_lists_every_key_with_unit_default_range_and_doc(capsys):
     assert block[0] == "0.0005"
     assert block[1].split(" | ") == ["    unit s", "default 0.0005", f"range [{lo:g}, {hi:g}]"]
     assert "Physics step" in block[2]
-    for key in ("scenario = ", "controller.gains.kp_high = ", "mpc.horizon = ", "sim.pushes[].force_N"):
+    assert "\nsim.pushes[].force_N\n    unit N | default [0.0, 0.0, 0.0]" in out  # per push: no value
+    for key in ("scenario = ", "controller.gains.kp_high = ", "mpc.horizon = ", "sim.pushes = "):
         assert "\n" + key in out
 
 
