@@ -193,15 +193,6 @@ class PlannerParams:
     abort_speed: float = 0.15
     """m/s. Descent speed of an aborted swing's foot. Default 0.15. Range [0, 1]: as
     search_speed."""
-    load_guard: bool = True
-    """A swing does not start (the all-stance phase waits, at most `support_wait`) until the
-    measured CoM is `load_margin` inside the triangle of the three feet that are to hold the
-    robot (our addition, with touchdown adaptation): a swing that starts with the CoM near that
-    triangle's edge leaves the diagonal foot with almost no load, and it then unloads. Default
-    true."""
-    load_margin: float = 0.03
-    """m. Least depth of the measured CoM inside the next support triangle for a swing to start.
-    Default 0.03 (the MPC's ZMP margin is 0.04). Range [0, 0.2]: as polygon_margin."""
     touchdown_adaptation: bool = True
     """Early/late touchdown adaptation on (Sec. 2.1.1) or off (Sec. 4.2.2.3). Default true."""
     foothold_tracking: bool = True
@@ -291,12 +282,6 @@ def convex_halfplanes(points: np.ndarray, k_max: int) -> tuple[np.ndarray, np.nd
     return A, b
 
 
-def support_depth(points: np.ndarray, p: np.ndarray) -> float:
-    """m. Distance of the point `p` inside the convex hull of `points` (negative outside)."""
-    a, b = convex_halfplanes(points, len(points))
-    return float(np.min(b - a @ p))
-
-
 class CrawlPlanner:
     """The FSM and its references. `feet` are the planner's footholds (world, contact points)."""
 
@@ -347,10 +332,9 @@ class CrawlPlanner:
         return self.phase == DONE
 
     def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray,
-             base_x: float | None = None, com_xy: np.ndarray | None = None) -> None:
+             base_x: float | None = None) -> None:
         """Advance the FSM at time t with the contact flags (per foot) from the estimator and,
-        optionally, the measured base x (the goal then applies to the base) and the measured CoM
-        (x, y; the load guard reads it)."""
+        optionally, the measured base x (the goal then applies to the base)."""
         p = self.p
         if base_x is not None:
             self._lag = self.feet[:, 0].mean() - base_x
@@ -361,7 +345,7 @@ class CrawlPlanner:
         self._t_prev = t
         tau = t - self.phase_t0
         if self.phase == ALL_STANCE and tau >= p.t_all_stance:
-            self._all_stance_step(t, tau, contact, tracking, com_xy)
+            self._all_stance_step(t, tau, contact, tracking)
         elif self.phase == SWING:
             self._swing_step(t, tau, contact, measured_feet)
         elif self.phase == CONTACT_SEARCH and contact[self.swing_leg]:
@@ -373,11 +357,9 @@ class CrawlPlanner:
             else:
                 self._touchdown(t, leg, foot, "abort" if self._aborted else "late")
 
-    def _all_stance_step(self, t: float, tau: float, contact: np.ndarray, tracking: bool,
-                         com_xy: np.ndarray | None) -> None:
+    def _all_stance_step(self, t: float, tau: float, contact: np.ndarray, tracking: bool) -> None:
         """The end of an all-stance phase: done at the goal, else the next swing once its
-        support feet are in contact (and settled, with foothold tracking) and the measured CoM is
-        `load_margin` inside their triangle (load guard), or after waiting."""
+        support feet are in contact (and settled, with foothold tracking), or after waiting."""
         p = self.p
         if self.feet[:, 0].mean() - self._lag + 1e-9 >= self.goal_x:
             self.phase = DONE
@@ -386,10 +368,8 @@ class CrawlPlanner:
         support = [i for i in range(4) if i != leg]
         waiting = p.touchdown_adaptation and tau < p.t_all_stance + p.support_wait
         if waiting and ((p.support_guard and not all(contact[support]))
-                        or (tracking and not self.stance.ready(support, t, contact))
-                        or (p.load_guard and com_xy is not None
-                            and support_depth(self.feet[support, :2], com_xy) < p.load_margin)):
-            return  # wait for the support feet (in contact, settled, carrying the CoM)
+                        or (tracking and not self.stance.ready(support, t, contact))):
+            return  # wait for the support feet (in contact, settled)
         self._lost_since, self._aborted = None, False
         self.swing_leg = leg
         self.swing_p0 = self.feet[leg].copy()
