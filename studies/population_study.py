@@ -216,7 +216,31 @@ def mode_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "landing_force_median_N": _triple(bootstrap_interval(forces, np.median, seed=1)),
         "landing_force_p95_N": _triple(bootstrap_interval(forces, _p95, seed=2)),
         "tracking_rms_median_rad": _triple(bootstrap_interval(rms, np.median, seed=3)),
+        "solver_failures": int(sum(_number(r.get("solver_failures")) or 0 for r in ran)),
+        "mpc_zmp_violation_max_m": _largest(r.get("mpc_zmp_violation_max_m") for r in ran),
+        "mpc_zmp_violation_horizon_max_m": _largest(r.get("mpc_zmp_violation_horizon_max_m") for r in ran),
+        "runs_with_mpc_slack": sum(1 for r in ran if (_number(r.get("mpc_slack_active_fraction")) or 0) > 0),
+        "stance_force_chatter_median": _median(r.get("stance_force_chatter") for r in ok),
     }
+
+
+def _number(value: Any) -> float | None:
+    """A finite number of a results row (rows read back from CSV hold text), else None."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if np.isfinite(x) else None
+
+
+def _largest(values) -> float | None:
+    numbers = [x for x in map(_number, values) if x is not None]
+    return max(numbers) if numbers else None
+
+
+def _median(values) -> float | None:
+    numbers = [x for x in map(_number, values) if x is not None]
+    return float(np.median(numbers)) if numbers else None
 
 
 def _triple(t: tuple) -> dict[str, float | None]:
@@ -287,6 +311,16 @@ def population_markdown(stats: Mapping[str, Mapping], paired: Mapping[str, Mappi
         lines.append(f"| {label} | {s['runs']} | {s['errors']} | {s['successes']} | {rate} | {s['landings']} | "
                      f"{_fmt(s['landing_force_median_N'], '.0f')} | {_fmt(s['landing_force_p95_N'], '.0f')} | "
                      f"{_fmt(s['tracking_rms_median_rad'], '.4f')} |")
+    lines += ["", "## Solvers, the jerk MPC's accepted ZMP violations and stance forces", "",
+              "| mode | solver failures | largest accepted ZMP violation, first step [m] | the same over "
+              "the horizon [m] | runs with a softened plan | median stance force chatter (successful runs) |",
+              "|---|---|---|---|---|---|"]
+    for label, s in stats.items():
+        def num(key, fmt):
+            return "-" if s.get(key) is None else format(s[key], fmt)
+        lines.append(f"| {label} | {s.get('solver_failures', '-')} | {num('mpc_zmp_violation_max_m', '.3f')} | "
+                     f"{num('mpc_zmp_violation_horizon_max_m', '.3f')} | {s.get('runs_with_mpc_slack', '-')} | "
+                     f"{num('stance_force_chatter_median', '.4f')} |")
     lines += ["", f"## Paired differences against {REFERENCE} (mode minus {REFERENCE}, same terrain)", "",
               "| mode | pairs | both succeeded | success rate difference | median landing force difference [N] "
               "| tracking RMS difference [rad] |", "|---|---|---|---|---|---|"]

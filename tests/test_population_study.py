@@ -71,7 +71,10 @@ def fake_run(cfg, out_dir, progress=True):
     force = {"high": 500.0, "variable": 400.0, "low": 300.0}[cfg.mode] + 100.0 * cfg.sim.friction
     landing_log(0.2, force).save(Path(out_dir) / LOG_NAME)
     return {"success": ok, "fell": not ok, "duration_s": cfg.duration, "peak_landing_force_N": force,
-            "joint_tracking_rms_rad": {"high": 0.006, "variable": 0.011, "low": 0.013}[cfg.mode]}
+            "joint_tracking_rms_rad": {"high": 0.006, "variable": 0.011, "low": 0.013}[cfg.mode],
+            "solver_failures": 0, "mpc_zmp_violation_max_m": 0.01 * cfg.sim.friction,
+            "mpc_zmp_violation_horizon_max_m": 0.02, "mpc_slack_active_fraction": 0.1 if up else 0.0,
+            "stance_force_chatter": 0.002}
 
 
 def test_population_study_writes_its_table_statistics_and_figures(tmp_path, monkeypatch):
@@ -108,6 +111,10 @@ def test_population_study_writes_its_table_statistics_and_figures(tmp_path, monk
     assert paired["low"]["success_rate_difference"]["value"] == pytest.approx(-1.0)
     md = (out / "population.md").read_text()
     assert "| high | 4 | 0 | 4 | 1.00 [" in md and "Paired differences against high" in md
+    # the jerk MPC's largest accepted ZMP violation over the mode's runs, and its softened plans
+    assert stats["high"]["mpc_zmp_violation_max_m"] == pytest.approx(0.01 * max(frictions))
+    assert stats["high"]["runs_with_mpc_slack"] == ups and stats["high"]["solver_failures"] == 0
+    assert f"| high | 0 | {0.01 * max(frictions):.3f} | 0.020 | {ups} | 0.0020 |" in md
     for name in ("population_success.png", "population_landing_forces.png", "population_tracking.png"):
         assert (out / name).stat().st_size > 1000
     table = (out / "results.csv").read_text().splitlines()
