@@ -140,21 +140,25 @@ class Params:
     """Soften Eq. 1a with one slack per step (module docstring), an addition to the paper.
     Default True; False solves the paper's hard QP over the jerks alone (its infeasible
     instances fail), a different generated solver (the cache key covers this field)."""
-    slack_l1: float = 1e4
-    """cost per m, rho_1: weight of the sum of the slacks (the exact L1 penalty). Exact where
-    it exceeds max_k sum_r nu_r, nu the multipliers of the hard problem's unit-normal rows
-    (module docstring). Measured on feasible instances: at most 71 on 600 random instances
+    slack_l1: float = 100.0
+    """cost per m, rho_1: weight of the sum of the slacks (the L1 penalty). Exact where it
+    exceeds max_k sum_r nu_r, nu the multipliers of the hard problem's unit-normal rows (module
+    docstring). Measured on feasible instances: at most 71 on 600 random instances
     (`random_instance`, two seeds), at most 3.5e2 on 800 instances recorded in closed loop
-    (every solve of 40 s on the built-in steps, variable and high modes); at most one row per
-    step was active at that maximum. Default 1e4, 28 times the largest measured, since
-    near-infeasible instances have larger multipliers; the KKT residuals stayed below 1e-10 at
-    1e4 (the slack enters the cost linearly). Range [1, 1e8]: below the measured multipliers the
-    penalty is no longer exact; above 1e8 the QP's data span more than DAQP's precision."""
-    slack_l2: float = 1.0
-    """cost per m^2, rho_2: weight of half the sum of the squared slacks. Default 1.0, as
-    beta: it makes the Hessian positive definite on the slacks (DAQP needs it) and leaves the
-    exactness of the L1 term unchanged (its gradient vanishes at s = 0). Range [1e-6, 1e8]: positive
-    (the Hessian), and as slack_l1 above."""
+    (every solve of 40 s on the built-in steps, variable and high modes). Default 100: exact on
+    the random instances; where a recorded instance's multiplier sum exceeds it, the plan leaves
+    the shrunk polygon by (nu - rho_1) / rho_2, under 3 mm. Measured in closed loop (the
+    robust-crawl round): with rho_1 = 1e4 (exact everywhere) the whole violation of an
+    infeasible instance sits on the plan's first step, 0.17 to 0.47 m, and variable mode fell on
+    4 of 4 population terrains (t000, t007, t009, t015 of seed 0) that it climbs with 100 and
+    rho_2 = 1e5 (3 of 4), which spread the violation over the steps. Range [1, 1e8]: above 1e8
+    the QP's data span more than DAQP's precision."""
+    slack_l2: float = 1e5
+    """cost per m^2, rho_2: weight of half the sum of the squared slacks. Default 1e5: above
+    rho_1 / (1 mm), so a violation beyond a millimetre costs more spread over several steps than
+    on one (see slack_l1); it also makes the Hessian positive definite on the slacks (DAQP needs
+    it) and leaves the L1 term's exactness unchanged (its gradient vanishes at s = 0). Range
+    [1e-6, 1e8]: positive (the Hessian), and as slack_l1 above."""
 
     def __post_init__(self):
         qp_build.validate_fields(
