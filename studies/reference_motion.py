@@ -139,7 +139,8 @@ def polish_least_squares(j, xd, lam, n_base, lo, hi, x, dual_lo, dual_hi, eq=Non
         c = np.vstack([e_mat, rows])
         d = np.concatenate([e_rhs, lo[act_lo], hi[act_hi]])
         kkt = np.block([[h2, c.T], [c, np.zeros((len(d), len(d)))]])
-        if np.linalg.matrix_rank(c) < len(d):
+        # (no rows: full rank; numpy 2.0's matrix_rank raises on an empty matrix)
+        if len(d) and np.linalg.matrix_rank(c) < len(d):
             return x, False  # degenerate active set: multipliers not unique
         sol = np.linalg.solve(kkt, np.concatenate([g2, d]))
         xp, nu = sol[:nv], sol[nv:][len(e_rhs):]

@@ -36,29 +36,31 @@ RUNS = {f"{scenario}_{terrain}_{mode}": (scenario, terrain, duration, mode)
                                                    ("walk", "steps", 3.0, ("high", "low", "variable")))
         for mode in modes}
 """name -> (scenario, terrain, duration [s], mode): a short stand, flat and steps walk per mode. The
-stand in mode variable is the stand in mode high (`RunConfig.mode`: standing has no stiffness QP;
-its log was the high stand's bit for bit), so it is not run."""
+stand in mode variable is the stand in mode high (`RunConfig.mode`: standing uses the high gains,
+it has no stiffness QP; its log was the high stand's bit for bit), so it is not run."""
 
 KEEP_EVERY = 10
 """Continuous channels are stored every 10th control tick (20 Hz at the 200 Hz control rate), in
-float32, which keeps the file near 300 kB; the discrete ones are stored at every tick. A change of
+float32, which keeps the file near 360 kB; the discrete ones are stored at every tick. A change of
 the controller moves the whole closed-loop trajectory, not single ticks."""
 
 # Tolerances, as fractions of each channel's scale (walk_compare.scale: its largest magnitude, at
-# least 1 in its unit). Measured (December 2026, x86-64 AMD EPYC, numpy 2.4.6 and 1.26.4, pin
-# 4.1.0, dartpy 6.20.0): the largest difference over the eight runs from the same runs with
+# least 1 in its unit). Measured (December 2026, x86-64 AMD EPYC, numpy 2.4.6, casadi 3.8.2, pin
+# 4.1.0, dartpy 6.20.0, gcc 12): the largest difference over the eight runs from the same runs with
 #  - the C physics, contact and stiffness kernels off (the Python paths: round-off apart),
 #  - OpenBLAS's kernels for another CPU (OPENBLAS_CORETYPE=Prescott, =Sandybridge),
 #  - every generated solver and kernel built with -march=haswell -ffp-contract=fast (fused
 #    multiply-adds, as another compiler's defaults could give),
-#  - all of these at once, numpy's SIMD dispatch off (NPY_DISABLE_CPU_FEATURES=X86_V3),
-#    OPENBLAS_NUM_THREADS=1 (these two left every channel bit for bit), numpy 1.26.4,
-# was at most 4.2e-9 of the scale (f_true), at most 2.6e-10 for every channel outside FORCES.
+#  - the kernels off, Prescott and numpy's SIMD dispatch off (NPY_DISABLE_CPU_FEATURES=X86_V3) at once,
+# was at most 4.2e-9 of the scale (f_true), at most 2.6e-10 for every channel outside FORCES;
+# numpy's SIMD dispatch off alone, OPENBLAS_NUM_THREADS=1 and numpy 2.0.0 (the oldest pyproject
+# allows) left every channel bit for bit.
 # Each tolerance is 1000 times the largest difference measured on its channels, rounded up to a
 # power of ten and no finer than 1e-6 (the float32 storage rounds to 6e-8 of the scale). A genuine
 # change moves the channels far more: pitch stiffness kp_high +1% moves the steps walks' base_pos by
 # 1.1e-3, com_des by 1.2e-4, f_true by 0.33 of their scales; the CoM MPC's jerk weight alpha +1%
-# moves com_des by 7.6e-4, tau by 0.38; the estimator's cutoff +1% moves f_est by 3.4e-3.
+# moves com_des by 7.6e-4, tau by 0.38; the estimator's cutoff +1% moves f_est by 3.4e-3. Each
+# fails every run that uses the changed value (test_reference_runs checks one of them).
 FORCES = ("f_des", "f_est", "f_true", "fz_true_mean", "fz_true_peak", "qd", "tau", "tau_ff", "storage_v")
 """Forces, torques and velocities: the contact's stiffness makes them the most sensitive to
 round-off (measured up to 4.2e-9 of their scale)."""
@@ -66,7 +68,8 @@ TOLERANCES = {**dict.fromkeys(("base_pos", "base_quat", "base_rpy", "com_pos", "
                                "feet_des", "q", "q_des", "qd_des", "kp", "kp_pitch", "kp_dot", "kc_z",
                                "e_tank", "tau_limit_slack"), 1e-6),
               **dict.fromkeys(FORCES, 1e-5)}
-"""channel -> tolerance, as a fraction of its scale (the measurements above)."""
+"""channel -> tolerance, as a fraction of its scale (the measurements above); a channel not listed
+gets assert_walks_agree's default, 1e-6."""
 
 SUMMARY_REL = 1e-5
 """Summary values (distance, peak forces, energies, ...) agree within 1e-5 of max(|value|, 1):
