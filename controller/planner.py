@@ -126,12 +126,12 @@ class PlannerParams:
     hold the robot, so a touchdown that comes late does not find it at the triangle's edge, and the
     diagonal foot keeps its load. Default 0.04 (= polygon_margin: the paper's single margin).
     Range [0, 0.2]: as polygon_margin."""
-    com_anchor_radius: float = 0.03
+    com_anchor_radius: float = 1e9
     """m. The jerk MPC's initial CoM position is the reference's, pulled back to within this
     distance of the measured CoM when they diverge (our addition, `vsloco.controller.com_plan`).
-    Default 0.03: above the 1 to 2 cm the CoM lags its plan in a steady crawl, far below the
-    5 to 20 cm a runaway plan reached. Range [0.001, 1e9]: 1e9 is the paper's plan from its own
-    reference state."""
+    Default 1e9: off, the paper's plan from its own reference state. Measured (the robust-crawl
+    round): at 0.03 the built-in steps walk fell at 30.6 s in variable mode and stalled in high
+    mode (`vsloco study paper`), while off all three modes climb them. Range [0.001, 1e9]."""
     step_up_reflex: bool = True
     """Place the foot once more after an early touchdown above the lift-off height (see the
     module doc). Default true; off, the FSM is the paper's."""
