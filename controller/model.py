@@ -104,19 +104,19 @@ class RobotModel:
         oMb = self.data.oMf[self.base_frame]
         return oMb.translation.copy(), oMb.rotation.copy()
 
-    def hip_positions(self) -> np.ndarray:
-        """4x3 hip-pitch joint positions (world): where each leg's reach is measured from."""
-        oMi, p = self.data.oMi, np.empty((4, 3))
-        for i, j in enumerate(self._hip_pitch):
+    def _joint_positions(self, joints) -> np.ndarray:
+        oMi, p = self.data.oMi, np.empty((len(joints), 3))
+        for i, j in enumerate(joints):
             p[i] = oMi[j].translation
         return p
 
+    def hip_positions(self) -> np.ndarray:
+        """4x3 hip-pitch joint positions (world): where each leg's reach is measured from."""
+        return self._joint_positions(self._hip_pitch)
+
     def ankle_positions(self) -> np.ndarray:
         """4x3 ankle-pitch joint positions (world): the end of the thigh and shin."""
-        oMi, p = self.data.oMi, np.empty((4, 3))
-        for i, j in enumerate(self._ankle_pitch):
-            p[i] = oMi[j].translation
-        return p
+        return self._joint_positions(self._ankle_pitch)
 
     def wheel_centres(self) -> np.ndarray:
         """4x3 wheel-centre positions (world)."""
