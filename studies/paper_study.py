@@ -61,7 +61,7 @@ SUMMARY = ("the comparative tests of Sec. 4.2 on the steps: variable, "
 """One line for `vsloco study --help`."""
 RUN_COUNT = len(RUNS)
 """Runs of the study with its defaults."""
-TYPICAL_TIME = "about 1 min with --jobs 2 (47 s measured)"
+TYPICAL_TIME = "about 1.5 min with --jobs 2 (75 s measured on the robust-crawl code)"
 """Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 
 
