@@ -131,7 +131,8 @@ class PlannerParams:
     distance of the measured CoM when they diverge (our addition, `vsloco.controller.com_plan`).
     Default 1e9: off, the paper's plan from its own reference state. Measured (the robust-crawl
     round): at 0.03 the built-in steps walk fell at 30.6 s in variable mode and stalled in high
-    mode (`vsloco study paper`), while off all three modes climb them. Range [0.001, 1e9]."""
+    mode (`vsloco study paper`), while off all three modes climb them. Range [0.001, 1e9]: 1e9
+    is off (farther than any walk goes)."""
     step_up_reflex: bool = True
     """Place the foot once more after an early touchdown above the lift-off height (see the
     module doc). Default true; off, the FSM is the paper's."""
