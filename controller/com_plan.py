@@ -9,14 +9,15 @@ a push, a body that sank) then runs away, and every later plan starts from a poi
 not at. The measured state alone would feed the IK's tracking error and the landings' jolts
 (about 1 cm at 10 Hz) into every plan, so only the position is pulled, and only as far as the
 radius: in a steady crawl the plan is the paper's, and a pushed or sunk robot is replanned from
-where it is. Between ticks the CoM reference is the MPC's triple integrator evaluated at
+where it is. Off by default (radius 1e9, see the field's docstring). Between ticks the CoM reference is the MPC's triple integrator evaluated at
 the control time (`reference`). The polygon margin (Eq. 1a) shrinks each support polygon, but
 never by more than half the centroid's distance to its nearest edge: a thin triangle (feet that
 landed inward) would otherwise vanish.
 
 The LIP is unstable (time constant sqrt(z/g) = 0.27 s): when the schedule changes late (a late
 touchdown, a step-up reflex) the reference CoM may be moving too fast for its ZMP to stay in
-its polygons. The jerk MPC softens Eq. 1a (`jerk_mpc.Params.soft_polygon`, an exact penalty):
+its polygons. The jerk MPC softens Eq. 1a (`jerk_mpc.Params.soft_polygon`, an L1 and quadratic
+penalty, exact where the hard problem's multipliers stay below `slack_l1`):
 it then returns the plan whose ZMP leaves the shrunk polygons least, and its `zmp_violation`
 says by how much (metres); where Eq. 1a can be met the plan is the hard one. Each accepted
 plan's largest violation is kept, over its first step (the part of the plan followed until
@@ -90,8 +91,7 @@ class CoMPlan:
                 Ai, bi = convex_halfplanes(sup, k)
                 edges = np.any(Ai != 0.0, axis=1)
                 depth = np.min(bi[edges] - Ai[edges] @ sup.mean(axis=0))
-                shrink = max(margin, planner.p.swing_margin) if len(sup) == 3 else margin
-                bi[edges] -= min(shrink, 0.5 * depth)
+                bi[edges] -= min(margin, 0.5 * depth)
                 polygons[key] = Ai, bi
             A[i * k:(i + 1) * k], b[i * k:(i + 1) * k] = polygons[key]
             zmp_ref[i] = ref

@@ -67,11 +67,12 @@ class StanceFootholds:
 
     def update(self, t: float, dt: float, contact: np.ndarray, measured: np.ndarray, swing_leg: int) -> None:
         """One control tick: settle, re-sync and search every stance foot (module docstring)."""
+        moved = np.linalg.norm(measured - self._anchor, axis=1) > SETTLE_RADIUS_M
         for leg in range(len(self.feet)):
             if leg == swing_leg:
                 continue
             foot = measured[leg]
-            if np.linalg.norm(foot - self._anchor[leg]) > SETTLE_RADIUS_M:
+            if moved[leg]:
                 self._anchor[leg], self._anchor_t[leg] = foot, t
             if contact[leg]:
                 self._lost_t[leg] = np.nan

@@ -140,7 +140,6 @@ class IKTaskStack:
         self.reach, self.ankle_above_foot = leg_reach(model, q0, gains.reach_knee)
         self.drop = 0.0
         """m. The CoM height reference's current lowering by the reach limit."""
-        self.drop_max = 0.0
 
     def resync(self, q: np.ndarray) -> None:
         """Re-sync the internal model with the measured configuration (Sec. 2.1.1)."""
@@ -194,7 +193,6 @@ class IKTaskStack:
         need = min(need, self.gains.reach_drop_max)
         tau = REACH_DOWN_TAU if need > self.drop else self.gains.reach_tau
         self.drop += min(self.dt / tau, 1.0) * (need - self.drop)
-        self.drop_max = max(self.drop_max, self.drop)
         return self.drop
 
     def step(self, com: np.ndarray, com_z_ref: float, feet_ref: np.ndarray, feet_vel: np.ndarray,

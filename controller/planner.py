@@ -120,12 +120,6 @@ class PlannerParams:
     """m. Safety margin of the ZMP inside each support polygon (Eq. 1a). Default 0.04.
     Range [0, 0.2]: a support triangle of feet 0.9 m by 0.44 m apart has an inscribed circle of
     0.17 m radius, so no ZMP region is left inside a larger margin."""
-    swing_margin: float = 0.04
-    """m. Margin of the ZMP inside the support triangle of a swing (Eq. 1a), when larger than
-    polygon_margin (our addition): the plan then keeps the CoM deeper inside the three feet that
-    hold the robot, so a touchdown that comes late does not find it at the triangle's edge, and the
-    diagonal foot keeps its load. Default 0.04 (= polygon_margin: the paper's single margin).
-    Range [0, 0.2]: as polygon_margin."""
     com_anchor_radius: float = 1e9
     """m. The jerk MPC's initial CoM position is the reference's, pulled back to within this
     distance of the measured CoM when they diverge (our addition, `vsloco.controller.com_plan`).

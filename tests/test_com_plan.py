@@ -18,7 +18,7 @@ THIN = np.array([[0.3, 0.01], [-0.3, 0.01], [0.0, -0.01]])   # centroid 1.3 cm f
 
 def planner(support, margin=0.02, anchor=np.inf):
     """A stand-in planner with the same support polygon at every MPC step."""
-    return SimpleNamespace(p=SimpleNamespace(polygon_margin=margin, swing_margin=0.0, com_anchor_radius=anchor),
+    return SimpleNamespace(p=SimpleNamespace(polygon_margin=margin, com_anchor_radius=anchor),
                            horizon_support=lambda t, dt, n: [(support, SQUARE, support.mean(axis=0))] * n)
 
 

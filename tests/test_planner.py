@@ -103,11 +103,7 @@ def test_early_touchdown_truncates_the_swing_at_the_contact():
 
 def test_late_touchdown_searches_downward_at_constant_speed():
     p = PlannerParams(corner_reflex=False)  # the paper's late touchdown (the reflex: below)
-    planner = CrawlPlanner(p, FEET, goal_x=5.0)
-    t = run_until(planner, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
-    leg = planner.swing_leg
-    no_contact = lambda t: np.array([i != leg for i in range(4)])
-    t = run_until(planner, t, p.t_all_stance + p.t_swing + 0.2, no_contact)
+    planner, t, leg, _ = start_search(p)
     assert planner.phase == CONTACT_SEARCH
     pos, vel = planner.feet_reference(t)
     assert np.isclose(vel[leg, 2], -p.search_speed) and pos[leg, 2] < 0.0
