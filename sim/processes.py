@@ -64,8 +64,15 @@ class Signals:
         self.defer = defer
         self.signum = 0
         self._old: dict = {}
+        self._pid = os.getpid()
 
     def _handle(self, signum, frame) -> None:
+        if os.getpid() != self._pid:
+            # a child forked while this was entered, before its own handlers are set
+            # (`start_child`): SIGINT is its parent's to act on, SIGTERM ends it
+            if signum != signal.SIGINT:
+                os._exit(128 + signum)
+            return
         if _tree["first"]:
             return  # the first one is being handled
         _tree["first"] = self.signum = signum
@@ -74,6 +81,7 @@ class Signals:
 
     def __enter__(self) -> "Signals":
         if threading.current_thread() is threading.main_thread():
+            self._pid = os.getpid()
             self._old = {s: signal.signal(s, self._handle) for s in SIGNALS}
             _tree["depth"] += 1
         return self
@@ -178,8 +186,9 @@ def die_with_parent(signum: int = signal.SIGTERM) -> None:
         pass
 
 
-def _child_main(parent: int, death_signal: int, target: Callable, args: tuple) -> None:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+def _child_main(parent: int, death_signal: int, ignore_sigint: bool, target: Callable,
+                args: tuple) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN if ignore_sigint else signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _tree.update(depth=0, first=0)
     die_with_parent(death_signal)
@@ -189,10 +198,16 @@ def _child_main(parent: int, death_signal: int, target: Callable, args: tuple) -
 
 
 def start_child(ctx: Any, target: Callable, args: tuple = (), name: str | None = None,
-                death_signal: int = signal.SIGTERM):
+                death_signal: int = signal.SIGTERM, ignore_sigint: bool = False):
     """Start `target(*args)` in a daemonic process of the multiprocessing context `ctx` that
-    gets `death_signal` when this process ends; returns the started Process."""
-    proc = ctx.Process(target=_child_main, args=(os.getpid(), int(death_signal), target, args),
+    gets `death_signal` when this process ends; returns the started Process. With
+    `ignore_sigint` the child ignores Ctrl-C (the parent decides). Until the child has set its
+    own handlers, a signal it gets from the parent's group runs the inherited `Signals` handler,
+    which knows it is in a child: SIGINT ignored, SIGTERM ends it, never a traceback. (Blocking
+    the signals across the fork instead would send the parent's to another of its threads, where
+    CPython 3.11 may never act on them.)"""
+    proc = ctx.Process(target=_child_main,
+                       args=(os.getpid(), int(death_signal), bool(ignore_sigint), target, args),
                        daemon=True, name=name)
     proc.start()
     return proc

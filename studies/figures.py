@@ -110,9 +110,7 @@ GIF_NAME = "walk.gif"
 
 
 def _gif_child(conn, log_path: Path, gif_path: Path) -> None:
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent decides
-    try:
+    try:  # Ctrl-C reaches the whole group: ignored here (start_child), the parent decides
         from vsloco.studies.animation import make_gif
         make_gif(log_path, gif_path)
     except BaseException as exc:  # sent to the parent, raised there
@@ -136,7 +134,7 @@ class _GifProcess:
         self.path = gif_path
         self.conn, child = ctx.Pipe(duplex=False)
         self.proc = start_child(ctx, _gif_child, (child, log_path, gif_path), name="vsloco-gif",
-                                death_signal=signal.SIGKILL)
+                                death_signal=signal.SIGKILL, ignore_sigint=True)
         child.close()
 
     def result(self) -> Path:

@@ -80,6 +80,28 @@ def test_a_deferred_signal_is_only_recorded():
     assert signals.signum == signal.SIGTERM  # the first one
 
 
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork only")
+@pytest.mark.parametrize("signum, status", [(signal.SIGINT, 0), (signal.SIGTERM, 128 + signal.SIGTERM)])
+def test_a_child_forked_inside_signals_is_not_handled_as_its_parent(signum, status):
+    """A child forked while `Signals` is entered, signalled before it sets its own handlers (a
+    signal to the group as `start_child` starts it): SIGINT is ignored there (no Interrupted, so
+    no traceback from multiprocessing's bootstrap) and SIGTERM ends it with 128 + 15."""
+    with Signals():
+        pid = os.fork()
+        if pid == 0:  # the child: the parent's handler is still installed
+            code = 1
+            try:
+                os.kill(os.getpid(), signum)
+                time.sleep(0.05)  # the handler runs here
+                code = 0
+            except BaseException:
+                code = 3
+            finally:
+                os._exit(code)
+        _, raw = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(raw) == status
+
+
 def test_a_child_dies_with_its_parent(tmp_path):
     code = ("import multiprocessing as mp, signal, time\n"
             "from vsloco.sim.processes import start_child\n"
