@@ -10,8 +10,8 @@ row, so each entity holds exactly as many frames as the log has rows.
 
 3D (entity paths under `world/`, world frame, z up, metres):
 - `world/robot/<link>`: one entity per URDF link, its pose in the world (Transform3D, translation
-  and quaternion x y z w) from the logged base state and joint angles `q`, by forward kinematics
-  of the URDF's joint tree (`link_poses`). The shapes are the description's own boxes,
+  and quaternion x y z w) from the logged base state and joint angles `q`: pinocchio's frame
+  placements of the controller's model (`link_poses`; the replay has no kinematics of its own). The shapes are the description's own boxes,
   cylinders and spheres (the wheel spheres); a link the description gives no shape is drawn
   as a capsule from its origin to its child joint, and the pelvis as a box over the hip mounts.
   The legs take their colour per leg; the swing leg (`swing_leg`) is drawn highlighted.
@@ -50,7 +50,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, WHEEL_RADIUS, joint_names
+from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, WHEEL_RADIUS
 
 REPLAY_NAME = "replay.rrd"
 TIMELINE = "sim_time"
@@ -92,35 +92,10 @@ def rerun_module():
 # --------------------------------------------------------------------------- kinematics
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products of quaternions (x, y, z, w), broadcast over leading axes."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
-
-
-def _qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """v rotated by unit quaternions q (x, y, z, w)."""
-    u, w = q[..., :3], q[..., 3:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    half = 0.5 * np.asarray(angle)[..., None]
-    return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=-1)
-
-
 def _rpy_quat(rpy) -> np.ndarray:
-    """URDF rpy (fixed axes x, then y, then z) as a quaternion."""
-    r, p, y = rpy
-    qx = _axis_angle(np.array([1.0, 0, 0]), r)
-    qy = _axis_angle(np.array([0, 1.0, 0]), p)
-    qz = _axis_angle(np.array([0, 0, 1.0]), y)
-    return _qmul(qz, _qmul(qy, qx))
+    """URDF rpy (fixed axes x, then y, then z) as a quaternion x, y, z, w (pinocchio's)."""
+    import pinocchio as pin
+    return np.asarray(pin.Quaternion(pin.rpy.rpyToMatrix(np.asarray(rpy, float))).coeffs(), float)
 
 
 def _z_to(d: np.ndarray) -> np.ndarray:
@@ -151,7 +126,7 @@ class Shape:
 
 @dataclass(frozen=True)
 class Link:
-    """One URDF link and the joint from its parent, as the forward kinematics reads them."""
+    """One URDF link as the replay draws it (its pose comes from pinocchio's frame of the same name)."""
 
     name: str
     """The link's (and its pinocchio frame's) name."""
@@ -159,14 +134,6 @@ class Link:
     """Parent link; None for the root (the floating base)."""
     joint: str | None
     """The joint from the parent (None for the root)."""
-    joint_type: str = "fixed"
-    """URDF joint type: revolute, continuous or fixed."""
-    origin_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """m. Joint origin in the parent link's frame (URDF origin xyz)."""
-    origin_quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
-    """-. Joint origin orientation (URDF origin rpy) as a quaternion x, y, z, w."""
-    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    """-. Joint axis in the joint frame (URDF axis; its default is x when absent)."""
     leg: int = -1
     """Leg of the link (0..3 = LF RF LB RB), -1 for the base."""
     shapes: tuple[Shape, ...] = field(default_factory=tuple)
@@ -232,42 +199,32 @@ def urdf_links(urdf: str) -> list[Link]:
         if joint is None:
             out.append(Link(name, None, None, shapes=tuple(shapes)))
         else:
-            o = joint.find("origin")
-            axis = joint.find("axis")
-            jname = joint.get("name")
-            leg = leg_of.get(jname, leg)
-            out.append(Link(
-                name, joint.find("parent").get("link"), jname, joint.get("type"),
-                _floats(o.get("xyz") if o is not None else None, (0.0, 0.0, 0.0)),
-                tuple(_rpy_quat(_floats(o.get("rpy") if o is not None else None, (0.0, 0.0, 0.0)))),
-                _floats(axis.get("xyz") if axis is not None else None, (1.0, 0.0, 0.0)),
-                leg, tuple(shapes)))
+            leg = leg_of.get(joint.get("name"), leg)
+            out.append(Link(name, joint.find("parent").get("link"), joint.get("name"), leg, tuple(shapes)))
         order.extend((k.find("child").get("link"), leg) for k in kids)
     return out
 
 
-def link_poses(links: list[Link], base_pos: np.ndarray, base_quat: np.ndarray, q: np.ndarray,
-               names: list[str] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def link_poses(links: list[Link], base_pos: np.ndarray, base_quat: np.ndarray,
+               q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World pose of every link at every row: {link: (positions (N, 3), quaternions (N, 4) x y z
-    w)}. `base_pos`, `base_quat` (x y z w) the root's pose per row, `q` (N, n) the joint angles
-    in the order of `names` (default: the project's actuated joints)."""
-    names = joint_names() if names is None else names
-    col = {n: i for i, n in enumerate(names)}
+    w)}, from pinocchio's frame placements of the controller's model (`RobotModel`, nominal
+    description). `base_pos`, `base_quat` (x y z w) the root's pose per row, `q` (N, 20) the
+    joint angles in the project's order (the log's `q`)."""
+    import pinocchio as pin
+    from vsloco.controller.model import RobotModel
+    robot = RobotModel()
+    m, d = robot.model, robot.data
+    frames = [(link.name, m.getFrameId(link.name)) for link in links]
     base_quat = base_quat / np.linalg.norm(base_quat, axis=1, keepdims=True)
-    poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for link in links:
-        if link.parent is None:
-            poses[link.name] = (np.asarray(base_pos, float), base_quat)
-            continue
-        p_par, q_par = poses[link.parent]
-        pos = p_par + _qrot(q_par, np.array(link.origin_pos))
-        rot = _qmul(q_par, np.array(link.origin_quat))
-        if link.joint_type in ("revolute", "continuous"):
-            axis = np.array(link.axis) / np.linalg.norm(link.axis)
-            rot = _qmul(rot, _axis_angle(axis, q[:, col[link.joint]]))
-        elif link.joint_type != "fixed":
-            raise ValueError(f"URDF joint {link.joint!r}: type {link.joint_type!r} is not drawn")
-        poses[link.name] = (pos, rot)
+    n = len(q)
+    poses = {name: (np.empty((n, 3)), np.empty((n, 4))) for name, _ in frames}
+    for row in range(n):
+        pin.framesForwardKinematics(m, d, np.concatenate([base_pos[row], base_quat[row], q[row]]))
+        for name, fid in frames:
+            pose = d.oMf[fid]
+            poses[name][0][row] = pose.translation
+            poses[name][1][row] = pin.Quaternion(pose.rotation).coeffs()
     return poses
 
 

@@ -131,26 +131,6 @@ def test_link_poses_equal_pinocchio_forward_kinematics(run):
     assert worst < 1e-6, worst
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_urdf_forward_kinematics_matches_pinocchio_at_random_configurations(seed):
-    from vsloco.controller.model import RobotModel
-    model = RobotModel()
-    rng = np.random.default_rng(seed)
-    n = 16
-    quat = rng.normal(size=(n, 4))
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    base, joints = rng.uniform(-2, 2, (n, 3)), rng.uniform(model.q_min, model.q_max, (n, 20))
-    links = replay.urdf_links(replay.robot_urdf())
-    poses = replay.link_poses(links, base, quat, joints)
-    for k in range(n):
-        model.update(np.concatenate([base[k], quat[k], joints[k]]), np.zeros(26))
-        for link in links:
-            pose = model.data.oMf[model.model.getFrameId(link.name)]
-            p, qk = poses[link.name][0][k], poses[link.name][1][k]
-            np.testing.assert_allclose(p, pose.translation, atol=1e-12)
-            np.testing.assert_allclose(_matrix(qk), pose.rotation, atol=1e-12)
-
-
 def test_swing_leg_is_highlighted_while_it_swings(run):
     log, _, _, rrd = run
     swing = np.nan_to_num(log["swing_leg"], nan=-1).astype(int)
