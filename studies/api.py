@@ -10,7 +10,7 @@
 
 Thin wrappers over what the CLI uses: `config_io.load_run_config` (the file, then the overrides,
 resolved by `sim.resolve`), `sim.runner.run`, each study's runner as registered in
-`cli.STUDIES`, and the sweep's results table (`sweep.results_frame`). docs/api.md has the
+`experiments.STUDIES`, and the sweep's results table (`sweep.results_frame`). docs/api.md has the
 runnable example. Bad input raises a ValueError whose message is one line, naming the key, the
 flag or the folder.
 """
@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
@@ -99,7 +98,7 @@ def run(cfg: RunConfig, out_dir: Path | str | None = None, progress: bool = Fals
 
 def studies() -> tuple[str, ...]:
     """The names `sweep` takes (`vsloco study --help` says what each does)."""
-    from vsloco.studies.cli import STUDIES
+    from vsloco.studies.experiments import STUDIES
     return tuple(STUDIES)
 
 
@@ -111,12 +110,12 @@ def sweep(name: str, out_dir: Path | str, base: RunConfig | None = None, *, jobs
     `flags`: the study's own flags (`quick=True`, `modes=["high"]`, `n=5`, `reference=DIR`:
     its CLI_FLAGS); `figures`: the study's figures; `run_figures`: each run's own. A folder
     holding a sweep already resumes it (its complete runs are kept)."""
-    from vsloco.studies.cli import STUDIES
+    from vsloco.studies.experiments import STUDIES, study_module
     from vsloco.studies.sweep import SweepOptions, results_frame
     if name not in STUDIES:
         raise ValueError(f"study {name!r}: unknown (known: {', '.join(STUDIES)})")
-    module_name, runner_name = STUDIES[name]
-    module = importlib.import_module(f"vsloco.studies.{module_name}")
+    runner_name = STUDIES[name][1]
+    module = study_module(name)
     takes = getattr(module, "CLI_FLAGS", ())
     unknown = sorted(set(flags) - set(takes))
     if unknown:

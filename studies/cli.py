@@ -35,6 +35,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, Collection, Sequence
 
+from vsloco.studies.experiments import STUDIES, study_module  # the registry (no study imported)
+
 PROG = "vsloco"
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -553,19 +555,19 @@ def cmd_falls(args: argparse.Namespace) -> int:
     for d in args.dirs:
         if not d.is_dir():
             return _fail(f"DIR: {d} is not a folder")
-    from vsloco.studies import falls_study
-    if not falls_study.run_folders(args.dirs):
+    from vsloco.studies import fall_causes
+    if not fall_causes.run_folders(args.dirs):
         return _fail(f"DIR: no run folder (log.npz and summary.json) under {' '.join(map(str, args.dirs))}")
     out = args.out if args.out is not None else args.dirs[0]
     if out.exists() and not out.is_dir():
         return _fail(f"--out: {out} is not a folder")
     from vsloco.sim.runlog import DamagedFileError
     try:
-        data = falls_study.collect(args.dirs)  # a damaged log or summary: one line naming it
+        data = fall_causes.collect(args.dirs)  # a damaged log or summary: one line naming it
     except DamagedFileError as exc:
         return _fail(str(exc))
     try:
-        falls_study.write_falls(args.dirs, out, data=data)
+        fall_causes.write_falls(args.dirs, out, data=data)
     except OSError as exc:
         return _fail(f"--out: cannot write into {out}: {exc.strerror or exc}")
     return 0
@@ -692,20 +694,6 @@ def cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-STUDIES = {
-    "paper": ("paper_study", "run_paper_study"),
-    "steps-offsets": ("robustness_study", "run_steps_offsets"),
-    "late-swing": ("late_swing_study", "run_late_swing"),
-    "population": ("population_study", "run_population"),
-    "contact-stiffness": ("contact_stiffness_study", "run_contact_stiffness"),
-    "allocation": ("allocation_study", "run_allocation"),
-    "tank": ("tank_study", "run_tank_study"),
-    "step-height": ("step_height_study", "run_step_height"),
-}
-"""Study name -> (module of vsloco.studies, its runner); modules are imported when run. A module
-declares FIXED_KEYS (the configuration keys it sets itself), and may declare CLI_FLAGS (which of
-STUDY_FLAGS it takes, passed to its runner as keyword arguments) and check_cli(**flags) (raises
-StudyInputError before anything runs)."""
 STUDY_NAMES = tuple(STUDIES)
 """Known studies, listed here so bad names fail fast."""
 STUDY_FLAGS = ("n", "quick", "modes", "reference")
@@ -713,7 +701,7 @@ STUDY_FLAGS = ("n", "quick", "modes", "reference")
 
 
 def _study(name: str) -> ModuleType:
-    return importlib.import_module(f"vsloco.studies.{STUDIES[name][0]}")
+    return study_module(name)
 
 
 def study_listing() -> str:

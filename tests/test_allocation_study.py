@@ -9,7 +9,7 @@ import pytest
 
 from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import RunLog
-from vsloco.studies import allocation_study as study
+from vsloco.studies.experiments import allocation_study as study
 from vsloco.studies.config_io import load_config
 
 

@@ -379,7 +379,7 @@ def test_study_help_lists_each_study_from_its_module(capsys):
     assert cli.main(["study", "--help"]) == 0
     out = capsys.readouterr().out
     for name, (module_name, _) in cli.STUDIES.items():
-        module = importlib.import_module(f"vsloco.studies.{module_name}")
+        module = importlib.import_module(f"vsloco.studies.experiments.{module_name}")
         assert isinstance(module.RUN_COUNT, int) and module.RUN_COUNT > 0
         line = next(line for line in out.splitlines() if line.split()[:1] == [name])
         assert module.SUMMARY in line
@@ -389,8 +389,9 @@ def test_study_help_lists_each_study_from_its_module(capsys):
 def test_study_run_counts_are_the_studies_plans():
     """RUN_COUNT, as listed, against each study's own plan with the defaults."""
     from vsloco.sim.config import RunConfig
-    from vsloco.studies import (allocation_study, contact_stiffness_study, late_swing_study, paper_study,
-                                population_study, robustness_study, step_height_study, tank_study)
+    from vsloco.studies.experiments import (allocation_study, contact_stiffness_study, late_swing_study,
+                                            paper_study, population_study, robustness_study,
+                                            step_height_study, tank_study)
     base = RunConfig()
     for module in (allocation_study, contact_stiffness_study, late_swing_study, paper_study, tank_study):
         assert module.RUN_COUNT == len(module.study_configs(base)), module.__name__

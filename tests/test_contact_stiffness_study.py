@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies import contact_stiffness_study as study
+from vsloco.studies.experiments import contact_stiffness_study as study
 from vsloco.studies.config_io import load_config
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import LOG_NAME, RunLog
-from vsloco.studies import late_swing_study
+from vsloco.studies.experiments import late_swing_study
 
 DT = 0.005
 

@@ -8,7 +8,8 @@ import pytest
 
 from test_runlog import write_synthetic_log
 from vsloco.sim.config import RunConfig
-from vsloco.studies import cli, paper_study
+from vsloco.studies import cli
+from vsloco.studies.experiments import paper_study
 
 
 def test_the_four_runs_are_the_papers():
@@ -56,7 +57,7 @@ def test_study_writes_the_comparison(monkeypatch, tmp_path, capsys):
 
 
 def test_paper_checks_follow_the_measured_rows():
-    from vsloco.studies.paper_study import paper_checks
+    from vsloco.studies.experiments.paper_study import paper_checks
     rows = {"variable": {"success": True, "peak_touchdown_force_N": 560.0, "joint_tracking_rms_rad": 0.006,
                          "min_tank_energy_J": 1.2, "passivity_ok": True},
             "high": {"success": True, "peak_touchdown_force_N": 710.0, "joint_tracking_rms_rad": 0.005},
@@ -79,7 +80,7 @@ def test_paper_checks_follow_the_measured_rows():
 
 def test_shifted_steps_terrain_matches_the_builtin_and_moves_with_the_offset(tmp_path):
     from vsloco.sim.terrain import get_terrain
-    from vsloco.studies.robustness_study import shifted_steps_toml
+    from vsloco.studies.experiments.robustness_study import shifted_steps_toml
     builtin = get_terrain("steps")
     for offset in (0.0, 0.07):
         path = tmp_path / f"t{offset}.toml"
@@ -92,7 +93,7 @@ def test_shifted_steps_terrain_matches_the_builtin_and_moves_with_the_offset(tmp
 def test_steps_offsets_study_runs_each_shift_and_counts_successes(tmp_path, monkeypatch):
     from vsloco.sim import runner
     from vsloco.sim.config import RunConfig
-    from vsloco.studies import robustness_study
+    from vsloco.studies.experiments import robustness_study
     from vsloco.studies.config_io import load_config
 
     def fake_run(cfg, out_dir, progress=True):  # runs in a sweep worker process
@@ -111,7 +112,7 @@ def test_steps_offsets_study_runs_each_shift_and_counts_successes(tmp_path, monk
 
 
 def test_forces_of_a_run_that_fell_are_not_compared():
-    from vsloco.studies.paper_study import paper_checks
+    from vsloco.studies.experiments.paper_study import paper_checks
     rows = {"variable": {"success": True, "peak_touchdown_force_N": 500.0, "joint_tracking_rms_rad": 0.01},
             "high": {"success": False, "peak_touchdown_force_N": 3000.0, "joint_tracking_rms_rad": 0.05}}
     checks = {c["check"].split(" (")[0]: c for c in paper_checks(rows)}
@@ -121,7 +122,7 @@ def test_forces_of_a_run_that_fell_are_not_compared():
 
 def test_offsets_that_put_a_wheel_inside_the_riser_are_refused():
     from vsloco.sim.config import RunConfig
-    from vsloco.studies.robustness_study import OFFSETS_M, check_offset, run_steps_offsets
+    from vsloco.studies.experiments.robustness_study import OFFSETS_M, check_offset, run_steps_offsets
     for offset in OFFSETS_M:
         check_offset(offset, RunConfig().controller.stance_foot_x)   # the default sweep is valid
     with pytest.raises(ValueError, match="offset -0.100"):

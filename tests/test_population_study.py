@@ -10,7 +10,8 @@ import pytest
 
 from test_late_swing_study import landing_log
 from vsloco.sim.runlog import LOG_NAME
-from vsloco.studies import cli, population_study as pop
+from vsloco.studies import cli
+from vsloco.studies.experiments import population_study as pop
 from vsloco.studies.config_io import load_config
 from vsloco.studies.statistics import wilson_interval
 

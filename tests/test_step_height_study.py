@@ -13,7 +13,8 @@ from vsloco.controller.robot_description import WHEEL_RADIUS
 from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import LOG_NAME, RunLog
 from vsloco.sim.terrain import get_terrain
-from vsloco.studies import cli, step_height_study as sh
+from vsloco.studies import cli
+from vsloco.studies.experiments import step_height_study as sh
 from vsloco.studies.config_io import load_config
 from vsloco.studies.statistics import wilson_interval
 

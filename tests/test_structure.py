@@ -10,11 +10,16 @@ MAX_FUNCTION_LINES = 60
 
 
 def _modules() -> dict[str, Path]:
-    """Dotted module name -> file, every module of the package."""
+    """Dotted module name -> file, every module of the package (subpackages such as
+    studies/experiments/ too)."""
     out = {}
     for folder, package in LAYERS.items():
-        for path in sorted((ROOT / folder).glob("*.py")):
-            out[package if path.stem == "__init__" else f"{package}.{path.stem}"] = path
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            parts = path.relative_to(ROOT / folder).with_suffix("").parts
+            if ".venv" in parts or "__pycache__" in parts:
+                continue
+            dotted = ".".join((package, *parts))
+            out[dotted.removesuffix(".__init__")] = path
     return out
 
 
@@ -97,6 +102,7 @@ def test_the_cycle_check_finds_cycles():
 
 def test_the_checks_see_the_package():
     assert len(MODULES) > 40 and "vsloco.sim.runner" in MODULES
+    assert "vsloco.studies.experiments.paper_study" in MODULES
     runner_imports = {m for m, _, _ in _imports(MODULES["vsloco.sim.runner"])}
     assert "vsloco.controller.walk" in runner_imports
 

@@ -11,7 +11,7 @@ import pytest
 from vsloco.formulations.stiffness_qp import tank_update
 from vsloco.sim.config import RunConfig
 from vsloco.sim.runlog import LOG_NAME, RunLog
-from vsloco.studies import tank_study
+from vsloco.studies.experiments import tank_study
 from vsloco.studies.config_io import load_config
 
 DT, E_MAX, N = 0.005, 5.0, 400

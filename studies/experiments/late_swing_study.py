@@ -32,6 +32,8 @@ to the stance value, and the stance value 3e4 itself (no softening)."""
 FIXED_KEYS = ("scenario", "mode", "controller.cartesian_stiffness.kz_late_swing",
               "controller.cartesian_stiffness.target")
 """Configuration keys the study sets per run (the target is "absolute": the study sweeps N/m)."""
+PAGE = "late_swing.md"
+"""The study's results page in its folder (beside late_swing.json); `vsloco report` publishes it."""
 SUMMARY = ("the variable mode at three late-swing z-stiffnesses, and "
            "fixed high, on the steps: touchdown forces and tracking")
 """One line for `vsloco study --help`."""
@@ -127,7 +129,7 @@ def run_late_swing(base: RunConfig, out_dir: Path | str, progress: bool = True, 
                        "median_landing_force_N": summary.get("median_landing_force_N"),
                        "median_landing_descent_m_s": summary.get("median_landing_descent_m_s"),
                        "run_dir": label, "status": result.rows[label]["status"]}
-    md, js = out_dir / "late_swing.md", out_dir / "late_swing.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(late_swing_markdown(rows, base.terrain), encoding="utf-8")
     js.write_text(json.dumps(jsonable({"terrain": base.terrain, "runs": rows}), indent=2) + "\n",
                   encoding="utf-8")

@@ -68,6 +68,8 @@ VARIANTS = {"tank": True, "no_tank": False}
 """Variant -> stiffness_qp.tank_rows."""
 FIXED_KEYS = ("scenario", "mode", "terrain", "stiffness_qp.tank_rows")
 """Configuration keys the study sets per run."""
+PAGE = "tank.md"
+"""The study's results page in its folder (beside tank.json); `vsloco report` publishes it."""
 SUMMARY = ("the variable mode under pushes with and without the "
            "tank rows (Eq. 18e): the passivity guarantee on runs")
 """One line for `vsloco study --help`."""
@@ -444,7 +446,7 @@ def run_tank_study(base: RunConfig, out_dir: Path | str, progress: bool = True, 
             for label, (variant, phase, cfg) in plan.items()}
     summary = variant_summary(rows)
     cfg0 = next(iter(plan.values()))[2]
-    md, js = out_dir / "tank.md", out_dir / "tank.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(tank_markdown(rows, cfg0, summary), encoding="utf-8")
     _write_json(js, rows, summary, cfg0, list(dict.fromkeys(r["phase_s"] for r in rows.values())))
     files = [md, js, result.table]

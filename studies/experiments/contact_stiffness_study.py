@@ -25,6 +25,8 @@ CONTACT_MODEL = "compliant"
 
 FIXED_KEYS = ("scenario", "mode", "terrain", "sim.contact.model", "sim.contact.stiffness")
 """Configuration keys the study sets per run."""
+PAGE = "contact_stiffness.md"
+"""The study's results page in its folder (beside contact_stiffness.json); `vsloco report` publishes it."""
 SUMMARY = "high and variable up the steps at three compliant-contact stiffnesses: landing forces"
 """One line for `vsloco study --help`."""
 RUN_COUNT = len(STIFFNESSES_N_M) * len(MODES)
@@ -120,7 +122,7 @@ def run_contact_stiffness(base: RunConfig, out_dir: Path | str, progress: bool =
         rows[label] = {"mode": cfg.mode, "contact_stiffness_N_m": cfg.sim.contact.stiffness,
                        "status": result.rows[label]["status"], "error": result.rows[label]["error"],
                        **{key: summary.get(key) for key in COLUMNS}, "run_dir": label}
-    md, js = out_dir / "contact_stiffness.md", out_dir / "contact_stiffness.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(contact_stiffness_markdown(rows), encoding="utf-8")
     js.write_text(json.dumps(jsonable({"terrain": "steps", "contact_model": CONTACT_MODEL,
                                         "stiffnesses_N_m": STIFFNESSES_N_M, "runs": rows}), indent=2) + "\n",

@@ -28,6 +28,8 @@ START_CLEARANCE_M = 0.02
 
 FIXED_KEYS = ("scenario", "terrain", "distance")
 """Configuration keys the study sets per run."""
+PAGE = "robustness.md"
+"""The study's results page in its folder (beside robustness.json); `vsloco report` publishes it."""
 SUMMARY = "the steps shifted along x by -5 to +15 cm: how success depends on where the blind footholds fall"
 """One line for `vsloco study --help`."""
 RUN_COUNT = len(OFFSETS_M)
@@ -110,7 +112,7 @@ def run_steps_offsets(base: RunConfig, out_dir: Path | str, progress: bool = Tru
         summary = result.summaries[run.label] or {}
         rows[run.label] = {"offset_m": offset, **{key: summary.get(key) for key in COLUMNS},
                            "run_dir": run.label, "status": result.rows[run.label]["status"]}
-    md, js = out_dir / "robustness.md", out_dir / "robustness.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(robustness_markdown(rows, base.mode), encoding="utf-8")
     wins = sum(bool(r.get("success")) for r in rows.values())
     js.write_text(json.dumps(jsonable({"mode": base.mode, "runs": rows, "succeeded": wins,

@@ -48,7 +48,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from vsloco.sim.config import RunConfig
-from vsloco.studies.population_study import MODES
+from vsloco.studies.experiments.population_study import MODES
 from vsloco.studies.statistics import wilson_interval
 from vsloco.studies.sweep import StudyInputError, SweepOptions, SweepRun, markdown_table, run_sweep
 
@@ -82,6 +82,8 @@ HALF = 0.5
 FIXED_KEYS = ("scenario", "mode", "terrain", "distance", "planner.touchdown_adaptation",
               "sim.torque_noise_std")
 """Configuration keys the study sets per run (a --set of them is refused); --seed moves the seeds."""
+PAGE = "step_height.md"
+"""The study's results page in its folder (beside step_height.json); `vsloco report` publishes it."""
 SUMMARY = "success against the height of one step up or down (2 to 16 cm), per mode"
 """One line for `vsloco study --help`."""
 RUN_COUNT = len(DEFAULT_MODES) * len(DIRECTIONS) * len(HEIGHTS_M) * N_SHIFTS * N_SEEDS
@@ -452,7 +454,7 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
             "riser_x_m": RISER_X_M, "goal_past_riser_m": GOAL_PAST_RISER_M,
             "torque_noise_std_Nm": TORQUE_NOISE_STD_NM, "foot_level_tolerance_m": FOOT_LEVEL_TOLERANCE_M,
             "duration_limit_s": base.duration}
-    md, js = out_dir / "step_height.md", out_dir / "step_height.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(step_height_markdown(stats, plan, meta), encoding="utf-8")
     cells = [{"mode": m, "direction": d, "height_m": h, "height_over_leg": h / leg, **c}
              for m, by_d in stats["cells"].items() for d, by_h in by_d.items() for h, c in by_h.items()]

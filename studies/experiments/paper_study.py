@@ -56,6 +56,8 @@ COMPARED = ("variable", "high", "low")
 
 FIXED_KEYS = ("scenario", "mode", "terrain", "planner.touchdown_adaptation")
 """Configuration keys the study sets per run (a --set of them is refused)."""
+PAGE = "comparison.md"
+"""The study's results page in its folder (beside comparison.json); `vsloco report` publishes it."""
 SUMMARY = ("the comparative tests of Sec. 4.2 on the steps: variable, "
            "high, low and variable without touchdown adaptation")
 """One line for `vsloco study --help`."""
@@ -172,8 +174,7 @@ def comparison_markdown(rows: dict[str, dict], note: str = "") -> str:
 def write_comparison(rows: dict[str, dict], out_dir: Path, meta: dict | None = None) -> tuple[Path, Path]:
     from vsloco.sim.runlog import jsonable
     out_dir = Path(out_dir)
-    md = out_dir / "comparison.md"
-    js = out_dir / "comparison.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     note = ""
     if meta and meta.get("duration_limit_s") is not None:
         note = f"Time limit per run: {meta['duration_limit_s']:g} s of simulated time."

@@ -76,6 +76,8 @@ FIXED_KEYS = ("scenario", "mode", "terrain", "distance", "planner.touchdown_adap
               "sim.friction", "sim.torque_noise_std")
 """Configuration keys the study sets per run (a --set of them is refused); --seed picks the
 terrain family."""
+PAGE = "population.md"
+"""The study's results page in its folder (beside population.json); `vsloco report` publishes it."""
 SUMMARY = ("the paper's comparison over a population of terrains "
            "(shifted, 3 to 8 cm steps up or down, friction, noise)")
 """One line for `vsloco study --help`."""
@@ -162,7 +164,7 @@ def run_label(mode: str, index: int) -> str:
 
 def study_runs(base: RunConfig, out_dir: Path, n: int) -> list[SweepRun]:
     """The sweep: every mode on its terrains, each run with its own copy of the terrain file."""
-    from vsloco.studies.robustness_study import check_offset
+    from vsloco.studies.experiments.robustness_study import check_offset
     terrains = sample_terrains(n, base.seed)
     for t in terrains:
         check_offset(t.shift1_m, base.controller.stance_foot_x)
@@ -515,7 +517,7 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
             "modes": mode_counts(n), "modes_run": list(labels),
             "reference": None if reference is None else str(reference),
             "variable_settings": variable_settings(base)}
-    md, js = out_dir / "population.md", out_dir / "population.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(population_markdown(stats, paired, meta), encoding="utf-8")
     js.write_text(json.dumps(jsonable({**meta, "stats": stats, "paired_vs_high": paired,
                                         "terrains": [t.tags() for t in sample_terrains(n, base.seed)]}),

@@ -34,6 +34,8 @@ LATE_WINDOW_S = 20.0
 
 FIXED_KEYS = ("scenario", "mode", "terrain", "stiffness_qp.null_space_target")
 """Configuration keys the study sets per run."""
+PAGE = "allocation.md"
+"""The study's results page in its folder (beside allocation.json); `vsloco report` publishes it."""
 SUMMARY = ("the variable mode up the steps per nullspace target: "
            "how Eq. 18 splits a leg's stiffness over its joints")
 """One line for `vsloco study --help`."""
@@ -120,7 +122,7 @@ def allocation_figure(logs: Mapping[str, Mapping[str, Any]], out_dir: Path, dpi:
 
 
 def _settings(base: RunConfig) -> str:
-    from vsloco.studies.population_study import variable_settings
+    from vsloco.studies.experiments.population_study import variable_settings
     return variable_settings(base)["cartesian_stiffness.target"]
 
 
@@ -147,7 +149,7 @@ def run_allocation(base: RunConfig, out_dir: Path | str, progress: bool = True, 
             drift = allocation_drift(logs[label]["t"], logs[label]["kp_pitch"])
         rows[label] = {"status": result.rows[label]["status"], **{k: summary.get(k) for k in COLUMNS},
                        "drift": drift, "run_dir": label}
-    md, js = out_dir / "allocation.md", out_dir / "allocation.json"
+    md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(allocation_markdown(rows, _settings(base)), encoding="utf-8")
     js.write_text(json.dumps(jsonable({"stance_target": _settings(base), "early_window_s": EARLY_WINDOW_S,
                                         "late_window_s": LATE_WINDOW_S, "runs": rows}), indent=2) + "\n",
