@@ -64,31 +64,11 @@ class _Parser(argparse.ArgumentParser):
         return super().format_help()
 
 
-def git_commit(package_dir: Path) -> str | None:
-    """The commit of the checkout `package_dir` is in (short hash, "+changes" when tracked files
-    differ from it), or None when it is not a checkout of this project or git is missing."""
-    import subprocess
-
-    def git(*argv: str) -> str | None:
-        try:
-            out = subprocess.run(["git", "-C", str(package_dir), *argv], capture_output=True, text=True,
-                                 timeout=10)
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return out.stdout.strip() if out.returncode == 0 else None
-
-    top = git("rev-parse", "--show-toplevel")
-    if top is None or Path(top).resolve() / package_dir.name != package_dir.resolve():
-        return None  # installed elsewhere (a folder that merely sits inside some repository)
-    commit = git("rev-parse", "--short=12", "HEAD")
-    if commit is None:
-        return None
-    return commit + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
-
-
 def version_text() -> str:
-    """'vsloco X.Y.Z', and the git commit when run from a checkout."""
+    """'vsloco X.Y.Z', and the git commit when run from a checkout ("-dirty": the code differs from it)."""
     from importlib.metadata import PackageNotFoundError, version
+
+    from vsloco.studies.publish import git_commit
     try:
         text = f"{PROG} {version('vsloco')}"
     except PackageNotFoundError:
@@ -279,7 +259,21 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--replay", action="store_true",
                        help="write each run's Rerun replay into its folder (needs vsloco[replay]); "
                             "a study writes none unless asked")
+    _publish_flags(study)
+    study.add_argument("--publish", action="store_true",
+                       help="when the study has finished, write its results page into DOCS/results/ "
+                            "(as `vsloco report DIR` does)")
     study.set_defaults(func=cmd_study)
+
+    report = sub.add_parser("report", help="results pages in docs/results/ from finished study folders "
+                            "(nothing re-run), with the command, code version, date and machine each was made with")
+    report.add_argument("folders", type=Path, nargs="*", metavar="DIR",
+                        help="a finished study folder (none: only re-stamp the pages and rewrite the index)")
+    _publish_flags(report)
+    report.add_argument("--check", action="store_true",
+                        help="say whether each page was made with the code of now; write nothing; "
+                             "exit 1 if a page is stale or cannot be told")
+    report.set_defaults(func=cmd_report)
 
     config = sub.add_parser("config", help="print the resolved configuration: every key --set and --config "
                             "take, with its value, unit, default, range and docstring")
@@ -293,12 +287,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _publish_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--docs", type=Path, default=None, metavar="DOCS",
+                        help="the docs folder whose results/ gets the pages (default: docs/ of the "
+                             "checkout vsloco runs from, else ./docs)")
+    parser.add_argument("--page", default=None, metavar="NAME",
+                        help="the page's name (default: the study's, with -seed<N> for a seed other than 0)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
         return int(exc.code or 0)
+    args.argv = argv  # the command as typed (a study records it)
     if args.command is None:
         *most, last = parser.command_names
         return _fail(f"a command is required: {', '.join(most)} or {last} (see vsloco --help)")
@@ -803,6 +807,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     except StudyInputError as exc:
         return _fail(str(exc))
     base = study_config(args, module.FIXED_KEYS)
+    docs = _publish_target(args) if args.publish else None
+    if not args.publish and (args.docs is not None or args.page is not None):
+        return _fail(f"{'--docs' if args.docs is not None else '--page'}: only with --publish")
     if args.address is not None and args.engine != "ray":
         return _fail("--address: only with --engine ray")
     try:
@@ -825,11 +832,62 @@ def cmd_study(args: argparse.Namespace) -> int:
     with writing_into(out_dir, f"vsloco study {args.name}", fresh=False):
         try:  # resumed only if the folder holds this study with these options
             claim_study_folder(out_dir, args.name, base, extra)
-            return _study_into(out_dir, module, base, args, sweep, extra)
+            from vsloco.studies.publish import record_session
+            record_session(out_dir, getattr(args, "argv", sys.argv[1:]))
+            status = _study_into(out_dir, module, base, args, sweep, extra)
         except (SweepError, StudyInputError, BadInput) as exc:
             if made is not None and not _holds_results(made):  # refused before any run: the
                 shutil.rmtree(made, ignore_errors=True)        # folders it made go again
             raise BadInput(str(exc)) from None
+    if status == 0 and docs is not None:
+        _publish([out_dir], docs, args.page)
+    return status
+
+
+def _publish_target(args: argparse.Namespace) -> Path:
+    """The docs folder of --publish or `vsloco report`, checked writable (BadInput)."""
+    from vsloco.studies.publish import PAGE_NAME, PublishError, default_docs, results_dir
+    if args.page is not None and (not PAGE_NAME.fullmatch(args.page) or args.page == "index"):
+        raise BadInput(f"--page {args.page!r}: a name of a-z, 0-9, - and _ (not 'index')")
+    docs = args.docs if args.docs is not None else default_docs()
+    if not getattr(args, "check", False):
+        try:
+            results_dir(docs)
+        except PublishError as exc:
+            raise BadInput(str(exc)) from None
+    return docs
+
+
+def _publish(folders: Sequence[Path], docs: Path, page: str | None) -> None:
+    from vsloco.studies.publish import PublishError, publish
+    try:
+        publish(folders, docs, page)
+    except PublishError as exc:
+        raise BadInput(str(exc)) from None
+    except OSError as exc:
+        raise BadInput(f"--docs {docs}: cannot write ({exc.strerror or exc})") from None
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from vsloco.studies.publish import check, default_docs, restamp, results_dir
+    if args.check:
+        if args.folders or args.page is not None:
+            return _fail("--check: takes no DIR and no --page (it reads the pages in DOCS/results/)")
+        states = check(args.docs if args.docs is not None else default_docs())
+        for name, state, line in states:
+            print(f"{name}: {state}" + (f": {line}" if line else ""))
+        if not states:
+            print("no results pages")
+        return 0 if all(state == "current" for _, state, _ in states) else 1
+    docs = _publish_target(args)
+    if args.folders:
+        _publish(args.folders, docs, args.page)
+    elif args.page is not None:
+        return _fail("--page: only with a study folder DIR")
+    else:
+        for name, state, line in restamp(results_dir(docs)):
+            print(f"{name}: {state}" + (f": {line}" if line else ""))
+    return 0
 
 
 def _first_missing(folder: Path) -> Path | None:
@@ -861,6 +919,8 @@ def _study_into(out_dir: Path, module, base, args: argparse.Namespace, sweep, ex
     except KeyboardInterrupt as exc:  # its workers are stopped already (the sweep's close)
         print(f"interrupted: partial study in {out_dir}", file=sys.stderr)
         return exit_status(exc)
+    from vsloco.studies.publish import record_finished
+    record_finished(out_dir)
     if args.replay:
         paths = write_replays(out_dir)
         print(f"replays: {len(paths)} written (replay.rrd in each run folder under {out_dir})")

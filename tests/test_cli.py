@@ -16,7 +16,7 @@ import pytest
 
 from test_runlog import write_synthetic_log
 from vsloco.sim.runlog import CONFIG_NAME, LOG_NAME, SUMMARY_NAME, load_log, write_summary
-from vsloco.studies import cli
+from vsloco.studies import cli, publish
 from vsloco.studies.config_io import find_key, load_config
 
 
@@ -359,19 +359,19 @@ def test_version_names_the_commit_of_a_checkout_only(tmp_path):
         pytest.skip("git is not installed")
     package = tmp_path / "repo" / "studies"
     package.mkdir(parents=True)
-    assert cli.git_commit(package) is None  # not a repository
+    assert publish.git_commit(package) is None  # not a repository
     git = ["git", "-C", str(package.parent), "-c", "user.email=t@t", "-c", "user.name=t"]
     subprocess.run(git + ["init", "-q"], check=True)
     (package / "cli.py").write_text("x = 1\n")
     subprocess.run(git + ["add", "."], check=True)
     subprocess.run(git + ["commit", "-q", "-m", "one"], check=True)
     head = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-    assert cli.git_commit(package) == head[:12]
+    assert publish.git_commit(package) == head[:12]
     (package / "cli.py").write_text("x = 2\n")
-    assert cli.git_commit(package) == head[:12] + "+changes"
+    assert publish.git_commit(package) == head[:12] + "-dirty"
     inner = package / "site-packages" / "studies"  # an install inside a repository is not its checkout
     inner.mkdir(parents=True)
-    assert cli.git_commit(inner) is None
+    assert publish.git_commit(inner) is None
 
 
 def test_study_help_lists_each_study_from_its_module(capsys):
