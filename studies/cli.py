@@ -9,13 +9,15 @@
     vsloco profile [--mode M] [--terrain T] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--json FILE]
     vsloco study NAME [--out DIR] [--duration S] [--config FILE] [--set KEY=VALUE ...] [--seed N] [--no-progress] [--no-figures]
                  [--figures] [--engine local|ray] [--jobs N] [--address ADDR] [--n N] [--quick]
-                 [--modes LABELS] [--reference DIR] [--replay]      (`vsloco study --help` lists the studies)
+                 [--modes LABELS] [--reference DIR] [--replay] [--publish [--docs DOCS] [--page NAME]]
+                 (`vsloco study --help` lists the studies)
+    vsloco report [DIR...] [--docs DOCS] [--page NAME] [--check]   (results pages: vsloco.studies.publish)
     vsloco falls DIR... [--out DIR]
     vsloco config [KEY] [--config FILE] [--set KEY=VALUE ...]
     vsloco --version
 
 Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
-kept), 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
+kept) or `vsloco report --check` found a page not made with the code of now, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
 terminated (SIGTERM; the partial log is kept either way).
 Flags and `--set` override the `--config` TOML file, which overrides the defaults of `RunConfig`;
 a flag and a `--set` of the same key together are refused (exit 2). `vsloco config` lists every

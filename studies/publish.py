@@ -341,6 +341,13 @@ def results_dir(docs: Path) -> Path:
     return out
 
 
+def _write(path: Path, text: str) -> Path:
+    """A page written whole, readable by all (a docs site serves it)."""
+    write_atomic(path, text)
+    path.chmod(0o644)
+    return path
+
+
 def _cell(text: Any) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
@@ -415,7 +422,7 @@ def write_page(study: StudyFolder, out: Path, page: str, now: Mapping[str, Any] 
     meta = provenance(study, page)
     state, stale = code_change(meta, now)
     text = "\n".join(_header(meta, title, state, stale)) + "\n" + _body(body, study, page)
-    return write_atomic(out / f"{page}.md", text)
+    return _write(out / f"{page}.md", text)
 
 
 def read_page(path: Path) -> tuple[dict, str] | None:
@@ -450,7 +457,7 @@ def restamp(out: Path, now: Mapping[str, Any] | None = None) -> list[tuple[str, 
         title = meta.pop("title", f"# {meta.get('page')}")
         text = "\n".join(_header(meta, title, state, line)) + "\n" + body
         if text != path.read_text(encoding="utf-8"):
-            write_atomic(path, text)
+            _write(path, text)
         states.append((path.stem, state, line))
     write_index(out, {p: s for p, s, _ in states})
     return states
@@ -473,7 +480,7 @@ def write_index(out: Path, states: Mapping[str, str]) -> Path:
         "recorded commit), stale (the code has changed since: the page says so at its top), unknown "
         "(the page says why it cannot be told).", "",
         "| page | study | command | code | finished | state |", "|---|---|---|---|---|---|", *rows, ""])
-    return write_atomic(out / INDEX_NAME, text)
+    return _write(out / INDEX_NAME, text)
 
 
 def publish(folders: Sequence[Path], docs: Path, page: str | None = None,
