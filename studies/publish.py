@@ -274,7 +274,9 @@ def provenance(study: StudyFolder, page: str) -> dict[str, Any]:
         meta |= {"command": last.get("command"), "command_note": "recorded at run time",
                  "code": last.get("code"), "finished": last.get("finished"), "date_note": "recorded at run time",
                  "machine": last.get("machine")}
-        others = sorted({version_label(s.get("code")) for s in sessions[:-1]} - {version_label(last.get("code"))})
+        codes = [s.get("code") or {} for s in sessions]
+        meta["codes"] = [c for k, c in enumerate(codes) if c not in codes[:k]]  # every session's, once
+        others = sorted({version_label(c) for c in codes[:-1]} - {version_label(last.get("code"))})
         if others:
             meta["resumed_from"] = others
     else:
@@ -296,18 +298,18 @@ def provenance(study: StudyFolder, page: str) -> dict[str, Any]:
 # --------------------------------------------------------------------------- staleness
 
 
-def code_change(meta: Mapping[str, Any], now: Mapping[str, Any] | None = None) -> tuple[str, str | None]:
-    """("current" | "stale" | "unknown", the line a page carries at its top, None when current)."""
-    now = code_version() if now is None else now
-    made, current = meta.get("code") or {}, version_label(now)
+def _change(made: Mapping[str, Any], now: Mapping[str, Any]) -> tuple[str, str | None]:
+    """The state of runs made with the code `made` against the code `now` (see `code_change`)."""
+    current = version_label(now)
     if not made.get("commit"):
         return "unknown", "made with code whose version the study folder does not record"
     top = checkout()
     if now.get("commit") is None or top is None:
-        return "unknown", f"made with {version_label(made)}; vsloco now runs outside a git checkout, so whether the code changed since cannot be told"
+        return "unknown", (f"made with {version_label(made)}; vsloco now runs outside a git checkout, so "
+                           f"whether the code changed since cannot be told")
     known = _git(top, "cat-file", "-e", f"{made['commit']}^{{commit}}")
     if known is None or known.returncode != 0:
-        return "unknown", f"made with {version_label(made)}, a commit this checkout does not have; the code may differ now ({current})"
+        return "unknown", f"made with {version_label(made)}, a commit this checkout does not have ({current} now)"
     diff = _git(top, "diff", "--quiet", made["commit"], "--", *CODE_PATHS)
     if diff is None or diff.returncode not in (0, 1):
         return "unknown", f"made with {version_label(made)}; git cannot compare it with the code now ({current})"
@@ -317,6 +319,16 @@ def code_change(meta: Mapping[str, Any], now: Mapping[str, Any] | None = None) -
         return "unknown", (f"made with {version_label(made)}: its uncommitted changes were not recorded, so whether "
                            f"the code now ({current}) is the same cannot be told")
     return "current", None
+
+
+def code_change(meta: Mapping[str, Any], now: Mapping[str, Any] | None = None) -> tuple[str, str | None]:
+    """("current" | "stale" | "unknown", the line a page carries at its top, None when current).
+    A study resumed with other code holds runs of each session's code: the worst state counts."""
+    now = code_version() if now is None else now
+    codes = meta.get("codes") or [meta.get("code") or {}]
+    states = [_change(made or {}, now) for made in codes]
+    rank = {"stale": 0, "unknown": 1, "current": 2}
+    return min(states, key=lambda state: rank[state[0]])
 
 
 # --------------------------------------------------------------------------- pages

@@ -119,6 +119,17 @@ def test_a_page_made_with_other_code_says_so_at_its_top(quick_study, tmp_path, m
     text = (docs / "results" / "population.md").read_text()
     assert "Not regenerated" not in text and "| current |" in (docs / "results" / "index.md").read_text()
     assert cli.main(["report", "--check", "--docs", str(docs)]) == 0
+    # resumed with the code of now, its runs made before kept: stale all the same, and said
+    record["sessions"] = [{**record["sessions"][-1], "code": {"vsloco": "0.1.0", "commit": one, "dirty": False}},
+                          {**record["sessions"][-1], "code": {"vsloco": "0.1.0", "commit": three, "dirty": False}}]
+    (folder / "study.json").write_text(json.dumps(record))
+    assert cli.main(["report", str(folder), "--docs", str(docs)]) == 0
+    text = (docs / "results" / "population.md").read_text()
+    assert f"made with vsloco 0.1.0, git {one[:12]}; the code has changed since" in text
+    assert f"git {three[:12]} (resumed: earlier runs made with vsloco 0.1.0, git {one[:12]})" in text
+    record["sessions"] = record["sessions"][1:]
+    (folder / "study.json").write_text(json.dumps(record))
+    assert cli.main(["report", str(folder), "--docs", str(docs)]) == 0
     (package / "a.py").write_text("x = 3\n")  # the code changes after the page: `vsloco report` re-stamps it
     assert cli.main(["report", "--docs", str(docs)]) == 0
     assert "the code has changed since (now vsloco" in (docs / "results" / "population.md").read_text()
