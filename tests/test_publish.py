@@ -1,7 +1,6 @@
-"""Results pages (`vsloco.studies.publish`): `vsloco study ... --publish` and `vsloco report` on a
-finished study folder made by the population study's own runner and page writer (its walks
-stood in by `test_population_study.fake_run`), the header's facts against what the run
-recorded, the figure links, the index, the stale line, and bad input."""
+"""Results pages (`vsloco.studies.publish`): `vsloco study population --quick --publish` (eight
+walks of 3 s, about 15 s) and `vsloco report` on copies of its folder: the header's facts against
+what the run recorded, the figure links, the index, the stale line, and bad input."""
 from __future__ import annotations
 
 import json
@@ -14,21 +13,17 @@ from pathlib import Path
 import pytest
 
 from test_doc_links import broken_links
-from test_population_study import fake_run
 from vsloco.studies import cli, publish
 
 
 @pytest.fixture(scope="module")
 def quick_study(tmp_path_factory):
     """`vsloco study population --quick --publish` once: (study folder, docs folder, argv)."""
-    from vsloco.sim import runner
     root = tmp_path_factory.mktemp("pub")
     study, docs = root / "study", root / "docs"
     argv = ["study", "population", "--quick", "--out", str(study), "--no-progress", "--jobs", "1",
             "--publish", "--docs", str(docs)]
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(runner, "run", fake_run)
-        assert cli.main(argv) == 0
+    assert cli.main(argv) == 0
     return study, docs, argv
 
 
