@@ -17,8 +17,9 @@
     vsloco --version
 
 Exit status: 0 success, 1 a run stopped by its last safety gate (a non-finite torque; the log is
-kept) or `vsloco report --check` found a page not made with the code of now, 2 bad input (one line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143
-terminated (SIGTERM; the partial log is kept either way).
+kept) or `vsloco report --check` found a page not made with the code of now, 2 bad input (one
+line on stderr, "vsloco: error: ..."), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM; the
+partial log is kept either way).
 Flags and `--set` override the `--config` TOML file, which overrides the defaults of `RunConfig`;
 a flag and a `--set` of the same key together are refused (exit 2). `vsloco config` lists every
 key `--set` takes, with its unit, default, range and docstring.

@@ -52,11 +52,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 from vsloco.sim.folders import write_atomic
 from vsloco.studies.experiments import STUDIES, study_module
+from vsloco.studies.sweep import STUDY_NAME as STUDY_JSON
 
 RESULTS_DIR = "results"
 INDEX_NAME = "index.md"
-STUDY_JSON = "study.json"
-"""The study folder's record (`vsloco.studies.sweep.STUDY_NAME`, written by `claim_study_folder`)."""
 SESSIONS_KEY = "sessions"
 """study.json: the list of `vsloco study` calls on the folder (`record_session`)."""
 CODE_PATHS = ("formulations", "controller", "sim", "studies", "pyproject.toml")
@@ -369,15 +368,18 @@ STATE_LEAD = {"stale": "Not regenerated since the code changed:",
 
 
 def _header(meta: Mapping[str, Any], title: str, state: str, stale: str | None) -> list[str]:
-    marker = json.dumps({**meta, "title": title}, sort_keys=True).replace("-->", "--\\u003e").replace("<", "\\u003c")
+    marker = json.dumps({**meta, "title": title}, sort_keys=True)
+    marker = marker.replace("-->", "--\\u003e").replace("<", "\\u003c")  # the comment stays one comment
     lines = [MARK + marker + " -->", title, ""]
     if stale:
         lines += [f"> **{STATE_LEAD[state]}** {stale}. Re-run the study and publish it again.", ""]
     cmd = f"`{meta['command']}`" if meta.get("command") else NOT_RECORDED
     mach = meta.get("machine") or {}
-    cpu = (f"{mach.get('cpu_model') or 'CPU model not recorded'}, {mach.get('cpu_count')} CPUs"
-           + (f" ({mach['cpus_usable']} usable)" if mach.get("cpus_usable") not in (None, mach.get("cpu_count")) else "")
-           if mach else NOT_RECORDED)
+    cpu = NOT_RECORDED
+    if mach:
+        usable = mach.get("cpus_usable")
+        cpu = (f"{mach.get('cpu_model') or 'CPU model not recorded'}, {mach.get('cpu_count')} CPUs"
+               + (f" ({usable} usable)" if usable not in (None, mach.get("cpu_count")) else ""))
     code = version_label(meta.get("code"))
     if meta.get("resumed_from"):
         code += f" (resumed: earlier runs made with {', '.join(meta['resumed_from'])})"
@@ -386,7 +388,8 @@ def _header(meta: Mapping[str, Any], title: str, state: str, stale: str | None) 
               f"| code | {_cell(code)} |",
               f"| finished | {_cell(meta.get('finished') or NOT_RECORDED)} ({_cell(meta.get('date_note'))}) |",
               f"| machine | {_cell(cpu)} |",
-              f"| study folder | `{_cell(meta.get('folder'))}` (`{meta.get('study')}` study), published {meta.get('published')} |",
+              f"| study folder | `{_cell(meta.get('folder'))}` (`{meta.get('study')}` study), "
+              f"published {meta.get('published')} |",
               "", END_HEADER]
     return lines
 
@@ -479,8 +482,10 @@ def write_index(out: Path, states: Mapping[str, str]) -> Path:
     """results/index.md: one row per page."""
     rows = []
     for path, meta, _ in pages(out):
-        cmd = f"`{meta['command']}`" + (" (reconstructed)" if "reconstructed" in (meta.get("command_note") or "") else "") \
-            if meta.get("command") else NOT_RECORDED
+        cmd = NOT_RECORDED
+        if meta.get("command"):
+            rebuilt = "reconstructed" in (meta.get("command_note") or "")
+            cmd = f"`{meta['command']}`" + (" (reconstructed)" if rebuilt else "")
         rows.append(f"| [{path.stem}]({path.name}) | {meta.get('study')} | {_cell(cmd)} | "
                     f"{_cell(version_label(meta.get('code')))} | {_cell(meta.get('finished') or NOT_RECORDED)} | "
                     f"{states.get(path.stem, '-')} |")
