@@ -165,14 +165,19 @@ class PlannerParams:
     corner_advance: float = 0.08
     """m. Forward move of the corner reflex's swing; at least the wheel radius (0.078 m), so the
     wheel clears the corner. Default 0.08. Range [0, 0.5]: as step_length."""
-    search_hold: float = 0.5
+    search_hold: float = 1.0
     """s. The MPC's horizon takes the swing foot to land this long from now at the earliest (in
     a swing's late part and in a contact search), so the plan keeps the CoM over the three feet
     on the ground until the foot is down, instead of moving it toward the next support triangle
     ahead of a touchdown that may come late (our addition). A reflex or a late touchdown that
     extends a swing otherwise finds the CoM already moving across the support's edge, and the
     unstable LIP (time constant 0.26 s) can then only be caught by a lunge. 0 gives the nominal
-    schedule. Default 0.5. Range [0, 10]: as t_swing."""
+    schedule. Default 1.0, one nominal swing: the plan never moves the CoM toward the next
+    triangle while a foot is up, and crosses over in the all-stance phase. Measured over the
+    default population (seed 0, 20 terrains, high and variable, the robust-crawl code): at 0.5
+    high succeeded on 8 and variable on 6; at 1.0 on 12 and 11; at 1.5 variable on 2 (high
+    stopped after 1 of 5), the CoM then held back so long that the crawl stalls and falls.
+    Range [0, 10]: as t_swing."""
     search_depth: float = 0.25
     """m. Deepest a late touchdown's search goes below the planned foothold (the leg's reach
     below the nominal stance with the knee bent); the reference stops there. Default 0.25.
