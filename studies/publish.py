@@ -30,7 +30,10 @@ What a folder does not record is written "not recorded", never guessed.
 Stale pages: every publish (and `vsloco report` with no folder) re-stamps every page in
 results/: a page whose code differs from the checkout's now gets, at its top, "made with X; the
 code has changed since (now Y)". "Differs" means `git diff` between the recorded commit and the
-working tree touches CODE_PATHS (a change to docs or tests does not make results stale). When it
+working tree touches CODE_PATHS (a change to docs or tests does not make results stale), leaving
+out the other studies' modules in studies/experiments/ that the page's study does not import
+(`code_paths`: a change to one study's module does not change another's results), and this
+module (it writes the pages' headers from the records, and every publish re-writes them). When it
 cannot be told (no commit recorded, a commit this checkout does not have, a dirty tree at run
 time, no checkout now) the line says that instead. `--check` prints the state of each page and
 writes nothing.
@@ -296,8 +299,36 @@ def provenance(study: StudyFolder, page: str) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- staleness
 
+EXPERIMENTS = Path("studies") / "experiments"
+"""The studies' own modules (one per study), under the checkout."""
+PUBLISHER = "studies/publish.py"
+"""This module: it makes no results, so its changes leave pages current."""
+_IMPORT = re.compile(r"^\s*from vsloco\.studies\.experiments(?:\.(\w+))? import ([\w, ()]+)", re.M)
 
-def _change(made: Mapping[str, Any], now: Mapping[str, Any]) -> tuple[str, str | None]:
+
+def code_paths(study: str | None, top: Path) -> list[str]:
+    """git pathspecs of the code the results of `study` depend on: CODE_PATHS without the other
+    studies' modules in EXPERIMENTS that the study's module does not import (followed through
+    their own imports) and without PUBLISHER. All of CODE_PATHS for an unknown study."""
+    folder = top / EXPERIMENTS
+    modules = {p.stem for p in folder.glob("*.py") if p.stem != "__init__"}
+    from vsloco.studies.experiments import STUDIES
+    own = STUDIES[study][0] if study in STUDIES else None
+    if own not in modules:
+        return list(CODE_PATHS)  # an unknown study: everything counts
+    needed, todo = set(), [own]
+    while todo:
+        name = todo.pop()
+        if name in needed or name not in modules:
+            continue
+        needed.add(name)
+        for sub, names in _IMPORT.findall((folder / f"{name}.py").read_text(encoding="utf-8")):
+            todo += [sub] if sub else [n.strip(" ()") for n in names.split(",")]
+    return [*CODE_PATHS, f":(exclude){PUBLISHER}",
+            *(f":(exclude){(EXPERIMENTS / m).as_posix()}.py" for m in sorted(modules - needed))]
+
+
+def _change(made: Mapping[str, Any], now: Mapping[str, Any], study: str | None = None) -> tuple[str, str | None]:
     """The state of runs made with the code `made` against the code `now` (see `code_change`)."""
     current = version_label(now)
     if not made.get("commit"):
@@ -309,7 +340,7 @@ def _change(made: Mapping[str, Any], now: Mapping[str, Any]) -> tuple[str, str |
     known = _git(top, "cat-file", "-e", f"{made['commit']}^{{commit}}")
     if known is None or known.returncode != 0:
         return "unknown", f"made with {version_label(made)}, a commit this checkout does not have ({current} now)"
-    diff = _git(top, "diff", "--quiet", made["commit"], "--", *CODE_PATHS)
+    diff = _git(top, "diff", "--quiet", made["commit"], "--", *code_paths(study, top))
     if diff is None or diff.returncode not in (0, 1):
         return "unknown", f"made with {version_label(made)}; git cannot compare it with the code now ({current})"
     if diff.returncode == 1:
@@ -325,7 +356,7 @@ def code_change(meta: Mapping[str, Any], now: Mapping[str, Any] | None = None) -
     A study resumed with other code holds runs of each session's code: the worst state counts."""
     now = code_version() if now is None else now
     codes = meta.get("codes") or [meta.get("code") or {}]
-    states = [_change(made or {}, now) for made in codes]
+    states = [_change(made or {}, now, meta.get("study")) for made in codes]
     rank = {"stale": 0, "unknown": 1, "current": 2}
     return min(states, key=lambda state: rank[state[0]])
 

@@ -65,7 +65,7 @@ def test_sweep_resumes_and_refuses_flags_it_does_not_take(example):
     with pytest.raises(ValueError, match="medium"):
         api.sweep("step-height", folder / "x", modes=["medium"])
     with pytest.raises(ValueError, match="takes no n"):
-        api.sweep("step-height", folder / "x", n=3)
+        api.sweep("tank", folder / "x", n=3)
     with pytest.raises(ValueError, match="unknown"):
         api.sweep("no-such-study", folder / "x")
 

@@ -209,3 +209,37 @@ def test_study_publish_to_an_unwritable_docs_is_refused_before_it_runs(tmp_path,
     assert not out.exists()
     assert cli.main(["study", "population", "--quick", "--out", str(out), "--docs", str(tmp_path)]) == 2
     assert "--docs: only with --publish" in capsys.readouterr().err
+
+
+def test_a_change_to_another_studys_module_leaves_a_page_current(tmp_path, monkeypatch):
+    """Staleness looks at the code a study's results depend on: its own module and the
+    experiments it imports, the rest of the code folders, not the other studies' modules."""
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    root = tmp_path / "repo"
+    git = ["git", "-C", str(root), "-c", "user.email=t@t", "-c", "user.name=t"]
+    (root / "studies" / "experiments").mkdir(parents=True)
+    files = {"population_study.py": "MODES = {}\n", "tank_study.py": "x = 1\n",
+             "step_height_study.py": "from vsloco.studies.experiments.population_study import MODES\n"}
+    for name, text in files.items():
+        (root / "studies" / "experiments" / name).write_text(text)
+    (root / "studies" / "sweep.py").write_text("y = 1\n")
+    subprocess.run(git + ["init", "-q"], check=True)
+    subprocess.run(git + ["add", "."], check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "one"], check=True)
+    made = {"vsloco": "0.1.0", "dirty": False,
+            "commit": subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()}
+    now = {**made, "dirty": True}
+    monkeypatch.setattr(publish, "checkout", lambda package_dir=None: root)
+
+    def states():
+        return {s: publish._change(made, now, s)[0] for s in ("population", "step-height", "tank")}
+
+    (root / "studies" / "experiments" / "tank_study.py").write_text("x = 2\n")
+    assert states() == {"population": "current", "step-height": "current", "tank": "stale"}
+    (root / "studies" / "experiments" / "population_study.py").write_text("MODES = {'high': 1}\n")
+    assert states() == {"population": "stale", "step-height": "stale", "tank": "stale"}  # imported
+    subprocess.run(git + ["checkout", "-q", "--", "."], check=True)
+    (root / "studies" / "sweep.py").write_text("y = 2\n")  # shared machinery: every page
+    assert set(states().values()) == {"stale"}
+    assert publish._change(made, now, "no-such-study")[0] == "stale"

@@ -152,7 +152,7 @@ def test_statistics_and_the_50_percent_crossings_on_synthetic_results(tmp_path):
 
 def test_the_cli_refuses_what_the_study_does_not_take(tmp_path, capsys):
     out = tmp_path / "never"
-    for argv, word in ((["--n", "3"], "--n"), (["--reference", str(tmp_path)], "--reference"),
+    for argv, word in ((["--n", "7"], "--n 7"), (["--n", "0"], "--n"), (["--reference", str(tmp_path)], "--reference"),
                        (["--modes", "medium"], "--modes medium: unknown"),
                        (["--set", "sim.torque_noise_std=0"], "sim.torque_noise_std"),
                        (["--set", "distance=2"], "distance"), (["--jobs", "0"], "--jobs")):
@@ -222,3 +222,17 @@ def test_quick_study_runs_for_real_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(argv) == 0
     assert "4 of 4 runs already complete" in capsys.readouterr().out
+
+
+def test_n_sets_the_runs_per_cell():
+    base = RunConfig()
+    assert sh.study_plan(base).runs_per_cell == sh.N_SHIFTS * sh.N_SEEDS  # the default: 5 x 2
+    two = sh.study_plan(base, n=2)
+    assert two.shifts_m == (0.0, base.planner.step_length / 2) and two.seeds == (base.seed,)
+    assert two.n_runs == len(sh.DEFAULT_MODES) * 2 * len(sh.HEIGHTS_M) * 2
+    fifteen = sh.study_plan(base, n=15)
+    assert len(fifteen.shifts_m) == sh.N_SHIFTS and len(fifteen.seeds) == 3
+    assert sh.command_line(two, base, quick=False) == "vsloco study step-height --n 2"
+    for bad in (0, 7, sh.MAX_N + 5):
+        with pytest.raises(sh.StepHeightError, match=f"--n {bad}"):
+            sh.study_plan(base, n=bad)

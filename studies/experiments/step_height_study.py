@@ -29,7 +29,8 @@ to the goal, 29 s of CPU (1.75x real time on a free core; 68 s of wall time with
 shared by five sessions). A run that stalls goes on to the 150 s limit (`duration`), about 85 s
 of CPU; a fall ends a run early. The full study therefore needs 480 x 30 to 85 s, about 4 to 11
 CPU-hours: 2 to 6 hours with `--jobs 2` on two free cores, less on a Ray cluster (`--engine
-ray`). `--quick` (a smoke test, under a minute): heights 4 and 12 cm, up and down, one shift,
+ray`). `--n N` sets the runs per cell (`cell_size`): `--n 2` walks two shifts (0 and 10 cm) with
+one seed each, a fifth of the runs. `--quick` (a smoke test, under a minute): heights 4 and 12 cm, up and down, one shift,
 one seed, mode high, each run stopped at 3 s (so none reaches its goal).
 
 Output: the run folders (`<mode>-<up|down>-h<cm>-s<shift>-r<seed>`), results.csv,
@@ -76,6 +77,8 @@ TERRAIN_WIDTH_M, TERRAIN_DEPTH_M, START_X_M, FAR_TREAD_M = 2.0, 0.3, -3.0, 2.0
 length of the far tread past the riser."""
 QUICK_HEIGHTS_M, QUICK_SHIFTS, QUICK_SEEDS, QUICK_MODES, QUICK_DURATION_S = (0.04, 0.12), 1, 1, ("high",), 3.0
 """--quick: heights (m), shifts, seeds, modes (unless --modes), and each run's time limit (s)."""
+MAX_N = 50
+"""Most runs per cell `--n` takes (10 shifts of seeds)."""
 HALF = 0.5
 """-. The success rate whose crossing the study reports."""
 
@@ -88,14 +91,14 @@ SUMMARY = "success against the height of one step up or down (2 to 16 cm), per m
 """One line for `vsloco study --help`."""
 RUN_COUNT = len(DEFAULT_MODES) * len(DIRECTIONS) * len(HEIGHTS_M) * N_SHIFTS * N_SEEDS
 """Runs of the study with its defaults."""
-TYPICAL_TIME = "2 to 6 h with --jobs 2 (4 to 11 CPU-hours); --quick: 4 runs of 3 s"
+TYPICAL_TIME = "2 to 6 h with --jobs 2 (4 to 11 CPU-hours); --n 2: a fifth of it; --quick: 4 runs of 3 s"
 """Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
-CLI_FLAGS = ("quick", "modes")
+CLI_FLAGS = ("n", "quick", "modes")
 """The study-specific flags of `vsloco study` this study takes."""
 
 
 class StepHeightError(StudyInputError):
-    """A --modes the study cannot use (one line)."""
+    """A --modes or --n the study cannot use (one line)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,9 +157,25 @@ def check_modes(modes: Sequence[str] | None, quick: bool = False) -> tuple[str, 
     return tuple(dict.fromkeys(modes))
 
 
-def check_cli(modes: Sequence[str] | None = None, quick: bool = False, **_: Any) -> None:
+def cell_size(n: int | None) -> tuple[int, int]:
+    """(riser shifts, seeds) of a cell of `n` runs (`--n`, runs per mode, direction and height):
+    N_SHIFTS x N_SEEDS by default; else min(n, N_SHIFTS) shifts spread over a step length, each
+    with n / shifts seeds. StepHeightError unless n is in [1, MAX_N] and a whole number of seeds
+    per shift."""
+    if n is None:
+        return N_SHIFTS, N_SEEDS
+    if not 1 <= n <= MAX_N:
+        raise StepHeightError(f"--n {n}: must be within [1, {MAX_N}] runs per mode, direction and height")
+    shifts = min(n, N_SHIFTS)
+    if n % shifts:
+        raise StepHeightError(f"--n {n}: above {N_SHIFTS} it must be a multiple of {N_SHIFTS} (the riser shifts)")
+    return shifts, n // shifts
+
+
+def check_cli(modes: Sequence[str] | None = None, quick: bool = False, n: int | None = None, **_: Any) -> None:
     """The CLI's check before anything runs (StepHeightError)."""
     check_modes(modes, quick)
+    cell_size(n)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,12 +196,15 @@ class Plan:
         return len(self.modes) * len(DIRECTIONS) * len(self.heights_m) * self.runs_per_cell
 
 
-def study_plan(base: RunConfig, modes: Sequence[str] | None = None, quick: bool = False) -> Plan:
+def study_plan(base: RunConfig, modes: Sequence[str] | None = None, quick: bool = False,
+               n: int | None = None) -> Plan:
+    """The runs: QUICK_* with `quick`, else HEIGHTS_M with `cell_size(n)` runs per cell."""
     step = base.planner.step_length
     if quick:
         return Plan(QUICK_HEIGHTS_M, shifts_m(step, QUICK_SHIFTS), tuple(base.seed + k for k in range(QUICK_SEEDS)),
                     check_modes(modes, quick=True))
-    return Plan(HEIGHTS_M, shifts_m(step), tuple(base.seed + k for k in range(N_SEEDS)), check_modes(modes))
+    n_shifts, n_seeds = cell_size(n)
+    return Plan(HEIGHTS_M, shifts_m(step, n_shifts), tuple(base.seed + k for k in range(n_seeds)), check_modes(modes))
 
 
 def study_runs(base: RunConfig, out_dir: Path, plan: Plan) -> list[SweepRun]:
@@ -323,6 +345,8 @@ def command_line(plan: Plan, base: RunConfig, quick: bool) -> str:
     parts = ["vsloco study step-height"]
     if quick:
         parts.append("--quick")
+    elif plan.runs_per_cell != N_SHIFTS * N_SEEDS:
+        parts.append(f"--n {plan.runs_per_cell}")
     if plan.modes != (QUICK_MODES if quick else DEFAULT_MODES):
         parts.append(f"--modes {','.join(plan.modes)}")
     if plan.seeds and plan.seeds[0] != 0:
@@ -410,17 +434,18 @@ def step_height_figure(stats: Mapping[str, Any], plan: Plan, leg: float, out_dir
 
 def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True, figures: bool = True,
                     log: Callable[[str], None] = print, sweep: SweepOptions | None = None,
-                    quick: bool = False, modes: Sequence[str] | None = None) -> dict:
+                    quick: bool = False, modes: Sequence[str] | None = None, n: int | None = None) -> dict:
     """The step-height sweep into out_dir/<label>/, then step_height.md / .json and, if `figures`,
     step_height.png. `quick`: QUICK_* heights, shifts, seeds and modes, each run stopped at
-    QUICK_DURATION_S. `modes`: labels of population_study.MODES (default DEFAULT_MODES).
+    QUICK_DURATION_S. `modes`: labels of population_study.MODES (default DEFAULT_MODES). `n`:
+    runs per mode, direction and height (`cell_size`; default N_SHIFTS x N_SEEDS).
     Returns {"stats", "plan", "files"}."""
     from vsloco.sim.runlog import jsonable
 
     out_dir = Path(out_dir)
     if quick:
         base = dataclasses.replace(base, duration=min(base.duration, QUICK_DURATION_S))
-    plan = study_plan(base, modes, quick)
+    plan = study_plan(base, modes, quick, n)
     runs = study_runs(base, out_dir, plan)
     leg = leg_length_m(base)
     log(f"step-height: {plan.n_runs} runs (modes {', '.join(plan.modes)}; up and down; heights "
