@@ -136,6 +136,16 @@ class SimParams:
             raise ValueError(violation)
 
 
+FRICTION_PYRAMID_MU = 0.35
+"""-. The friction coefficient of the force QPs' four-sided pyramid (Eq. 6a; `force_qp.mu`, which
+`stiffness_qp.mu` follows). A pyramid's corner (|f_x| = |f_y| = mu f_z) asks for a tangential force
+of sqrt(2) mu f_z, so the pyramid lies inside a ground's cone only when mu is at most the ground's
+friction over sqrt(2). A blind robot does not know its ground: 0.35 is the pyramid inscribed in the
+cone of the lowest friction the population study draws (0.5; 0.5 / sqrt(2) = 0.354). Measured (the
+robust-crawl round, seed-0 population): with the earlier 0.5, whose corners reach 0.71, a stance
+wheel's requested force sat on a corner and the wheel slid back 10 cm or more; of the runs on
+ground below 0.7, high and variable crossed 3 of 10 each (against 9 and 8 of 10 above 0.7)."""
+
 @dataclass(frozen=True)
 class RunConfig:
     """One closed-loop run."""
@@ -176,9 +186,8 @@ class RunConfig:
     ik: ik_cascade.Params = field(default_factory=ik_cascade.Params)
     """IK cascade (Eq. 2). Resolved before the run: its sizes from the robot model and the
     controller's task layout (n_task1 22), dt from `controller.control_dt`."""
-    force_qp: force_qp.Params = field(default_factory=lambda: force_qp.Params(mu=0.5))
-    """Contact-force QP (Eq. 6). Its friction cone (mu 0.5) keeps a margin inside the ground's
-    (0.8): the feedback torques add tangential force that the plan does not see."""
+    force_qp: force_qp.Params = field(default_factory=lambda: force_qp.Params(mu=FRICTION_PYRAMID_MU))
+    """Contact-force QP (Eq. 6), with the friction pyramid FRICTION_PYRAMID_MU (see there)."""
     stiffness_qp: stiffness_qp.Params = field(default_factory=stiffness_qp.Params)
     """Stiffness-and-force QP (Eq. 18), Table 2 (used by the variable mode). Resolved before
     the run: its Eq. 6 part from `force_qp`, kd_leg from `controller.gains.kd_pitch`, dt from

@@ -182,7 +182,7 @@ def test_the_saved_resolved_config_is_accepted_as_it_is(tmp_path):
     assert load_run_config(tmp_path / "config.toml") == cfg
     assert resolve(cfg) == cfg  # resolving is idempotent
     # the values set-up used to apply silently, now in the saved file
-    assert (cfg.mpc.t_all_stance, cfg.mpc.horizon, cfg.ik.n_task1, cfg.stiffness_qp.mu) == (0.8, 72, 22, 0.5)
+    assert (cfg.mpc.t_all_stance, cfg.mpc.horizon, cfg.ik.n_task1, cfg.stiffness_qp.mu) == (0.8, 72, 22, cfg.force_qp.mu)
     with pytest.raises(ConfigError, match="mpc.t_all_stance"):
         load_run_config(tmp_path / "config.toml", {"planner.t_all_stance": 0.6})
 

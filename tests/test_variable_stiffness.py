@@ -10,6 +10,7 @@ import dataclasses
 from vsloco.controller.params import CartesianStiffnessParams, ControllerParams, GainParams
 from vsloco.controller.variable_stiffness import VariableStiffness, shared_params, switched_z_stiffness
 from vsloco.formulations import force_qp, stiffness_qp
+from vsloco.sim.config import FRICTION_PYRAMID_MU
 
 CTRL = ControllerParams()
 QP = shared_params(stiffness_qp.Params(), force_qp.Params(mu=0.5), CTRL)
@@ -221,7 +222,7 @@ def test_variable_walk_figures_and_recorded_instances(variable_walk, tmp_path):
     assert [p.name for p in paths] == ["stiffness_fig7.png", "epsilon_fig8.png", "tank_energy_fig9.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
     instances, params = load_recorded(out / "solver_instances.npz")
-    assert "stiffness_qp" in instances and params["stiffness_qp"].mu == 0.5
+    assert "stiffness_qp" in instances and params["stiffness_qp"].mu == FRICTION_PYRAMID_MU
     lines = []
     rc = verify_all(n_instances=1, formulations=["stiffness_qp"], ipopt_instances=0,
                     extra_instances={"stiffness_qp": instances["stiffness_qp"]}, params=params, log=lines.append)
