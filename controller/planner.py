@@ -23,8 +23,11 @@ step down touches the corner, a centimetre or two below the tread, which looks l
 late touchdown; loaded, it rolls off later. A late touchdown between `corner_drop_min` and
 `corner_drop_max` below the planned height is taken for a corner: the foot lifts by `corner_lift`,
 moves `corner_advance` (at least a wheel radius) forward and the search goes on from there, once
-per step (on a genuine low tread this moves the foothold a few centimetres). A late touchdown's
-search stops at `search_depth` below the planned foothold (the leg's reach).
+per step (on a genuine low tread this moves the foothold a few centimetres). With
+`corner_reflex_early` an early or nominal touchdown in that band is taken for a corner as well: a
+wheel landing about 2 cm past the edge touches the corner within its swing, a few millimetres
+below the tread. A late touchdown's search stops at `search_depth` below the planned foothold (the
+leg's reach).
 
 Stance footholds (our addition, `foothold_tracking`, `vsloco.controller.footholds`): a stance foot
 that moved (rolled off a corner, sank) gets its measured position as foothold once it has settled
@@ -138,9 +141,13 @@ class PlannerParams:
     """m. Apex of the reflex's swing above the contact point. Default 0.08 (a wheel on an edge
     sits at most a wheel radius, 0.078 m, below the tread, and the foot lags its reference).
     Range [0, 0.3]: as swing_apex."""
-    step_up_advance: float = 0.08
-    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.08.
-    Range [0, 0.5]: as step_length."""
+    step_up_advance: float = 0.12
+    """m. Forward move of the reflex's swing; at least the wheel radius (0.078 m). Default 0.12:
+    at 0.08 a hind wheel that touched the riser ended 4 to 5 cm past the edge, and when the front
+    legs then stepped down the next riser, stance forces rolled it back off the edge (variable
+    mode fell so on 3 terrains of the default population, seed 0); at 0.12 it stands a wheel
+    radius past it (variable 18 of 20 instead of 16, high 20 instead of 19). Range [0, 0.5]: as
+    step_length."""
     step_up_max: int = 1
     """-. Reflexes at most per step: each one extends the swing (a second one would measure the
     height from the first one's contact, not from the lift-off). Default 1. Range [1, 10]: each
@@ -148,12 +155,20 @@ class PlannerParams:
     step_up_time: float = 0.6
     """s. Duration of the reflex's swing. Default 0.6. Range [0, 10]: as t_swing."""
     corner_reflex: bool = True
-    """Place the foot once more after a late touchdown a little below the lift-off height, the
-    mark of a wheel on the corner of a step down (our addition, see the module doc). Default true."""
-    corner_drop_min: float = 0.005
-    """m. Least drop below the lift-off height of a late touchdown that triggers the corner
-    reflex. Default 0.005 (touchdowns on flat ground stay within 5 mm). Range [0, 0.1]:
-    below corner_drop_max."""
+    """Place the foot once more after a late touchdown (and, with corner_reflex_early, an early one)
+    a little below the lift-off height, the mark of a wheel on the corner of a step down (our
+    addition, see the module doc). Default true."""
+    corner_reflex_early: bool = True
+    """Apply the corner reflex to early and nominal touchdowns too, not only to late ones (our
+    addition, see the module doc): a wheel whose centre lands 1.8 to 2.4 cm past the edge of a step
+    down touches the corner 4 to 5 mm below the tread, within the swing, and rolls off once loaded.
+    Default true; off, only a late touchdown can be taken for a corner."""
+    corner_drop_min: float = 0.0035
+    """m. Least drop below the lift-off height of a touchdown that triggers the corner reflex.
+    Default 0.0035: over the default population (seed 0, high mode) 99% of the early touchdowns
+    on flat ground lay within 3.3 mm of the planned height, while wheels 1.8 to 2.4 cm past a step
+    down's edge touched its corner 4.1 to 4.9 mm below it (0.005, the earlier default, missed
+    them all). Range [0, 0.1]: below corner_drop_max."""
     corner_drop_max: float = 0.03
     """m. Largest drop of a late touchdown taken for a corner. Default 0.03: a wheel of radius
     7.8 cm whose centre is 5.4 cm past an edge touches it 2.2 cm below the tread, and one
@@ -187,9 +202,16 @@ class PlannerParams:
     support_wait: float = 1.0
     """s. Longest extension of an all-stance phase by the support guard. Default 1.0. Range [0, 10]:
     as t_all_stance."""
-    support_loss_time: float = 0.1
-    """s. A support foot without contact this long aborts a swing in its first half. Default 0.1.
-    Range [0, 10]: as t_swing."""
+    support_loss_time: float = 0.4
+    """s. A support foot without contact this long aborts a swing in its first half (and a stance
+    foot without contact this long starts its search, `vsloco.controller.footholds`). Default 0.4.
+    At 0.1 (the earlier default) a support wheel whose contact flickered for a moment while the
+    load moved aborted the swing; the aborted foot came straight back down where it lifted, the
+    other legs stepped on, and astride a step down the gait spread until the legs were at their
+    reach: over the default population (seed 0) high stalled to the 150 s limit on 4 terrains with
+    38 to 59 aborted swings each and succeeded on 13 of 20. At 0.4, high succeeded on 17 and no
+    run aborted more than one swing (variable 15 instead of 17; with the corner reflex on early
+    touchdowns and step_up_advance 0.12, high 20 and variable 18). Range [0, 10]: as t_swing."""
     abort_speed: float = 0.15
     """m/s. Descent speed of an aborted swing's foot. Default 0.15. Range [0, 1]: as
     search_speed."""
@@ -350,9 +372,7 @@ class CrawlPlanner:
             self._swing_step(t, tau, contact, measured_feet)
         elif self.phase == CONTACT_SEARCH and contact[self.swing_leg]:
             leg, foot = self.swing_leg, measured_feet[self.swing_leg]
-            drop = self.swing_p1[2] - foot[2]
-            if (p.corner_reflex and not self._aborted and not self._cornered
-                    and p.corner_drop_min < drop < p.corner_drop_max):
+            if not self._aborted and self._corner_drop(foot):
                 self._corner(t, leg, foot)
             else:
                 self._touchdown(t, leg, foot, "abort" if self._aborted else "late")
@@ -398,6 +418,8 @@ class CrawlPlanner:
             if (p.step_up_reflex and self._replacing < p.step_up_max and tau < t_s
                     and foot[2] - self.swing_p0[2] > p.step_up_height):
                 self._step_up(t, leg, foot)
+            elif p.corner_reflex_early and self._corner_drop(foot):
+                self._corner(t, leg, foot)
             else:
                 self._touchdown(t, leg, foot, "early" if tau < t_s else "nominal")
         elif tau >= t_s:
@@ -405,6 +427,14 @@ class CrawlPlanner:
                 self.phase, self.phase_t0 = CONTACT_SEARCH, t
             else:
                 self._touchdown(t, leg, self.swing_p1, "blind")
+
+    def _corner_drop(self, foot: np.ndarray) -> bool:
+        """A touchdown at `foot` is taken for a step-down corner (module doc): the corner reflex
+        is on and not used yet in this step, and the contact lies between corner_drop_min and
+        corner_drop_max below the planned foothold."""
+        p = self.p
+        drop = self.swing_p1[2] - foot[2]
+        return p.corner_reflex and not self._cornered and p.corner_drop_min < drop < p.corner_drop_max
 
     def _corner(self, t: float, leg: int, foot: np.ndarray) -> None:
         """The corner reflex (module doc): a short swing from the contact, up a little and

@@ -146,6 +146,7 @@ robust-crawl round, seed-0 population): with the earlier 0.5, whose corners reac
 wheel's requested force sat on a corner and the wheel slid back 10 cm or more; of the runs on
 ground below 0.7, high and variable crossed 3 of 10 each (against 9 and 8 of 10 above 0.7)."""
 
+
 @dataclass(frozen=True)
 class RunConfig:
     """One closed-loop run."""

@@ -363,6 +363,31 @@ def test_a_late_touchdown_just_below_the_lift_off_height_is_a_corner_and_is_plac
     assert deep.touchdowns[-1]["kind"] == "late"
 
 
+def test_an_early_touchdown_just_below_the_planned_foothold_is_a_corner_too():
+    """A wheel 2 cm past a step-down's edge touches the corner a few millimetres below the
+    tread within its swing (an early touchdown): with corner_reflex_early it is placed once more,
+    a wheel radius forward; a touchdown within flat ground's spread (1 mm) is an ordinary one, and
+    without the option the same corner touchdown is too."""
+    base = PlannerParams()
+    drop = 0.5 * (base.corner_drop_min + min(base.corner_drop_max, 0.01))
+    for params, dz, kind in ((base, -drop, "corner"), (base, -0.001, "early"),
+                             (PlannerParams(corner_reflex_early=False), -drop, "early")):
+        planner = CrawlPlanner(params, FEET, goal_x=5.0)
+        t = run_until(planner, 0.0, params.t_all_stance + DT, lambda t: np.ones(4, bool))
+        leg = planner.swing_leg
+        t = run_until(planner, t, t + 0.8 * params.t_swing, nominal_contact(planner))
+        assert planner.phase == SWING                              # in the landing half, no contact yet
+        feet = planner.feet_reference(t)[0].copy()
+        feet[leg, 2] = FEET[leg, 2] + dz
+        planner.step(t, np.ones(4, bool), feet)
+        assert planner.touchdowns[-1]["kind"] == kind, (dz, params.corner_reflex_early)
+        if kind == "corner":
+            assert planner.phase == SWING
+            np.testing.assert_allclose(planner.swing_p1, feet[leg] + [params.corner_advance, 0.0, 0.0])
+        else:
+            assert planner.phase == ALL_STANCE
+
+
 def test_a_late_touchdown_search_stops_at_the_legs_reach():
     p = PlannerParams(search_depth=0.1)
     planner, t, leg, no_contact = start_search(p)

@@ -30,8 +30,9 @@ shared by five sessions). A run that stalls goes on to the 150 s limit (`duratio
 of CPU; a fall ends a run early. The full study therefore needs 480 x 30 to 85 s, about 4 to 11
 CPU-hours: 2 to 6 hours with `--jobs 2` on two free cores, less on a Ray cluster (`--engine
 ray`). `--n N` sets the runs per cell (`cell_size`): `--n 2` walks two shifts (0 and 10 cm) with
-one seed each, a fifth of the runs. `--quick` (a smoke test, under a minute): heights 4 and 12 cm, up and down, one shift,
-one seed, mode high, each run stopped at 3 s (so none reaches its goal).
+one seed each, a fifth of the runs. `--quick` (a smoke test, under a minute): heights 4 and 12
+cm, up and down, one shift, one seed, mode high, each run stopped at 3 s (so none reaches its
+goal).
 
 Output: the run folders (`<mode>-<up|down>-h<cm>-s<shift>-r<seed>`), results.csv,
 step_height.md / step_height.json (per mode, direction and height: successes, runs, the rate with
@@ -78,7 +79,7 @@ length of the far tread past the riser."""
 QUICK_HEIGHTS_M, QUICK_SHIFTS, QUICK_SEEDS, QUICK_MODES, QUICK_DURATION_S = (0.04, 0.12), 1, 1, ("high",), 3.0
 """--quick: heights (m), shifts, seeds, modes (unless --modes), and each run's time limit (s)."""
 MAX_N = 50
-"""Most runs per cell `--n` takes (10 shifts of seeds)."""
+"""Most runs per cell `--n` takes: N_SHIFTS shifts of 10 seeds each."""
 HALF = 0.5
 """-. The success rate whose crossing the study reports."""
 
