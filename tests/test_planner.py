@@ -233,6 +233,20 @@ def test_support_guard_aborts_a_swing_when_a_support_foot_loses_contact():
     assert plain.phase == SWING
 
 
+def test_a_support_contact_that_flickers_shorter_than_the_loss_time_does_not_abort_a_swing():
+    """A support wheel whose contact drops for 0.2 s while the load moves: the default wait
+    (0.4 s) lets the swing go on; the earlier 0.1 s aborted it."""
+    for params, aborted in ((PlannerParams(), False), (PlannerParams(support_loss_time=0.1), True)):
+        planner = CrawlPlanner(params, FEET, goal_x=5.0)
+        t = run_until(planner, 0.0, params.t_all_stance + DT, lambda t: np.ones(4, bool))
+        leg, t_lift = planner.swing_leg, t
+        support = SWING_ORDER[1]
+        flicker = lambda t: np.array([i != leg and not (i == support and t - t_lift < 0.2) for i in range(4)])
+        run_until(planner, t, t + 0.45 * params.t_swing, flicker)
+        assert bool(planner.aborts) == aborted, params.support_loss_time
+        assert planner.phase == (CONTACT_SEARCH if aborted else SWING)
+
+
 def test_an_early_touchdown_near_the_lift_off_height_is_no_step_up():
     p = PlannerParams()
     for dz, kind in ((0.005, "early"), (p.step_up_height + 0.01, "step-up")):
