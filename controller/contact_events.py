@@ -22,9 +22,11 @@ class ContactEvents:
         self._n_touchdowns = 0
         self._done_t: float | None = None
 
-    def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray, base_x: float) -> bool:
-        """Advance the planner on the estimated contacts; True on a new touchdown."""
-        self.planner.step(t, contact, measured_feet, base_x=base_x)
+    def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray, base_x: float,
+             com_xy: np.ndarray | None = None) -> bool:
+        """Advance the planner on the estimated contacts (and the measured CoM, for its lift
+        guard); True on a new touchdown."""
+        self.planner.step(t, contact, measured_feet, base_x=base_x, com_xy=com_xy)
         n = len(self.planner.touchdowns)
         new = n != self._n_touchdowns
         self._n_touchdowns = n

@@ -41,7 +41,10 @@ Support guard (our addition, `support_guard`): a swing does not start while one 
 feet that are to hold the robot shows no contact (the all-stance phase waits, at most
 `support_wait`), and a swing in its first half is aborted when one of them loses its contact for
 `support_loss_time`: the swing foot then comes straight down at `abort_speed` until it touches
-(a touchdown of kind "abort"), so the robot stands on three feet again.
+(a touchdown of kind "abort"), so the robot stands on three feet again. With `lift_guard` the
+all-stance phase also waits (within the same `support_wait`) until the measured CoM lies at least
+`lift_com_margin` inside the triangle of the three support feet' measured positions: a foot lifted
+while the CoM lagged its plan outside that triangle tipped the robot onto a diagonal pair.
 
 On every touchdown the planner takes the measured foot position as the new foothold (it re-syncs
 its internal model with the measured configuration) and the next MPC solve replans from there.
@@ -66,6 +69,7 @@ solution between planner ticks.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -202,6 +206,20 @@ class PlannerParams:
     support_wait: float = 1.0
     """s. Longest extension of an all-stance phase by the support guard. Default 1.0. Range [0, 10]:
     as t_all_stance."""
+    lift_guard: bool = True
+    """Also wait, within support_wait, for the measured CoM to lie lift_com_margin inside the
+    triangle of the three support feet (module doc; our addition, needs the measured CoM in `step`).
+    Default true. Measured with force_qp.tangential_reg = 1e-4 (population seeds 0 and 1, high and
+    variable): without the guard variable's two falls at seed 1 (terrains 3 and 15) began with a
+    foot lifted while the CoM lay 2.0 and 2.2 cm outside that triangle, and 1.4 to 1.8% of
+    variable's lifts (0 to 0.4% of high's) came with the CoM less than 1 cm inside; with it high
+    and variable succeeded on 20 of 20 at both seeds (from 19 and 20 at seed 0, 20 and 18 at
+    seed 1), and no all-stance phase lasted longer than 1.22 s (1.8 s without). An earlier round's
+    guard at 3 cm, on the code of that round, did not help (docs/controller.md)."""
+    lift_com_margin: float = 0.01
+    """m. Least distance of the measured CoM inside the support triangle before a foot lifts, with
+    lift_guard. Default 0.01 (see lift_guard). Range [-0.2, 0.2]: a negative margin lets the CoM
+    lie that far outside."""
     support_loss_time: float = 0.4
     """s. A support foot without contact this long aborts a swing in its first half (and a stance
     foot without contact this long starts its search, `vsloco.controller.footholds`). Default 0.4.
@@ -257,6 +275,8 @@ class PlannerParams:
             raise ValueError(f"planner.search_hold: must be non-negative, got {self.search_hold}")
         if self.polygon_margin < 0:
             raise ValueError(f"planner.polygon_margin: must be non-negative, got {self.polygon_margin}")
+        if not (math.isfinite(self.lift_com_margin) and -0.2 <= self.lift_com_margin <= 0.2):
+            raise ValueError(f"planner.lift_com_margin: must be in [-0.2, 0.2], got {self.lift_com_margin}")
 
 
 def quintic(s: float) -> tuple[float, float]:
@@ -302,6 +322,13 @@ def convex_halfplanes(points: np.ndarray, k_max: int) -> tuple[np.ndarray, np.nd
         n /= np.linalg.norm(n)
         A[r], b[r] = n, n @ p
     return A, b
+
+
+def com_margin(support_xy: np.ndarray, com_xy: np.ndarray) -> float:
+    """m. Distance of the point com_xy inside the convex hull of support_xy (negative outside:
+    minus the largest excess over an edge's half-plane)."""
+    A, b = convex_halfplanes(np.asarray(support_xy, float), len(support_xy))
+    return float(-(A @ np.asarray(com_xy, float)[:2] - b).max())
 
 
 class CrawlPlanner:
@@ -354,9 +381,10 @@ class CrawlPlanner:
         return self.phase == DONE
 
     def step(self, t: float, contact: np.ndarray, measured_feet: np.ndarray,
-             base_x: float | None = None) -> None:
+             base_x: float | None = None, com_xy: np.ndarray | None = None) -> None:
         """Advance the FSM at time t with the contact flags (per foot) from the estimator and,
-        optionally, the measured base x (the goal then applies to the base)."""
+        optionally, the measured base x (the goal then applies to the base) and the measured
+        CoM's x, y (for the lift guard; without it the guard does not apply)."""
         p = self.p
         if base_x is not None:
             self._lag = self.feet[:, 0].mean() - base_x
@@ -367,7 +395,7 @@ class CrawlPlanner:
         self._t_prev = t
         tau = t - self.phase_t0
         if self.phase == ALL_STANCE and tau >= p.t_all_stance:
-            self._all_stance_step(t, tau, contact, tracking)
+            self._all_stance_step(t, tau, contact, tracking, measured_feet, com_xy)
         elif self.phase == SWING:
             self._swing_step(t, tau, contact, measured_feet)
         elif self.phase == CONTACT_SEARCH and contact[self.swing_leg]:
@@ -377,9 +405,11 @@ class CrawlPlanner:
             else:
                 self._touchdown(t, leg, foot, "abort" if self._aborted else "late")
 
-    def _all_stance_step(self, t: float, tau: float, contact: np.ndarray, tracking: bool) -> None:
+    def _all_stance_step(self, t: float, tau: float, contact: np.ndarray, tracking: bool,
+                         measured_feet: np.ndarray, com_xy: np.ndarray | None) -> None:
         """The end of an all-stance phase: done at the goal, else the next swing once its
-        support feet are in contact (and settled, with foothold tracking), or after waiting."""
+        support feet are in contact (and settled, with foothold tracking) and, with the lift
+        guard, the CoM is inside their triangle, or after waiting."""
         p = self.p
         if self.feet[:, 0].mean() - self._lag + 1e-9 >= self.goal_x:
             self.phase = DONE
@@ -388,8 +418,10 @@ class CrawlPlanner:
         support = [i for i in range(4) if i != leg]
         waiting = p.touchdown_adaptation and tau < p.t_all_stance + p.support_wait
         if waiting and ((p.support_guard and not all(contact[support]))
-                        or (tracking and not self.stance.ready(support, t, contact))):
-            return  # wait for the support feet (in contact, settled)
+                        or (tracking and not self.stance.ready(support, t, contact))
+                        or (p.lift_guard and com_xy is not None
+                            and com_margin(measured_feet[support, :2], com_xy) < p.lift_com_margin)):
+            return  # wait for the support feet (in contact, settled) and the CoM over them
         self._lost_since, self._aborted = None, False
         self.swing_leg = leg
         self.swing_p0 = self.feet[leg].copy()

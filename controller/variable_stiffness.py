@@ -47,7 +47,8 @@ PINV_RCOND = 1e-6
 """Relative singular-value cut-off of J_i^+ (the third singular value is ~1e-14 of the first)."""
 _RCOND_SQ = PINV_RCOND ** 2  # the closed form's threshold on det / trace^2
 
-SHARED_FORCE_FIELDS = ("n_feet", "n_act", "alpha1", "alpha2", "mu", "fz_min", "fz_max", "gravity", "f_reg")
+SHARED_FORCE_FIELDS = ("n_feet", "n_act", "alpha1", "alpha2", "mu", "fz_min", "fz_max", "gravity", "f_reg",
+                       "tangential_reg")
 """Fields of Eq. 18's Eq. 6 part ("exactly from the previous optimization Eq. 6", Sec. 3.2)."""
 
 _PITCH = tuple(pitch_joint_labels())

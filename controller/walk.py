@@ -106,7 +106,7 @@ class WalkController:
         m.update(q, v)
         measured_feet = m.feet_positions()
         com_measured = self.com_measured = m.com()
-        if self.events.step(t, contact, measured_feet, base_x=q[0]):
+        if self.events.step(t, contact, measured_feet, base_x=q[0], com_xy=com_measured[:2]):
             self.ik.resync(q)
         # Feedforward at the measured state (Eq. 6-8), before the IK moves the model to q_ref.
         jc_act = m.contact_jacobian(copy=False)[:, 6:]  # read only

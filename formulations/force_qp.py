@@ -1,6 +1,7 @@
 """Contact-force QP, Eq. 5, 6, 6a, 7 of Zhao et al. (2022), Section 2.3.
 
-    f^d = argmin_f  alpha1 ||A_f f - b_f||^2 + alpha2 ||f||_W^2 (+ f_reg ||f||^2)      (6)
+    f^d = argmin_f  alpha1 ||A_f f - b_f||^2 + alpha2 ||f||_W^2 (+ f_reg ||f||^2
+                    + tangential_reg sum_i (f_x,i^2 + f_y,i^2))                          (6)
           s.t.      d_f,min <= C_f f <= d_f,max                                          (6a)
 
 * ``A_f`` (6 x 12) from Eq. 5: columns [I3; [p_com,i]x] per foot, built symbolically from the
@@ -16,7 +17,11 @@
 
 ``f_reg`` is not in the paper: DAQP needs a positive-definite Hessian and W is singular at a
 straight-leg (kinematically singular) configuration; a 1e-8 weight is three orders of magnitude
-below alpha2 * eig(W) on this robot. The cvxpy reference model carries the same term.
+below alpha2 * eig(W) on this robot. ``tangential_reg`` is not in the paper either (default 0,
+Eq. 6 itself; the closed loop's default is `vsloco.sim.config.TANGENTIAL_REG`): the torque term
+alone puts the forces of lightly loaded feet on the pyramid's corners, along the leg, and a
+penalty on the tangential parts keeps them upright where the wrench does not need them. The
+cvxpy reference model carries both terms.
 
 casadi's conic outputs carry no solver status, so the Function computes its own KKT residuals
 of the returned primal/dual pair and a ``success`` flag from them (qp_build.solve_declared).
@@ -34,7 +39,8 @@ from .qp_build import QpDeclaration
 NAME = "force_qp"
 
 INPUT_NAMES = ("p_foot_com", "mass", "com_acc_des", "jc_act", "contact_mask")
-OUTPUT_NAMES = ("f_contact", "cost", "cost_wrench", "cost_torque_reg", "cost_f_reg", "wrench_residual",
+OUTPUT_NAMES = ("f_contact", "cost", "cost_wrench", "cost_torque_reg", "cost_f_reg", "cost_tangential",
+                "wrench_residual",
                 "lam_x", "lam_g", "stationarity", "primal_infeasibility", "complementarity", "success")
 
 
@@ -81,6 +87,10 @@ class Params:
     f_reg: float = 1e-8
     """1/N^2, Tikhonov weight on ||f||^2 (not in the paper; positive-definite Hessian for DAQP).
     Range [0, 1]: it only keeps the Hessian positive definite, 1 outweighs the wrench term."""
+    tangential_reg: float = 0.0
+    """1/N^2, weight on the tangential parts f_x^2 + f_y^2 of every contact force (not in the
+    paper; default 0, Eq. 6; the closed loop's default is vsloco.sim.config.TANGENTIAL_REG, 1e-4).
+    Range [0, 1]: 1 outweighs the wrench term."""
     kkt_tol: float = 1e-6
     """absolute KKT-residual threshold of the Function's ``success`` output (solver check, not
     physics). Range [1e-12, 1e-2]: below 1e-12 lies under the round-off of forces up to 1e3 N; above
@@ -91,6 +101,8 @@ class Params:
             _positive_int(name, getattr(self, name))
         for name in ("alpha1", "alpha2", "mu", "fz_max", "gravity", "f_reg", "kkt_tol"):
             _positive(name, getattr(self, name))
+        if not (np.isfinite(self.tangential_reg) and self.tangential_reg >= 0):
+            raise ValueError(f"tangential_reg: must be a finite number >= 0, got {self.tangential_reg!r}")
         if not (np.isfinite(self.fz_min) and 0.0 <= self.fz_min < self.fz_max):
             raise ValueError(f"fz_min: must satisfy 0 <= fz_min < fz_max, got {self.fz_min!r}")
 
@@ -128,6 +140,8 @@ def contact_force_block(params: Params, f: ca.SX, sym: dict[str, ca.SX]) -> dict
         "cost_wrench": params.alpha1 * ca.sumsqr(wrench_residual),
         "cost_torque_reg": params.alpha2 * ca.sumsqr(jt_f),
         "cost_f_reg": params.f_reg * ca.sumsqr(f),
+        "cost_tangential": params.tangential_reg * sum(f[3 * i] ** 2 + f[3 * i + 1] ** 2
+                                                       for i in range(params.n_feet)),
     }
     rows, mu = [], params.mu
     for i in range(n):

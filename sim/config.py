@@ -146,6 +146,20 @@ robust-crawl round, seed-0 population): with the earlier 0.5, whose corners reac
 wheel's requested force sat on a corner and the wheel slid back 10 cm or more; of the runs on
 ground below 0.7, high and variable crossed 3 of 10 each (against 9 and 8 of 10 above 0.7)."""
 
+TANGENTIAL_REG = 1e-4
+"""1/N^2. The weight of the force QPs' tangential regularization, w sum_i (f_x,i^2 + f_y,i^2)
+(`force_qp.tangential_reg`, which `stiffness_qp.tangential_reg` follows; not in the paper: 0 is
+Eq. 6). Eq. 6's torque term alone sends the forces of lightly loaded stance feet to the
+pyramid's corners (|f_x| = |f_y| = mu f_z, along the leg towards the hip): a wheel on a
+step-down's corner, whose contact normal leans 15 deg, or a hind wheel on a riser's upper tread
+while the body pitches, then slid off under a load that fell short of the plan. At 1e-4, the torque term's
+alpha2 (Table 2), a tangential force of 100 N costs as much as 100 Nm of joint torque.
+Measured over the default population (20 terrains, high and variable, on 4028165's code): at
+seed 0 variable succeeded on 20 of 20 with 1e-4 against 18 with 0, high on 19 against 20; at
+seed 1 variable 18 and high 20 with either (other terrains fell); on the built-in steps the
+stance-force chatter fell from 0.0032 to 0.0028 in high and from 0.0028 to 0.0025 in variable.
+With planner.lift_guard on top, both modes succeeded on 20 of 20 at both seeds."""
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -187,8 +201,10 @@ class RunConfig:
     ik: ik_cascade.Params = field(default_factory=ik_cascade.Params)
     """IK cascade (Eq. 2). Resolved before the run: its sizes from the robot model and the
     controller's task layout (n_task1 22), dt from `controller.control_dt`."""
-    force_qp: force_qp.Params = field(default_factory=lambda: force_qp.Params(mu=FRICTION_PYRAMID_MU))
-    """Contact-force QP (Eq. 6), with the friction pyramid FRICTION_PYRAMID_MU (see there)."""
+    force_qp: force_qp.Params = field(default_factory=lambda: force_qp.Params(
+        mu=FRICTION_PYRAMID_MU, tangential_reg=TANGENTIAL_REG))
+    """Contact-force QP (Eq. 6), with the friction pyramid FRICTION_PYRAMID_MU and the tangential
+    regularization TANGENTIAL_REG (see there)."""
     stiffness_qp: stiffness_qp.Params = field(default_factory=stiffness_qp.Params)
     """Stiffness-and-force QP (Eq. 18), Table 2 (used by the variable mode). Resolved before
     the run: its Eq. 6 part from `force_qp`, kd_leg from `controller.gains.kd_pitch`, dt from

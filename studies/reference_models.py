@@ -63,7 +63,9 @@ class _ForceModel:
         f = self.f
         self.cost = (params.alpha1 * cp.sum_squares(self.a_f @ f - self.b_f)
                      + params.alpha2 * cp.sum_squares(self.jt @ f)   # ||f||_W^2, Eq. 7
-                     + params.f_reg * cp.sum_squares(f))
+                     + params.f_reg * cp.sum_squares(f)
+                     + params.tangential_reg * sum(cp.square(f[3 * i]) + cp.square(f[3 * i + 1])
+                                                   for i in range(n)))
         # affine rows e <= 0 (Eq. 6a: |f_x|, |f_y| <= mu f_z; fz_min <= f_z <= fz_max) and e == 0
         self.ineq: list[cp.Expression] = []
         self.eq: list[cp.Expression] = []

@@ -191,7 +191,8 @@ def contact_margin_N(log: dict) -> float:
     """How close the estimated vertical forces come to the contact threshold f_up (N). The contact
     flags (and the touchdowns and phases they drive) are compared exactly: that holds wherever f_est
     stays within its tolerance and no force comes closer to the threshold than that tolerance. In
-    the stored runs the margin is 0.196 N, f_est's tolerance 0.011 N and the largest difference
+    the stored runs the margin is 0.0057 N (0.196 N before the lift guard and the tangential
+    regularization), f_est's tolerance 0.0097 to 0.011 N and the largest difference
     measured 4e-6 N; `--update` warns when a new reference comes closer."""
     from vsloco.controller.params import EstimatorParams
     return float(np.min(np.abs(log["f_est"][:, 2::3] - EstimatorParams().f_up)))

@@ -75,7 +75,7 @@ def test_static_stance_forces_carry_the_weight():
 
 def test_cost_terms_sum_to_cost(cases):
     for _, out in cases:
-        total = out["cost_wrench"] + out["cost_torque_reg"] + out["cost_f_reg"]
+        total = out["cost_wrench"] + out["cost_torque_reg"] + out["cost_f_reg"] + out["cost_tangential"]
         np.testing.assert_allclose(total, out["cost"], rtol=1e-10, atol=1e-10)
 
 
@@ -93,3 +93,35 @@ def test_agrees_with_cvxpy_reference(cases):
         r = ref(inst)
         assert rel_diff(out["f_contact"], r["f_contact"]) < 1e-6
         assert rel_diff(out["cost"], r["cost"]) < 1e-6
+
+
+def test_tangential_regularization_agrees_with_cvxpy_and_turns_the_forces_upright():
+    """tangential_reg (not in the paper) adds w sum_i (f_x,i^2 + f_y,i^2): the generated-form
+    Function and the independent cvxpy model agree, the term's output is that sum, the wrench is
+    still met, and the stance forces' tangential parts shrink against the paper's Eq. 6 (0)."""
+    p = force_qp.Params(tangential_reg=1e-4)
+    fun, ref = force_qp.build(p), ForceQPReference(p)
+    paper = fx.interpreted(NAME)
+    shrunk = 0
+    for inst in fx.instances(NAME, 12, seed=7, p=p):
+        out, r = fx.solve(fun, inst), ref(inst)
+        assert out["success"][0] == 1.0
+        assert rel_diff(out["f_contact"], r["f_contact"]) < 1e-6
+        assert rel_diff(out["cost"], r["cost"]) < 1e-6
+        f = out["f_contact"].reshape(-1, 3)
+        np.testing.assert_allclose(out["cost_tangential"], 1e-4 * np.sum(f[:, :2] ** 2), rtol=1e-10)
+        out0 = fx.solve(paper, inst)
+        f0 = out0["f_contact"].reshape(-1, 3)
+        t, t0 = np.sum(f[:, :2] ** 2), np.sum(f0[:, :2] ** 2)
+        assert t <= t0 * (1 + 1e-9) + 1e-9
+        shrunk += t < 0.5 * t0
+        # the wrench term still dominates: the residual (nonzero where three feet cannot hold the
+        # moment) grows by under 1% of the weight
+        assert (np.linalg.norm(out["wrench_residual"]) - np.linalg.norm(out0["wrench_residual"])
+                < 0.01 * inst["mass"][0] * p.gravity)
+    assert shrunk >= 6  # on most instances the tangential forces fall by half or more
+
+
+def test_tangential_regularization_is_validated():
+    with pytest.raises(ValueError, match="^tangential_reg:"):
+        force_qp.Params(tangential_reg=-1.0)

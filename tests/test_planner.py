@@ -4,7 +4,7 @@ import pytest
 
 from vsloco.controller.planner import (
     ALL_STANCE, CONTACT_SEARCH, DONE, SWING, SWING_ORDER, CrawlPlanner, PlannerParams,
-    LEAD, convex_halfplanes, quintic, swing_reference,
+    LEAD, com_margin, convex_halfplanes, quintic, swing_reference,
 )
 
 FEET = np.array([[0.25, 0.22, 0.0], [0.25, -0.22, 0.0], [-0.25, 0.22, 0.0], [-0.25, -0.22, 0.0]])
@@ -231,6 +231,35 @@ def test_support_guard_aborts_a_swing_when_a_support_foot_loses_contact():
     t = run_until(plain, 0.0, p.t_all_stance + DT, lambda t: np.ones(4, bool))
     run_until(plain, t, t + p.support_loss_time + 3 * DT, lost)
     assert plain.phase == SWING
+
+
+def test_lift_guard_waits_for_the_measured_com_inside_the_support_triangle():
+    """The first swing's support triangle excludes its own foot; a CoM measured outside it (or
+    less than lift_com_margin inside) holds the all-stance phase, at most support_wait; a CoM
+    inside lets the foot lift; without the measured CoM the guard does not apply."""
+    p = PlannerParams(foothold_tracking=False)
+    leg = SWING_ORDER[0]
+    support = [i for i in range(4) if i != leg]
+    out = FEET[leg, :2] * 0.9      # near the lifting foot: outside the other three's triangle
+    inside = FEET[support, :2].mean(axis=0)
+    assert com_margin(FEET[support, :2], out) < 0 < p.lift_com_margin < com_margin(FEET[support, :2], inside)
+    all_on = lambda t: np.ones(4, bool)
+
+    def run(com, t_end, params=p):
+        planner, t = CrawlPlanner(params, FEET, goal_x=5.0), 0.0
+        while t < t_end:
+            planner.step(t, all_on(t), planner.feet_reference(t)[0], com_xy=com)
+            t += DT
+        return planner
+
+    assert run(out, p.t_all_stance + 0.5 * p.support_wait).phase == ALL_STANCE   # held back
+    assert run(out, p.t_all_stance + p.support_wait + 2 * DT).phase == SWING     # not for ever
+    assert run(inside, p.t_all_stance + 2 * DT).phase == SWING                   # no wait
+    assert run(None, p.t_all_stance + 2 * DT).phase == SWING                     # no CoM: no guard
+    off = PlannerParams(foothold_tracking=False, lift_guard=False)
+    assert run(out, p.t_all_stance + 2 * DT, off).phase == SWING
+    with pytest.raises(ValueError, match="planner.lift_com_margin"):
+        PlannerParams(lift_com_margin=0.5)
 
 
 def test_a_support_contact_that_flickers_shorter_than_the_loss_time_does_not_abort_a_swing():

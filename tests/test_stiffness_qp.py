@@ -360,6 +360,19 @@ def test_the_paper_nullspace_target_agrees_with_the_cvxpy_reference():
             assert rel_diff(out[key], r[key]) < 1e-6, key
 
 
+def test_the_tangential_regularization_agrees_with_the_cvxpy_reference():
+    """Eq. 18's Eq. 6 part with tangential_reg (shared with force_qp, not in the paper)."""
+    import dataclasses
+    params = dataclasses.replace(P, tangential_reg=1e-4)
+    ref, fun = StiffnessQPReference(params), stiffness_qp.build(params)
+    for inst in fx.instances(NAME, 6, seed=13, p=params):
+        out, r = fx.solve(fun, inst), ref(inst)
+        for key in ("f_contact", "kp_dot", "tau_limit_slack", "kp_pitch", "cost"):
+            assert rel_diff(out[key], r[key]) < 1e-6, key
+        f = out["f_contact"].reshape(-1, 3)
+        np.testing.assert_allclose(out["cost_tangential"], 1e-4 * np.sum(f[:, :2] ** 2), rtol=1e-9)
+
+
 def test_null_space_target_is_validated():
     with pytest.raises(ValueError, match="^null_space_target:"):
         Params(null_space_target="shape")
