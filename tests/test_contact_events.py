@@ -10,8 +10,8 @@ class FakePlanner:
     def __init__(self):
         self.touchdowns, self.is_done, self.steps = [], False, []
 
-    def step(self, t, contact, feet, base_x):
-        self.steps.append((t, base_x))
+    def step(self, t, contact, feet, base_x, com_xy=None):
+        self.steps.append((t, base_x, None if com_xy is None else tuple(com_xy)))
 
     def done(self):
         return self.is_done
@@ -23,9 +23,10 @@ def test_a_new_touchdown_is_reported_once():
     assert events.step(0.0, np.ones(4), np.zeros((4, 3)), 0.1) is False
     p.touchdowns.append({"t": 0.4, "leg": np.int64(2), "kind": "late", "pos": np.array([0.1, 0.2, 0.0])})
     assert events.step(0.4, np.ones(4), np.zeros((4, 3)), 0.1) is True
-    assert events.step(0.405, np.ones(4), np.zeros((4, 3)), 0.1) is False
+    assert events.step(0.405, np.ones(4), np.zeros((4, 3)), 0.1, com_xy=np.array([0.3, -0.1])) is False
     assert events.touchdowns() == [{"t": 0.4, "leg": 2, "kind": "late", "pos": [0.1, 0.2, 0.0]}]
-    assert p.steps[-1] == (0.405, 0.1)
+    assert p.steps[-2] == (0.4, 0.1, None)
+    assert p.steps[-1] == (0.405, 0.1, (0.3, -0.1))  # the measured CoM reaches the planner (lift guard)
 
 
 def test_the_walk_finishes_a_settle_time_after_the_planner():
