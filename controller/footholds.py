@@ -32,15 +32,19 @@ measured contact point of a loaded wheel at rest moves by well under a millimetr
 
 class StanceFootholds:
     """Re-syncs the planner's stance footholds with settled feet (module docstring). `feet` is
-    the planner's foothold array (4 x 3), modified in place; `params` the PlannerParams."""
+    the planner's foothold array (4 x 3), modified in place; `params` the PlannerParams.
+
+    The per-foot state is kept in Python lists: this runs every control tick on four feet,
+    where numpy's per-call overhead would cost more than the arithmetic."""
 
     def __init__(self, params, feet: np.ndarray) -> None:
         self.p = params
         self.feet = feet
-        self._anchor = np.array(feet, dtype=float)  # per foot, the point it has stayed near
-        self._anchor_t = np.zeros(len(feet))        # since when
-        self._lost_t = np.full(len(feet), np.nan)   # since when a stance foot has had no contact
-        self._search_from = np.full(len(feet), np.nan)  # foothold z where a stance search began
+        n = len(feet)
+        self._anchor: list[list[float]] = np.array(feet, dtype=float).tolist()  # per foot, the point it has stayed near
+        self._anchor_t = [0.0] * n                  # since when
+        self._lost_t: list[float | None] = [None] * n       # since when a stance foot has had no contact
+        self._search_from: list[float | None] = [None] * n  # foothold z where a stance search began
         self.events: list[dict] = []
         """Re-syncs: t [s], leg, kind ("resync" or "search"), the new foothold (world, m), and
         its change (m)."""
@@ -54,7 +58,7 @@ class StanceFootholds:
         return bool(contact) and t - self._anchor_t[leg] >= self.p.settle_time - 1e-9
 
     def searching(self, leg: int) -> bool:
-        return not np.isnan(self._search_from[leg])
+        return self._search_from[leg] is not None
 
     def ready(self, legs, t: float, contact: np.ndarray) -> bool:
         """Every leg of `legs` settled on its foothold and none searching: a swing may start."""
@@ -62,40 +66,43 @@ class StanceFootholds:
 
     def restart(self, leg: int, t: float, foot: np.ndarray) -> None:
         """A touchdown of `leg` at `foot`: its settling starts over from there."""
-        self._anchor[leg], self._anchor_t[leg] = foot, t
-        self._lost_t[leg], self._search_from[leg] = np.nan, np.nan
+        self._anchor[leg], self._anchor_t[leg] = [float(c) for c in foot], t
+        self._lost_t[leg], self._search_from[leg] = None, None
 
     def update(self, t: float, dt: float, contact: np.ndarray, measured: np.ndarray, swing_leg: int) -> None:
         """One control tick: settle, re-sync and search every stance foot (module docstring)."""
-        moved = np.linalg.norm(measured - self._anchor, axis=1) > SETTLE_RADIUS_M
-        for leg in range(len(self.feet)):
+        settle_r2 = SETTLE_RADIUS_M * SETTLE_RADIUS_M
+        for leg, (foot, anchor, touching) in enumerate(zip(np.asarray(measured).tolist(), self._anchor,
+                                                                np.asarray(contact).tolist())):
             if leg == swing_leg:
                 continue
-            foot = measured[leg]
-            if moved[leg]:
+            dx, dy, dz = foot[0] - anchor[0], foot[1] - anchor[1], foot[2] - anchor[2]
+            if dx * dx + dy * dy + dz * dz > settle_r2:
                 self._anchor[leg], self._anchor_t[leg] = foot, t
-            if contact[leg]:
-                self._lost_t[leg] = np.nan
+            if touching:
+                self._lost_t[leg] = None
                 if self.settled(leg, t, True):
                     self._resync(t, leg, foot)
             elif swing_leg < 0:
                 self._search(t, dt, leg)
 
-    def _resync(self, t: float, leg: int, foot: np.ndarray) -> None:
-        change = foot - self.feet[leg]
+    def _resync(self, t: float, leg: int, foot: list[float]) -> None:
         searched = self.searching(leg)
-        if searched or np.linalg.norm(change) > self.p.foothold_drift:
+        self._search_from[leg] = None
+        old = self.feet[leg].tolist()
+        change = [foot[0] - old[0], foot[1] - old[1], foot[2] - old[2]]
+        drift = self.p.foothold_drift
+        if searched or change[0] * change[0] + change[1] * change[1] + change[2] * change[2] > drift * drift:
             self.feet[leg] = foot
             self.events.append({"t": t, "leg": leg, "kind": "search" if searched else "resync",
-                                "pos": foot.tolist(), "change": change.tolist()})
-        self._search_from[leg] = np.nan
+                                "pos": list(foot), "change": change})
 
     def _search(self, t: float, dt: float, leg: int) -> None:
-        if np.isnan(self._lost_t[leg]):
+        if self._lost_t[leg] is None:
             self._lost_t[leg] = t
         if t - self._lost_t[leg] < self.p.support_loss_time - 1e-9:
             return
-        if not self.searching(leg):
-            self._search_from[leg] = self.feet[leg, 2]
+        if self._search_from[leg] is None:
+            self._search_from[leg] = float(self.feet[leg, 2])
         floor = self._search_from[leg] - self.p.stance_search_depth
         self.feet[leg, 2] = max(self.feet[leg, 2] - self.p.abort_speed * dt, floor)

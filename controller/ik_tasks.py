@@ -10,6 +10,7 @@ solution is used, else zero velocity (hold the reference); the failure is counte
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -183,13 +184,12 @@ class IKTaskStack:
         be within `reach` of its ankle's target (the shank vertical above the foot reference).
         The hips are the model's (q_ref) moved with the body to that height. Filtered: down
         within a few ticks, back up with `reach_tau`."""
-        hips = self.model.hip_positions()
-        hips[:, 2] += com_z_ref - self.model.com()[2]
+        lift = com_z_ref - self.model.com()[2]
         ankles = feet_ref + self.ankle_above_foot
-        need = 0.0
-        for hip, ankle in zip(hips.tolist(), ankles.tolist()):
-            dx, dy, dz = hip[0] - ankle[0], hip[1] - ankle[1], hip[2] - ankle[2]
-            need = max(need, dz - np.sqrt(max(self.reach * self.reach - dx * dx - dy * dy, 0.0)))
+        reach2, need = self.reach * self.reach, 0.0
+        for hip, ankle in zip(self.model.hip_positions().tolist(), ankles.tolist()):
+            dx, dy, dz = hip[0] - ankle[0], hip[1] - ankle[1], (hip[2] + lift) - ankle[2]
+            need = max(need, dz - math.sqrt(max(reach2 - dx * dx - dy * dy, 0.0)))
         need = min(need, self.gains.reach_drop_max)
         tau = REACH_DOWN_TAU if need > self.drop else self.gains.reach_tau
         self.drop += min(self.dt / tau, 1.0) * (need - self.drop)

@@ -43,7 +43,7 @@ feet that are to hold the robot shows no contact (the all-stance phase waits, at
 `support_loss_time`: the swing foot then comes straight down at `abort_speed` until it touches
 (a touchdown of kind "abort"), so the robot stands on three feet again. With `lift_guard` the
 all-stance phase also waits (within the same `support_wait`) until the measured CoM lies at least
-`lift_com_margin` inside the triangle of the three support feet' measured positions: a foot lifted
+`lift_com_margin` inside the triangle of the three support feet's measured positions: a foot lifted
 while the CoM lagged its plan outside that triangle tipped the robot onto a diagonal pair.
 
 On every touchdown the planner takes the measured foot position as the new foothold (it re-syncs
@@ -173,11 +173,15 @@ class PlannerParams:
     on flat ground lay within 3.3 mm of the planned height, while wheels 1.8 to 2.4 cm past a step
     down's edge touched its corner 4.1 to 4.9 mm below it (0.005, the earlier default, missed
     them all). Range [0, 0.1]: below corner_drop_max."""
-    corner_drop_max: float = 0.03
-    """m. Largest drop of a late touchdown taken for a corner. Default 0.03: a wheel of radius
-    7.8 cm whose centre is 5.4 cm past an edge touches it 2.2 cm below the tread, and one
-    further past it falls off the corner at once. Range [0, 0.1]: a wheel radius (0.078 m)
-    is the deepest a corner can sit below the wheel's lowest point."""
+    corner_drop_max: float = 0.045
+    """m. Largest drop of a touchdown taken for a corner. A wheel of radius r (7.8 cm) whose
+    centre lies d past an edge touches it r - sqrt(r^2 - d^2) below the tread: 2.2 cm at
+    d = 5.4 cm, 3.1 cm at 6.2 cm, 4.5 cm at 7.1 cm. Default 0.045 (0.03 before 2026-12-22: in
+    the step-height study on that code a hind wheel 6.2 cm past a 10 cm step down's edge touched
+    the corner 3.1 cm down, was taken for a foothold and rolled off later; with 0.045 high
+    crossed 5/5 down at 2 to 12 cm). A genuine tread within the band costs one more placement
+    of the foot. Range [0, 0.1]: a wheel radius (0.078 m) is the deepest a corner can sit below
+    the wheel's lowest point."""
     corner_lift: float = 0.03
     """m. Lift of the corner reflex's swing above the contact: the wheel, past the edge, only has
     to leave the corner. Default 0.03. Range [0, 0.3]: as swing_apex."""
@@ -269,6 +273,9 @@ class PlannerParams:
                      "corner_advance", "search_depth"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"planner.{name}: must be positive, got {getattr(self, name)}")
+        if not self.corner_drop_min < self.corner_drop_max:
+            raise ValueError(f"planner.corner_drop_min: must be below corner_drop_max ({self.corner_drop_max}), "
+                             f"got {self.corner_drop_min}")
         if not self.com_anchor_radius > 0:
             raise ValueError(f"planner.com_anchor_radius: must be positive, got {self.com_anchor_radius}")
         if self.search_hold < 0:

@@ -18,7 +18,7 @@
 ``f_reg`` is not in the paper: DAQP needs a positive-definite Hessian and W is singular at a
 straight-leg (kinematically singular) configuration; a 1e-8 weight is three orders of magnitude
 below alpha2 * eig(W) on this robot. ``tangential_reg`` is not in the paper either (default 0,
-Eq. 6 itself; the closed loop's default is `vsloco.sim.config.TANGENTIAL_REG`): the torque term
+Eq. 6 itself; the closed loop's default, set by the simulation's config, is 1e-4): the torque term
 alone puts the forces of lightly loaded feet on the pyramid's corners, along the leg, and a
 penalty on the tangential parts keeps them upright where the wrench does not need them. The
 cvxpy reference model carries both terms.
@@ -89,7 +89,7 @@ class Params:
     Range [0, 1]: it only keeps the Hessian positive definite, 1 outweighs the wrench term."""
     tangential_reg: float = 0.0
     """1/N^2, weight on the tangential parts f_x^2 + f_y^2 of every contact force (not in the
-    paper; default 0, Eq. 6; the closed loop's default is vsloco.sim.config.TANGENTIAL_REG, 1e-4).
+    paper; default 0, Eq. 6; the closed loop's default, set by the simulation's config, is 1e-4).
     Range [0, 1]: 1 outweighs the wrench term."""
     kkt_tol: float = 1e-6
     """absolute KKT-residual threshold of the Function's ``success`` output (solver check, not

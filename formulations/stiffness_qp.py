@@ -77,8 +77,8 @@ NAME = "stiffness_qp"
 INPUT_NAMES = force_qp.INPUT_NAMES + ("h_act", "kp_prev", "q_err", "qd_err", "a_p", "kc_des", "e_tank")
 OUTPUT_NAMES = ("f_contact", "kp_dot", "tau_limit_slack", "cost", "cost_wrench", "cost_torque_reg", "cost_f_reg",
                 "cost_tangential", "cost_cart_stiffness", "cost_null_stiffness", "cost_stiffness_rate",
-                "cost_tau_slack", "kp_pitch", "tau_pitch", "kc_z", "tank_rows", "wrench_residual", "lam_x", "lam_g", "stationarity",
-                "primal_infeasibility", "complementarity", "success")
+                "cost_tau_slack", "kp_pitch", "tau_pitch", "kc_z", "tank_rows", "wrench_residual", "lam_x",
+                "lam_g", "stationarity", "primal_infeasibility", "complementarity", "success")
 
 
 NULL_SPACE_TARGETS = ("paper", "high_gain_shape")

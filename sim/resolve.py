@@ -26,6 +26,7 @@ import functools
 import inspect
 import math
 import re
+import sys
 import textwrap
 import types
 import typing
@@ -61,13 +62,40 @@ def _number(text: str) -> float | int:
 
 
 @functools.cache
+def type_hints(cls: type) -> dict[str, Any]:
+    """`typing.get_type_hints(cls)`, kept per class: the config's dataclasses are walked on every
+    run, and evaluating their string annotations (`from __future__ import annotations`) each
+    time cost a run tens of milliseconds at start."""
+    return typing.get_type_hints(cls)
+
+
+@functools.cache
+def _module_classes(module: str) -> dict[str, ast.ClassDef]:
+    """{qualified name: class node} of every class in the source of `module`, parsed once
+    (`inspect.getsource` of a class parses its whole module each call)."""
+    tree = ast.parse(inspect.getsource(sys.modules[module]))
+    out: dict[str, ast.ClassDef] = {}
+
+    def visit(body, prefix: str) -> None:
+        for node in body:
+            if isinstance(node, ast.ClassDef):
+                out[prefix + node.name] = node
+                visit(node.body, f"{prefix}{node.name}.")
+    visit(tree.body, "")
+    return out
+
+
+@functools.cache
 def field_docs(cls: type) -> dict[str, str]:
     """The docstring of each field of the dataclass `cls` (its bases' too), whitespace collapsed."""
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):
         if not dataclasses.is_dataclass(klass):
             continue
-        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        node = _module_classes(klass.__module__).get(klass.__qualname__)
+        if node is None:  # a class defined in a function: its own source
+            node = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0]
+        body = node.body
         for node, doc in zip(body, body[1:]):
             if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
                     and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)
@@ -119,7 +147,7 @@ def _is_number_type(tp: Any) -> bool:
 def tree_fields(cls: type):
     """(name, field type, dataclass of the field or of its items, or None) of `cls`'s fields:
     how the range checks and `unranged_fields` walk the tree."""
-    hints = typing.get_type_hints(cls)
+    hints = type_hints(cls)
     for f in dataclasses.fields(cls):
         tp = hints[f.name]
         args = typing.get_args(tp)

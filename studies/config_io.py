@@ -136,10 +136,10 @@ class _Origin:
 
 
 def _build(cls: type, data: Any, prefix: str, origin: _Origin):
-    from vsloco.sim.resolve import range_problem
+    from vsloco.sim.resolve import range_problem, type_hints
     if not isinstance(data, Mapping):
         raise ConfigError(f"config: {prefix}: expected a table, got {_describe(data)}{origin.of(prefix)}")
-    hints = typing.get_type_hints(cls)
+    hints = type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for key in data:
         if key not in fields:
@@ -435,10 +435,11 @@ def find_key(name: str, cls: type = RunConfig) -> str | None:
     """The dotted path of the first field called `name` in the tree (breadth first), or None.
 
     Lets the CLI map a flag to wherever the lead puts its field (e.g. `touchdown_adaptation`)."""
+    from vsloco.sim.resolve import type_hints
     queue: list[tuple[type, str]] = [(cls, "")]
     while queue:
         current, prefix = queue.pop(0)
-        hints = typing.get_type_hints(current)
+        hints = type_hints(current)
         for f in dataclasses.fields(current):
             if f.name == name:
                 return _join(prefix, f.name)

@@ -262,6 +262,13 @@ def test_lift_guard_waits_for_the_measured_com_inside_the_support_triangle():
         PlannerParams(lift_com_margin=0.5)
 
 
+def test_the_corner_band_must_be_a_band():
+    """corner_drop_min below corner_drop_max, else no touchdown is ever a corner (a silent off)."""
+    with pytest.raises(ValueError, match="planner.corner_drop_min: must be below corner_drop_max"):
+        PlannerParams(corner_drop_min=0.05, corner_drop_max=0.045)
+    assert PlannerParams(corner_drop_min=0.01, corner_drop_max=0.045).corner_drop_min == 0.01
+
+
 def test_a_support_contact_that_flickers_shorter_than_the_loss_time_does_not_abort_a_swing():
     """A support wheel whose contact drops for 0.2 s while the load moves: the default wait
     (0.4 s) lets the swing go on; the earlier 0.1 s aborted it."""

@@ -81,7 +81,8 @@ PAGE = "population.md"
 SUMMARY = ("the paper's comparison over a population of terrains "
            "(shifted, 3 to 8 cm steps up or down, friction, noise)")
 """One line for `vsloco study --help`."""
-TYPICAL_TIME = ("about 25 min with --jobs 2 (22.7 and 25.7 min measured, seeds 1 and 0, 2026-12-22); "
+TYPICAL_TIME = ("about 17 min with --jobs 2 (on c61ba15, 2026-12-22: high and variable 11 min, low and "
+                "no-adapt 6 min, at each seed); "
                 "--quick: 8 runs of 3 s")
 """Wall time of the study with its defaults on a 2-core machine, as measured (or said otherwise)."""
 CLI_FLAGS = ("n", "quick", "modes", "reference")
