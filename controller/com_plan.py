@@ -31,6 +31,10 @@ import numpy as np
 from vsloco.controller.planner import CrawlPlanner, convex_halfplanes
 from vsloco.controller.solvers import solved
 
+POLYGON_CACHE = 256
+"""Shrunk support polygons kept between solves (keyed by their feet, exact): a crawl's horizon
+meets the same few supports solve after solve; the cache starts over past this many."""
+
 SLACK_ACTIVE_M = 1e-6
 """m. A plan whose ZMP leaves a shrunk polygon by more than this counts as using its slack."""
 
@@ -51,6 +55,8 @@ class CoMPlan:
         self.state[:, 0] = com_xy
         self.t0 = 0.0
         self.jerk = np.zeros((horizon, 2))
+        self._polygons: dict[tuple[bytes, float], tuple[np.ndarray, np.ndarray]] = {}
+        """Shrunk support polygons (A, b) by (feet xy, margin): `inputs`, read only."""
         self.solves = 0
         """Planner solves (successful or not)."""
         self.slack_active = 0
@@ -83,10 +89,12 @@ class CoMPlan:
         zmp_ref = np.zeros((n, 2))
         xb_ref = np.zeros((n, 2))
         margin = planner.p.polygon_margin
-        polygons: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # the horizon repeats its supports
+        polygons = self._polygons  # the horizon repeats its supports, and the next solve mostly too
+        if len(polygons) > POLYGON_CACHE:
+            polygons.clear()
         centres: dict[int, np.ndarray] = {}
         for i, (sup, feet, ref) in enumerate(planner.horizon_support(t, self.dt, n)):
-            key = sup.tobytes()
+            key = (sup.tobytes(), margin)
             if key not in polygons:
                 Ai, bi = convex_halfplanes(sup, k)
                 edges = np.any(Ai != 0.0, axis=1)

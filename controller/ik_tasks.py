@@ -168,10 +168,12 @@ class IKTaskStack:
         J1, xd1 = np.empty((N_TASK1, m.model.nv)), np.empty(N_TASK1)  # the tasks stacked in place
         # Shank pitch held at the nominal: a locked wheel rolls when its shank turns, so a
         # free shank angle would move the real contact point while the model's stays put.
-        for i in range(4):
+        for i in range(4):  # a . rot_error(R R_nom^T), in floats (the numpy form costs more than the sums)
             a = m.pitch_axis(i)
-            J1[18 + i] = a @ m.wheel_angular_jacobian(i)
-            xd1[18 + i] = a @ rot_error(m.wheel_rotation(i) @ self.wheel_rot_nom_T[i])
+            J1[18 + i] = a @ m.wheel_angular_jacobian(i, copy=False)
+            r = (m.wheel_rotation(i) @ self.wheel_rot_nom_T[i]).tolist()
+            ax, ay, az = a.tolist()
+            xd1[18 + i] = -0.5 * (ax * (r[2][1] - r[1][2]) + ay * (r[0][2] - r[2][0]) + az * (r[1][0] - r[0][1]))
         xd1[18:] *= g.shank
         J1[:3], J1[3:6], J1[6:18] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(copy=False)
         xd1[:3] = com_vel_ref + g.com * (com_pos_ref - m.com())
@@ -200,7 +202,7 @@ class IKTaskStack:
         """One IK step: `com` the planar CoM reference [pos, vel, acc] (2x3), `com_z_ref` its
         height; returns (qd, the CoM position reference) and advances q_ref by dt qd."""
         m = self.model
-        m.update(self.q_ref, np.zeros(26))
+        m.update_kinematics(self.q_ref)  # the IK reads no dynamics
         if self.gains.reach_limit:
             com_z_ref = com_z_ref - self.reach_drop(feet_ref, com_z_ref)
         com_pos_ref = np.array([com[0, 0], com[1, 0], com_z_ref])

@@ -78,6 +78,21 @@ class RobotModel:
         self._state = state
         self._cache = {}
 
+    def update_kinematics(self, q: np.ndarray) -> None:
+        """Only what the IK reads at its reference q (joint and frame placements, joint
+        Jacobians, the CoM and its Jacobian), not the dynamics: about a third of `update`'s cost.
+        The mass matrix and the nonlinear effects are then not those of q; the next `update`
+        computes everything again (this state is never taken for a full one)."""
+        state = ("kinematics", np.asarray(q, dtype=float).tobytes())
+        if state == self._state:
+            return
+        m, d = self.model, self.data
+        pin.jacobianCenterOfMass(m, d, q, False)  # forward kinematics, the CoM and its Jacobian
+        pin.computeJointJacobians(m, d)            # at the placements just computed
+        pin.updateFramePlacements(m, d)
+        self._state = state
+        self._cache = {}
+
     def forget(self) -> None:
         """Drop the kept state: code that computes into `data` itself calls this, so the next
         `update` computes again whatever its state."""
@@ -148,9 +163,11 @@ class RobotModel:
     def wheel_rotation(self, leg: int) -> np.ndarray:
         return self.data.oMf[self.foot_frames[leg]].rotation.copy()
 
-    def wheel_angular_jacobian(self, leg: int) -> np.ndarray:
-        """3x26 map from v to the wheel's (hence the shank's) angular velocity, world frame."""
-        return self._wheel_jacobian(leg)[3:].copy()
+    def wheel_angular_jacobian(self, leg: int, copy: bool = True) -> np.ndarray:
+        """3x26 map from v to the wheel's (hence the shank's) angular velocity, world frame. With
+        ``copy`` False, a view of the array kept for this state, which the caller must not modify."""
+        J = self._wheel_jacobian(leg)[3:]
+        return J.copy() if copy else J
 
     def pitch_axis(self, leg: int) -> np.ndarray:
         """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""

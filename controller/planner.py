@@ -394,7 +394,8 @@ class CrawlPlanner:
         CoM's x, y (for the lift guard; without it the guard does not apply)."""
         p = self.p
         if base_x is not None:
-            self._lag = self.feet[:, 0].mean() - base_x
+            x = self.feet[:, 0].tolist()  # numpy's mean of four, in floats (its sum starts from +0.0)
+            self._lag = (0.0 + x[0] + x[1] + x[2] + x[3]) / 4 - base_x
         tracking = p.touchdown_adaptation and p.foothold_tracking
         if tracking and self.phase != DONE:
             dt = 0.0 if self._t_prev is None else t - self._t_prev

@@ -100,8 +100,8 @@ def instrument(setup, timers: Timers) -> None:
             if hasattr(ff, name):
                 timers.patch(ff, name, "force_stiffness_qp")
     model = getattr(ctrl, "model", setup.model)
-    for name in ("update", "mass_matrix", "nonlinear_effects", "feet_positions", "contact_jacobian",
-                 "com", "com_jacobian", "foot_jacobian", "base_jacobian", "base_angular_jacobian",
+    for name in ("update", "update_kinematics", "mass_matrix", "nonlinear_effects", "feet_positions",
+                 "contact_jacobian", "com", "com_jacobian", "foot_jacobian", "base_jacobian", "base_angular_jacobian",
                  "wheel_rotation", "wheel_angular_jacobian", "pitch_axis", "integrate", "com_at",
                  "base_pose", "wheel_centres"):
         if hasattr(model, name):

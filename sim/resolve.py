@@ -115,9 +115,19 @@ def field_ranges(cls: type) -> dict[str, tuple[float, float]]:
     return out
 
 
+@functools.cache
+def _field_defaults(cls: type) -> dict[str, Any]:
+    return {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+
+
 def range_problem(cls: type, name: str, value: Any, key: str) -> str | None:
     """A one-line reason why `value` of field `name` of `cls` (dotted `key`) is outside the
-    field's range (every entry of a tuple), or None."""
+    field's range (every entry of a tuple), or None. A field's own default is not looked up (a
+    test holds every default inside its range): a run that changes few values then reads the
+    docstrings of few classes."""
+    default = _field_defaults(cls).get(name, dataclasses.MISSING)
+    if type(value) is type(default) and value == default:
+        return None
     bounds = field_ranges(cls).get(name)
     if bounds is None:
         return None

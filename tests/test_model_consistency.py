@@ -84,3 +84,26 @@ def test_pitch_axes_mirror_between_sides(pair):
             ja, jb = 6 + a * 5 + k, 6 + b * 5 + k
             assert np.isclose(J[3 * a, ja], -J[3 * b, jb], atol=1e-12)
             assert abs(J[3 * a, ja]) > 1e-3
+
+
+def test_the_kinematics_only_update_gives_the_full_updates_kinematics_and_never_stale_dynamics():
+    """`update_kinematics` (the IK's, at q_ref) against `update` on the same q: the quantities the
+    IK reads agree to 1e-12; a full update at that q afterwards computes the dynamics again."""
+    full, kin = RobotModel(), RobotModel()
+    rng = np.random.default_rng(5)
+    for _ in range(N_STATES):
+        q, _v = random_state(rng, full)
+        full.update(q, np.zeros(26))
+        kin.update(q + 0.0, rng.normal(size=26))  # some other state's dynamics left in `data`
+        kin.update_kinematics(q)
+        pairs = [(full.com(), kin.com()), (full.com_jacobian(), kin.com_jacobian()),
+                 (full.contact_jacobian(), kin.contact_jacobian()), (full.feet_positions(), kin.feet_positions()),
+                 (full.hip_positions(), kin.hip_positions()),
+                 (full.base_angular_jacobian(), kin.base_angular_jacobian())]
+        pairs += [(full.wheel_angular_jacobian(i), kin.wheel_angular_jacobian(i, copy=False)) for i in range(4)]
+        pairs += [(full.wheel_rotation(i), kin.wheel_rotation(i)) for i in range(4)]
+        for a, b in pairs:
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+        kin.update(q, np.zeros(26))  # the kinematics-only state is not taken for this full one
+        np.testing.assert_allclose(kin.mass_matrix(), full.mass_matrix(), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(kin.nonlinear_effects(), full.nonlinear_effects(), rtol=0, atol=1e-9)
