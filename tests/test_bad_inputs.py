@@ -399,3 +399,27 @@ def test_a_viewer_that_fails_at_once_is_an_error(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "executable", "/bin/false")  # the viewer's command exits 1 at once
     with pytest.raises(replay.ReplayError, match="exited with status 1"):
         replay.open_viewer(tmp_path / "replay.rrd")
+
+
+def test_every_class_default_lies_inside_its_range():
+    """`range_problem` skips a value equal to its field's class default, so each class's own
+    defaults (not only the values the RunConfig tree gives them) must lie inside their ranges."""
+    from vsloco.sim.resolve import _field_defaults, field_ranges, tree_fields
+
+    seen, queue, bad = set(), [RunConfig], []
+    while queue:
+        cls = queue.pop()
+        if cls in seen:
+            continue
+        seen.add(cls)
+        for _name, _tp, sub in tree_fields(cls):
+            if sub is not None:
+                queue.append(sub)
+        for name, default in _field_defaults(cls).items():
+            if name not in field_ranges(cls):
+                continue
+            lo, hi = field_ranges(cls)[name]
+            values = default if isinstance(default, tuple) else (default,)
+            if not all(lo <= v <= hi for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)):
+                bad.append((cls.__name__, name, default, (lo, hi)))
+    assert len(seen) >= 10 and bad == []
