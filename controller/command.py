@@ -17,6 +17,7 @@ import numpy as np
 
 from vsloco.controller.model import RobotModel
 from vsloco.controller.params import ControllerParams
+from vsloco.controller.robots import robot_spec
 
 
 @dataclass
@@ -78,15 +79,26 @@ def no_failures_summary() -> dict:
             "mpc_zmp_violation_horizon_max_m": 0.0, "mpc_slack_active_fraction": 0.0}
 
 
-def pitch_gains(params: ControllerParams, mode: str) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint (kp, kd), 20 each, for a fixed-stiffness mode ('high' or 'low')."""
+def pitch_gains(params: ControllerParams, mode: str, spec=None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint (kp, kd), one each per actuated joint, for a fixed-stiffness mode ('high' or
+    'low'): the pitch tuples on the robot's variable-stiffness joints, the yaw tuples on the
+    others, in leg order (`GainParams`). `spec`: the robot (`RobotSpec`; default the default robot)."""
+    spec = robot_spec() if spec is None else spec
     g = params.gains
     kp_pitch = {"high": g.kp_high, "low": g.kp_low}.get(mode)
     if kp_pitch is None:
         raise ValueError(f"mode: fixed gains exist for 'high' and 'low', not {mode!r}")
-    kp_leg = np.array([g.kp_yaw[0], *kp_pitch, g.kp_yaw[1]])
-    kd_leg = np.array([g.kd_yaw[0], *g.kd_pitch, g.kd_yaw[1]])
-    return np.tile(kp_leg, 4), np.tile(kd_leg, 4)
+    vs = set(spec.pitch_in_leg)
+    if len(kp_pitch) != len(vs) or len(g.kp_yaw) != len(spec.leg_joints) - len(vs):
+        raise ValueError(f"controller.gains: {len(kp_pitch)} pitch and {len(g.kp_yaw)} other values, robot "
+                         f"{spec.name!r} has {len(vs)} and {len(spec.leg_joints) - len(vs)} joints a leg")
+    kp_leg, kd_leg = [], []
+    pitch, other = iter(zip(kp_pitch, g.kd_pitch)), iter(zip(g.kp_yaw, g.kd_yaw))
+    for k in range(len(spec.leg_joints)):
+        kp_k, kd_k = next(pitch) if k in vs else next(other)
+        kp_leg.append(kp_k)
+        kd_leg.append(kd_k)
+    return np.tile(np.array(kp_leg), spec.n_legs), np.tile(np.array(kd_leg), spec.n_legs)
 
 
 def least_squares_forces(model: RobotModel) -> np.ndarray:

@@ -27,20 +27,23 @@ class ContactEstimator:
         self.dt = dt
         # Discrete first-order low-pass: y += a (x - y), a = dt / (dt + 1 / (2 pi fc)).
         self.alpha = dt / (dt + 1.0 / (2.0 * np.pi * params.cutoff_hz))
-        self.f_est = np.zeros(12)
+        spec = model.spec
+        n_legs, n = spec.n_legs, len(spec.leg_joints)
+        self.n_legs = n_legs
+        self.f_est = np.zeros(3 * n_legs)
         self._v_prev: np.ndarray | None = None
-        self._leg_cols = [6 + leg * 5 + np.arange(5) for leg in range(4)]
-        cols = np.array(self._leg_cols)                      # (4, 5): leg i's joint columns
-        self._block_rows = (3 * np.arange(4)[:, None] + np.arange(3))[:, :, None]  # (4, 3, 1)
-        self._block_cols = cols[:, None, :]                  # (4, 1, 5)
+        self._leg_cols = [6 + leg * n + np.arange(n) for leg in range(n_legs)]
+        cols = np.array(self._leg_cols)                      # (L, n): leg i's joint columns
+        self._block_rows = (3 * np.arange(n_legs)[:, None] + np.arange(3))[:, :, None]  # (L, 3, 1)
+        self._block_cols = cols[:, None, :]                  # (L, 1, n)
         self._cols = cols
 
     def reset(self, f0: np.ndarray | None = None) -> None:
-        self.f_est = np.zeros(12) if f0 is None else np.array(f0, dtype=float)
+        self.f_est = np.zeros(3 * self.n_legs) if f0 is None else np.array(f0, dtype=float)
         self._v_prev = None
 
     def update(self, q: np.ndarray, v: np.ndarray, tau_measured: np.ndarray) -> np.ndarray:
-        """Advance one estimator period with the measured state and torques; returns f_est (12)."""
+        """Advance one estimator period with the measured state and torques; returns f_est (3 a leg)."""
         m = self.model
         vdot = np.zeros_like(v) if self._v_prev is None else (v - self._v_prev) / self.dt
         self._v_prev = v.copy()
@@ -52,21 +55,21 @@ class ContactEstimator:
         return self.f_est.copy()
 
     def leg_forces(self, r: np.ndarray) -> np.ndarray:
-        """f_i = J_i^{T+} r_i for the four legs (12) at the model's state: J_i (3x5) leg i's
+        """f_i = J_i^{T+} r_i for the legs (3 each) at the model's state: J_i (3 x n) leg i's
         contact Jacobian on its own joints, r_i the residual on those joints; by the normal
         equations (J_i J_i^T) f_i = J_i r_i, one batched solve."""
-        J = self.model.contact_jacobian(copy=False)[self._block_rows, self._block_cols]   # (4, 3, 5)
-        rhs = (J @ r[self._cols][:, :, None])                                    # (4, 3, 1)
-        return np.linalg.solve(J @ J.transpose(0, 2, 1), rhs).reshape(12)
+        J = self.model.contact_jacobian(copy=False)[self._block_rows, self._block_cols]   # (L, 3, n)
+        rhs = (J @ r[self._cols][:, :, None])                                    # (L, 3, 1)
+        return np.linalg.solve(J @ J.transpose(0, 2, 1), rhs).reshape(3 * self.n_legs)
 
     def leg_forces_lstsq(self, r: np.ndarray) -> np.ndarray:
         """`leg_forces` by numpy's SVD least squares, leg by leg."""
-        raw = np.empty(12)
+        raw = np.empty(3 * self.n_legs)
         for leg, cols in enumerate(self._leg_cols):
-            Jt = self.model.foot_jacobian(leg)[:, cols].T  # 5x3
+            Jt = self.model.foot_jacobian(leg)[:, cols].T  # n x 3
             raw[3 * leg:3 * leg + 3] = np.linalg.lstsq(Jt, r[cols], rcond=None)[0]
         return raw
 
     def in_contact(self) -> np.ndarray:
         """Per foot: the estimated vertical force exceeds f_up (Sec. 2.1.1)."""
-        return self.f_est.reshape(4, 3)[:, 2] > self.params.f_up
+        return self.f_est.reshape(self.n_legs, 3)[:, 2] > self.params.f_up

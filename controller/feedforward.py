@@ -2,7 +2,7 @@
 
 `ForceFeedforward`: the contact-force QP (Eq. 6) at the measured state; on a failed solve the
 last good forces (the least-squares split before the first). `VariableFeedforward`: the
-stiffness-and-force QP (Eq. 18, `variable_stiffness`) in its place, which also sets the 12
+stiffness-and-force QP (Eq. 18, `variable_stiffness`) in its place, which also sets the
 pitch stiffnesses; a failed solve falls back to the contact-force QP. Both return the forces
 and the joint stiffness for the impedance; tau_ff = S (h - Jc^T f) (Eq. 8) is the walk's.
 """
@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsloco.controller.robots import robot_spec
 from vsloco.controller.solvers import solved
-from vsloco.controller.variable_stiffness import LOG_CHANNELS as VARIABLE_LOG_CHANNELS
 from vsloco.controller.variable_stiffness import VariableStiffness, z_stiffness_map
+from vsloco.controller.variable_stiffness import log_channels as variable_log_channels
 
 
 def force_inputs(mass: float, feet: np.ndarray, com: np.ndarray, com_acc_xy: np.ndarray,
@@ -27,11 +28,10 @@ def force_inputs(mass: float, feet: np.ndarray, com: np.ndarray, com_acc_xy: np.
 class ForceFeedforward:
     """The contact-force QP (Eq. 6) with its fallback; fixed joint gains `kp`."""
 
-    LOG_CHANNELS = {"kc_z": VARIABLE_LOG_CHANNELS["kc_z"]}
-    """The Cartesian z-stiffness the fixed gains give (Eq. 19-20), the quantity the variable
-    mode tracks, so the modes compare on it."""
-
-    def __init__(self, solver, f_initial: np.ndarray, kp: np.ndarray, pitch_index) -> None:
+    def __init__(self, solver, f_initial: np.ndarray, kp: np.ndarray, pitch_index, spec=None) -> None:
+        self.LOG_CHANNELS = {"kc_z": variable_log_channels(spec or robot_spec())["kc_z"]}
+        """The Cartesian z-stiffness the fixed gains give (Eq. 19-20), the quantity the variable
+        mode tracks, so the modes compare on it."""
         self.solver = solver
         self.f_last = f_initial
         self.kp = kp
@@ -50,7 +50,7 @@ class ForceFeedforward:
 
     def kc_z(self, jc_act: np.ndarray) -> np.ndarray:
         """N/m. The Cartesian z-stiffness per leg that the fixed gains give (Eq. 19-20)."""
-        return z_stiffness_map(jc_act, self.pitch, 4) @ self.kp_pitch
+        return z_stiffness_map(jc_act, self.pitch, jc_act.shape[0] // 3) @ self.kp_pitch
 
     def failures_by_name(self) -> dict:
         return {"force_qp": self.failures}
@@ -60,9 +60,9 @@ class VariableFeedforward:
     """Eq. 18 in place of Eq. 6 (`VariableStiffness`), with Eq. 6 as its fallback. `base_kp`:
     the joint gains whose pitch entries Eq. 18 replaces (the yaw joints keep theirs)."""
 
-    LOG_CHANNELS = VARIABLE_LOG_CHANNELS
-
-    def __init__(self, stiffness: VariableStiffness, fallback: ForceFeedforward, base_kp: np.ndarray) -> None:
+    def __init__(self, stiffness: VariableStiffness, fallback: ForceFeedforward, base_kp: np.ndarray,
+                 spec=None) -> None:
+        self.LOG_CHANNELS = variable_log_channels(spec or robot_spec())
         self.stiffness = stiffness
         self.fallback = fallback
         self.base_kp = base_kp

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsloco.controller.model import RobotModel
-from vsloco.controller.params import IK_LEVEL1_ROWS
 from vsloco.controller.solvers import solved
 
 LIMIT_MARGIN = 1e-3
@@ -26,10 +25,6 @@ from their limits DAQP still failed the level-2 QP, at 1e-3 it solves it."""
 REACH_DOWN_TAU = 0.05
 """s. Time constant with which the reach limit lowers the CoM height reference: within a few
 ticks, smoothly enough for the IK's CoM task (gain 20/s)."""
-
-N_TASK1 = IK_LEVEL1_ROWS
-"""Level-1 rows of the IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
-
 
 @dataclass(frozen=True)
 class WalkGains:
@@ -84,21 +79,33 @@ class WalkGains:
     [0, 10]: as t_all_stance."""
 
 
+def rot_error_floats(R: np.ndarray) -> tuple[float, float, float]:
+    """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2, as
+    floats (the differences without numpy's scalars; -0.5 is a power of two, so scaling before
+    or after the vee gives the same numbers)."""
+    r = R.tolist()
+    return (-0.5 * (r[2][1] - r[1][2]), -0.5 * (r[0][2] - r[2][0]), -0.5 * (r[1][0] - r[0][1]))
+
+
 def rot_error(R: np.ndarray) -> np.ndarray:
-    """Orientation error of R w.r.t. identity (world frame), small-angle: vee(R^T - R)/2."""
-    r = R.tolist()  # the differences in floats: the same numbers, without numpy's scalars
-    return -0.5 * np.array([r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]])
+    """`rot_error_floats` as an array."""
+    return np.array(rot_error_floats(R))
 
 
 def ik_limits(model: RobotModel, q0: np.ndarray, g: WalkGains) -> tuple[np.ndarray, np.ndarray]:
     """Joint ranges for the IK: the model's limits, narrowed away from singular and useless
-    configurations (knee straight, large yaws). The knee's bend side comes from the nominal
+    configurations (knee straight, large yaws: the robot file's yaw joints, the first bounded by
+    hip_yaw_max, the second by ankle_yaw_max). The knee's bend side comes from the nominal
     stance, never from a per-leg sign table."""
     lo, hi = model.q_min.copy(), model.q_max.copy()
-    for leg in range(4):
-        hy, kn, ay = leg * 5, leg * 5 + 2, leg * 5 + 4
-        lo[hy], hi[hy] = max(lo[hy], -g.hip_yaw_max), min(hi[hy], g.hip_yaw_max)
-        lo[ay], hi[ay] = max(lo[ay], -g.ankle_yaw_max), min(hi[ay], g.ankle_yaw_max)
+    spec = model.spec
+    n = len(spec.leg_joints)
+    yaws = [(spec.leg_joints.index(j), bound) for j, bound in zip(spec.yaw_joints, (g.hip_yaw_max, g.ankle_yaw_max))]
+    for leg in range(spec.n_legs):
+        for k, bound in yaws:
+            y = leg * n + k
+            lo[y], hi[y] = max(lo[y], -bound), min(hi[y], bound)
+        kn = leg * n + spec.in_leg("knee")
         if q0[7 + kn] > 0:
             lo[kn] = max(lo[kn], g.knee_min_bend)
         else:
@@ -110,7 +117,8 @@ def leg_reach(model: RobotModel, q0: np.ndarray, knee: float) -> tuple[float, np
     """(hip-to-ankle distance of leg 0 with its knee bent by `knee` rad on the side of q0's
     bend [m], the ankle above the contact point in q0's stance, a vertical shank [m, 3])."""
     q = q0.copy()
-    q[7 + 2] = np.copysign(knee, q0[7 + 2])
+    kn = 7 + model.spec.in_leg("knee")
+    q[kn] = np.copysign(knee, q0[kn])
     model.update(q, np.zeros(model.model.nv))
     reach = float(np.linalg.norm(model.hip_positions()[0] - model.ankle_positions()[0]))
     model.update(q0, np.zeros(model.model.nv))
@@ -128,15 +136,19 @@ class IKTaskStack:
         self.dt = control_dt
         self.gains = gains
         self.q_nom = q0[7:].copy()
-        model.update(q0, np.zeros(26))
-        self.wheel_rot_nom = [model.wheel_rotation(i) for i in range(4)]
-        self.wheel_rot_nom_T = [r.T for r in self.wheel_rot_nom]
+        model.update(q0, np.zeros(model.model.nv))
+        self.n_task1 = model.spec.n_task1
+        self.n_legs = model.spec.n_legs
+        self.shank = model.spec.shank_task
+        self.foot_rot_nom = [model.foot_rotation(i) for i in range(self.n_legs)]
+        self.foot_rot_nom_T = [r.T for r in self.foot_rot_nom]
         self.q_min, self.q_max = ik_limits(model, q0, gains)
         self.q_ref_range = (self.q_min + LIMIT_MARGIN, self.q_max - LIMIT_MARGIN)
         self.q_ref = q0.copy()
         self.base_pitch_ref = 0.0
         """rad. Base pitch reference (rotation about world y; negative is nose up)."""
-        self.J2 = np.hstack([np.zeros((20, 6)), np.eye(20)])  # posture task: the joints
+        n_act = model.n_joints
+        self.J2 = np.hstack([np.zeros((n_act, 6)), np.eye(n_act)])  # posture task: the joints
         self.failures = 0
         self.reach, self.ankle_above_foot = leg_reach(model, q0, gains.reach_knee)
         self.drop = 0.0
@@ -165,20 +177,23 @@ class IKTaskStack:
         """(J1, xd1) of level 1 at the model's state (q_ref)."""
         m, g = self.model, self.gains
         _, R = m.base_pose()
-        J1, xd1 = np.empty((N_TASK1, m.model.nv)), np.empty(N_TASK1)  # the tasks stacked in place
-        # Shank pitch held at the nominal: a locked wheel rolls when its shank turns, so a
-        # free shank angle would move the real contact point while the model's stays put.
-        for i in range(4):  # a . rot_error(R R_nom^T), in floats (the numpy form costs more than the sums)
-            a = m.pitch_axis(i)
-            J1[18 + i] = a @ m.wheel_angular_jacobian(i, copy=False)
-            r = (m.wheel_rotation(i) @ self.wheel_rot_nom_T[i]).tolist()
-            ax, ay, az = a.tolist()
-            xd1[18 + i] = -0.5 * (ax * (r[2][1] - r[1][2]) + ay * (r[0][2] - r[2][0]) + az * (r[1][0] - r[0][1]))
-        xd1[18:] *= g.shank
-        J1[:3], J1[3:6], J1[6:18] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(copy=False)
+        J1, xd1 = np.empty((self.n_task1, m.model.nv)), np.empty(self.n_task1)  # the tasks stacked in place
+        nf = 6 + 3 * self.n_legs  # the rows after the feet: the shanks'
+        if self.shank:
+            # Shank pitch held at the nominal (`RobotSpec.shank_task`): a locked wheel rolls when
+            # its shank turns, so a free shank angle would move the real contact point while the
+            # model's stays put.
+            for i in range(self.n_legs):  # a . rot_error(R R_nom^T), in floats
+                a = m.pitch_axis(i)
+                J1[nf + i] = a @ m.foot_angular_jacobian(i, copy=False)
+                ex, ey, ez = rot_error_floats(m.foot_rotation(i) @ self.foot_rot_nom_T[i])
+                ax, ay, az = a.tolist()
+                xd1[nf + i] = ax * ex + ay * ey + az * ez
+            xd1[nf:] *= g.shank
+        J1[:3], J1[3:6], J1[6:nf] = m.com_jacobian(), m.base_angular_jacobian(), m.contact_jacobian(copy=False)
         xd1[:3] = com_vel_ref + g.com * (com_pos_ref - m.com())
         xd1[3:6] = g.base_orientation * rot_error(R @ self.base_rotation_ref(footholds).T)
-        xd1[6:18] = (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel()
+        xd1[6:nf] = (feet_vel + g.feet * (feet_ref - m.feet_positions())).ravel()
         return J1, xd1
 
     def reach_drop(self, feet_ref: np.ndarray, com_z_ref: float) -> float:
@@ -227,4 +242,4 @@ class IKTaskStack:
         self.failures += 1
         if out is not None and float(out["success1"][0, 0]) > 0.5 and np.all(np.isfinite(out["qd1"])):
             return out["qd1"].ravel()  # level 1 solved (tasks and limits): drop the posture only
-        return np.zeros(26)  # hold the reference where it is
+        return np.zeros(self.model.model.nv)  # hold the reference where it is

@@ -1,30 +1,38 @@
 """The controller's robot model: a thin pinocchio wrapper in the paper's notation.
 
-State convention (the one convention of the whole project; the simulator maps DART to it):
+State convention (the one convention of the whole project; the simulator maps DART to it), for
+n actuated joints and L legs (the robot file, `vsloco.controller.robots`):
 
-    q  in R^27 = [base position in world (3), base orientation quaternion x y z w (4), joints (20)]
-    v  in R^26 = [base linear velocity (3), base angular velocity (3), joint velocities (20)]
-                 base velocities expressed in the BASE frame (pinocchio's free-flyer)
+    q  in R^(7+n) = [base position in world (3), base orientation quaternion x y z w (4), joints (n)]
+    v  in R^(6+n) = [base linear velocity (3), base angular velocity (3), joint velocities (n)]
+                    base velocities expressed in the BASE frame (pinocchio's free-flyer)
 
-Joints are ordered leg by leg (LF, RF, LB, RB), each [hip_yaw, hip_pitch, knee_pitch,
-ankle_pitch, ankle_yaw]. Dynamics: M(q) vdot + h(q, v) = S^T tau + Jc^T f, h = C v + g,
-S = [0_{20x6} I_20], f in R^12 the ground-reaction forces on the feet (world frame, LF RF LB RB).
+Joints are ordered leg by leg in the robot file's leg order, each leg in its `leg_joints` order.
+Dynamics: M(q) vdot + h(q, v) = S^T tau + Jc^T f, h = C v + g, S = [0_{n x 6} I_n], f in R^(3L)
+the ground-reaction forces on the feet (world frame, in leg order).
 
-The contact point of a foot is the lowest point of its wheel sphere (wheel centre minus the
-wheel radius along world z); Jc is the Jacobian of those points' world velocities.
+The contact point of a foot is the lowest point of the sphere of the robot file's contact radius
+at the foot link's origin (that origin minus the radius along world z; a point foot has radius
+0); Jc is the Jacobian of those points' world velocities.
 """
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 
-from vsloco.controller.robot_description import (
-    LEG_NAMES, WHEEL_RADIUS, RobotParams, joint_names, pitch_joint_indices, urdf_for, wheel_link_names,
-)
+from vsloco.controller.robot_description import RobotParams
+from vsloco.controller.robots import RobotSpec, check_layout, description_text, robot_spec
 
-N_JOINTS = 20
-NV = 26
-NQ = 27
+
+def _joint_axis(joint) -> np.ndarray:
+    """A revolute joint's axis in its own frame."""
+    short = joint.shortname()
+    for suffix, axis in (("RX", (1.0, 0.0, 0.0)), ("RY", (0.0, 1.0, 0.0)), ("RZ", (0.0, 0.0, 1.0))):
+        if short.endswith(suffix):
+            return np.array(axis)
+    if "Unaligned" in short:
+        return np.array(joint.extract().axis, dtype=float)
+    raise RuntimeError(f"joint model {short}: not a revolute joint")
 
 
 def _skew(d: np.ndarray) -> np.ndarray:
@@ -32,38 +40,84 @@ def _skew(d: np.ndarray) -> np.ndarray:
 
 
 class RobotModel:
-    """Kinematics and dynamics of CENTAURO's legs for the controller (pinocchio only, no DART)."""
+    """Kinematics and dynamics of a robot's legs for the controller (pinocchio only, no DART).
+    `spec`: the robot (a name or its `RobotSpec`, default the shipped one); `robot`: the table's
+    mass knobs (model mismatch, shipped table only)."""
 
-    def __init__(self, robot: RobotParams | None = None) -> None:
-        self.model = pin.buildModelFromXML(urdf_for(robot), pin.JointModelFreeFlyer())
+    def __init__(self, robot: RobotParams | None = None, spec: RobotSpec | str | None = None,
+                 visuals: bool = False) -> None:
+        spec = robot_spec() if spec is None else robot_spec(spec) if isinstance(spec, str) else spec
+        check_layout(spec)
+        self.spec = spec
+        # visuals: the description the replay draws (every visual link a frame; the same joints)
+        self.model = pin.buildModelFromXML(description_text(spec, robot, visuals), pin.JointModelFreeFlyer())
         self.data = self.model.createData()
-        names = joint_names()
+        names = spec.joint_names()
+        n_joints = len(names)
         # Pinocchio's joint order follows the URDF tree; map it to the project's, explicitly.
+        missing = [n for n in names if not self.model.existJointName(n)]
+        if missing:
+            raise RuntimeError(f"robot {spec.name!r}: the description has no joint {missing[0]!r}")
+        if self.model.nv != 6 + n_joints or any(self.model.joints[self.model.getJointId(n)].nv != 1 for n in names):
+            raise RuntimeError(f"robot {spec.name!r}: the description has {self.model.nv - 6} joint velocities, "
+                               f"the robot file names {n_joints} one-degree joints (lock the others)")
         idx_v = [self.model.joints[self.model.getJointId(n)].idx_v for n in names]
-        if idx_v != list(range(6, NV)):
-            raise RuntimeError("pinocchio joint order differs from the project's joint order")
+        idx_q = [self.model.joints[self.model.getJointId(n)].idx_q for n in names]
+        # Pinocchio orders joints by the URDF tree (children by joint name); the controller's
+        # order is the robot file's. `_pv`, `_pq`: pinocchio's index of each of the controller's
+        # velocity and configuration entries (None when the two orders agree: no copies then).
+        self._pv = self._pq = None
+        if idx_v != list(range(6, 6 + n_joints)):
+            self._pv = np.array(list(range(6)) + idx_v)
+            self._pq = np.array(list(range(7)) + idx_q)
+            self._pv_inv = np.argsort(self._pv)
         self.joint_names = names
-        self.pitch = np.array(pitch_joint_indices())
-        self.foot_frames = [self.model.getFrameId(w) for w in wheel_link_names()]
-        self.base_frame = self.model.getFrameId("pelvis")
+        self.n_joints = n_joints
+        self.pitch = np.array(spec.pitch_indices())
+        self.foot_frames = [self.model.getFrameId(w) for w in spec.foot_links()]
+        self.base_frame = self.model.getFrameId(spec.base_link)
+        self.contact_radius = spec.contact_radius
         self.mass = float(sum(i.mass for i in self.model.inertias))
-        self.q_min = self.model.lowerPositionLimit[7:].copy()
-        self.q_max = self.model.upperPositionLimit[7:].copy()
-        self.qd_max = self.model.velocityLimit[6:].copy()
-        self.tau_max = self.model.effortLimit[6:].copy()
-        self.S = np.hstack([np.zeros((N_JOINTS, 6)), np.eye(N_JOINTS)])
-        self.leg_names = LEG_NAMES
-        self._hip_pitch = [self.model.getJointId(f"hip_pitch_{leg + 1}") for leg in range(4)]
-        self._ankle_pitch = [self.model.getJointId(f"ankle_pitch_{leg + 1}") for leg in range(4)]
+        self.q_min = self._q_out(self.model.lowerPositionLimit)[7:].copy()
+        self.q_max = self._q_out(self.model.upperPositionLimit)[7:].copy()
+        self.qd_max = self._v_out(self.model.velocityLimit)[6:].copy()
+        self.tau_max = self._v_out(self.model.effortLimit)[6:].copy()
+        self.S = np.hstack([np.zeros((n_joints, 6)), np.eye(n_joints)])
+        self.leg_names = spec.legs
+        self._reach_from = [self.model.getJointId(spec.joint(spec.reach_from, leg)) for leg in range(spec.n_legs)]
+        self._reach_to = (None if spec.reach_to == "foot" else
+                             [self.model.getJointId(spec.joint(spec.reach_to, leg)) for leg in range(spec.n_legs)])
+        # The rotation axis of each leg's reach_from joint in its joint frame (pinocchio's RX,
+        # RY, RZ joints; an unaligned joint carries its own axis).
+        self._pitch_axis_local = [_joint_axis(self.model.joints[j]) for j in self._reach_from]
         self._lower_mask = np.tri(self.model.nv, k=-1, dtype=bool)
         self._state: tuple[bytes, bytes] | None = None
         self._cache: dict = {}
-        # The contact point relative to the wheel centre, as the cross-product matrix.
-        self._skew_contact = _skew(np.array([0.0, 0.0, -WHEEL_RADIUS]))
+        # The contact point relative to the foot link's origin, as the cross-product matrix.
+        self._skew_contact = _skew(np.array([0.0, 0.0, -spec.contact_radius]))
+
+    # -- the controller's order and pinocchio's ------------------------------------------------
+    def _q_in(self, q: np.ndarray) -> np.ndarray:
+        """A configuration in pinocchio's order."""
+        if self._pq is None:
+            return q
+        out = np.empty(len(self._pq))
+        out[self._pq] = q
+        return out
+
+    def _q_out(self, q: np.ndarray) -> np.ndarray:
+        return q if self._pq is None else q[self._pq]
+
+    def _v_in(self, v: np.ndarray) -> np.ndarray:
+        return v if self._pv is None else v[self._pv_inv]
+
+    def _v_out(self, v: np.ndarray) -> np.ndarray:
+        """A velocity-space vector (or the last axis of an array) in the controller's order."""
+        return v if self._pv is None else v[..., self._pv]
 
     # -- state ------------------------------------------------------------------------------
     def neutral(self) -> np.ndarray:
-        return pin.neutral(self.model)
+        return self._q_out(pin.neutral(self.model))
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Compute everything the accessors below read. The estimator and the controller tick
@@ -73,7 +127,7 @@ class RobotModel:
         if state == self._state:
             return
         m, d = self.model, self.data
-        pin.computeAllTerms(m, d, q, v)  # M, h (nle), Jacobians, CoM and its Jacobian
+        pin.computeAllTerms(m, d, self._q_in(q), self._v_in(v))  # M, h (nle), Jacobians, CoM and its Jacobian
         pin.updateFramePlacements(m, d)
         self._state = state
         self._cache = {}
@@ -87,7 +141,7 @@ class RobotModel:
         if state == self._state:
             return
         m, d = self.model, self.data
-        pin.jacobianCenterOfMass(m, d, q, False)  # forward kinematics, the CoM and its Jacobian
+        pin.jacobianCenterOfMass(m, d, self._q_in(q), False)  # forward kinematics, the CoM and its Jacobian
         pin.computeJointJacobians(m, d)            # at the placements just computed
         pin.updateFramePlacements(m, d)
         self._state = state
@@ -100,18 +154,20 @@ class RobotModel:
 
     # -- dynamics ---------------------------------------------------------------------------
     def mass_matrix(self, copy: bool = True) -> np.ndarray:
-        """M(q), 26x26. With ``copy`` False, the array kept for this state, which the caller must
+        """M(q), nv x nv. With ``copy`` False, the array kept for this state, which the caller must
         not modify."""
         M = self._cache.get("M")
         if M is None:  # the upper triangle as computed, mirrored (and -0.0 as +0.0, as triu + triu.T gave)
             M = self.data.M + 0.0
             np.copyto(M, M.T, where=self._lower_mask)  # numpy copies the overlapping source first
+            if self._pv is not None:
+                M = M[np.ix_(self._pv, self._pv)]
             self._cache["M"] = M
         return M.copy() if copy else M
 
     def nonlinear_effects(self) -> np.ndarray:
         """h = C(q, v) v + g(q)."""
-        return self.data.nle.copy()
+        return self._v_out(self.data.nle).copy()
 
     # -- kinematics -------------------------------------------------------------------------
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -126,55 +182,62 @@ class RobotModel:
         return p
 
     def hip_positions(self) -> np.ndarray:
-        """4x3 hip-pitch joint positions (world): where each leg's reach is measured from."""
-        return self._joint_positions(self._hip_pitch)
+        """Lx3 positions (world) of the joint each leg's reach is measured from (roles.reach_from)."""
+        return self._joint_positions(self._reach_from)
 
     def ankle_positions(self) -> np.ndarray:
-        """4x3 ankle-pitch joint positions (world): the end of the thigh and shin."""
-        return self._joint_positions(self._ankle_pitch)
+        """Lx3 positions (world) of the joint each leg's reach is measured to (roles.reach_to;
+        "foot": the foot link's origin)."""
+        if self._reach_to is None:
+            return self.foot_origins()
+        return self._joint_positions(self._reach_to)
 
-    def wheel_centres(self) -> np.ndarray:
-        """4x3 wheel-centre positions (world)."""
-        oMf, p = self.data.oMf, np.empty((4, 3))
+    def foot_origins(self) -> np.ndarray:
+        """Lx3 foot-link origins (world): the centres of the contact spheres."""
+        oMf, p = self.data.oMf, np.empty((len(self.foot_frames), 3))
         for i, f in enumerate(self.foot_frames):
             p[i] = oMf[f].translation
         return p
 
     def feet_positions(self) -> np.ndarray:
-        """4x3 contact-point positions (world): the lowest point of each wheel sphere."""
-        p = self.wheel_centres()
-        p[:, 2] -= WHEEL_RADIUS  # x - 0.0 is x: the same numbers as subtracting [0, 0, r]
+        """Lx3 contact-point positions (world): the lowest point of each contact sphere."""
+        p = self.foot_origins()
+        p[:, 2] -= self.contact_radius  # x - 0.0 is x: the same numbers as subtracting [0, 0, r]
         return p
 
     def foot_jacobian(self, leg: int) -> np.ndarray:
-        """3x26 Jacobian of leg `leg`'s contact-point velocity in the world frame."""
+        """3 x nv Jacobian of leg `leg`'s contact-point velocity in the world frame."""
         return self._contact_jacobian()[3 * leg:3 * leg + 3].copy()
 
-    def _wheel_jacobian(self, leg: int) -> np.ndarray:
-        """6x26 Jacobian of leg `leg`'s wheel frame (LOCAL_WORLD_ALIGNED), kept per state (the
-        foot and the wheel-angular Jacobians both read it). Not to be modified."""
+    def _foot_frame_jacobian(self, leg: int) -> np.ndarray:
+        """6 x nv Jacobian of leg `leg`'s foot frame (LOCAL_WORLD_ALIGNED), kept per state (the
+        contact and the foot-angular Jacobians both read it). Not to be modified."""
         key = ("J6", leg)
         J6 = self._cache.get(key)
         if J6 is None:
-            J6 = self._cache[key] = pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg],
-                                                         pin.LOCAL_WORLD_ALIGNED)
+            J6 = self._cache[key] = self._v_out(pin.getFrameJacobian(self.model, self.data, self.foot_frames[leg],
+                                                                     pin.LOCAL_WORLD_ALIGNED))
         return J6
 
-    def wheel_rotation(self, leg: int) -> np.ndarray:
+    def foot_frame_jacobian(self, leg: int) -> np.ndarray:
+        """6 x nv Jacobian [linear; angular] of leg `leg`'s foot frame, world-aligned, a copy."""
+        return self._foot_frame_jacobian(leg).copy()
+
+    def foot_rotation(self, leg: int) -> np.ndarray:
         return self.data.oMf[self.foot_frames[leg]].rotation.copy()
 
-    def wheel_angular_jacobian(self, leg: int, copy: bool = True) -> np.ndarray:
-        """3x26 map from v to the wheel's (hence the shank's) angular velocity, world frame. With
+    def foot_angular_jacobian(self, leg: int, copy: bool = True) -> np.ndarray:
+        """3 x nv map from v to the foot link's (on a wheeled leg the shank's) angular velocity, world frame. With
         ``copy`` False, a view of the array kept for this state, which the caller must not modify."""
-        J = self._wheel_jacobian(leg)[3:]
+        J = self._foot_frame_jacobian(leg)[3:]
         return J.copy() if copy else J
 
     def pitch_axis(self, leg: int) -> np.ndarray:
-        """World direction of leg `leg`'s hip-pitch axis (the knee and ankle pitch axes are parallel)."""
-        return self.data.oMi[self._hip_pitch[leg]].rotation[:, 2].copy()
+        """World direction of leg `leg`'s reach_from joint axis (the leg's pitch axes are parallel)."""
+        return self.data.oMi[self._reach_from[leg]].rotation @ self._pitch_axis_local[leg]
 
     def contact_jacobian(self, copy: bool = True) -> np.ndarray:
-        """Jc, 12x26: the four feet stacked LF, RF, LB, RB. With ``copy`` False, the array kept
+        """Jc, 3L x nv: the feet stacked in leg order. With ``copy`` False, the array kept
         for this state, which the caller must not modify."""
         return self._contact_jacobian().copy() if copy else self._contact_jacobian()
 
@@ -183,9 +246,9 @@ class RobotModel:
         Not to be modified."""
         Jc = self._cache.get("Jc")
         if Jc is None:
-            Jc = self._cache["Jc"] = np.empty((12, self.model.nv))
-            for leg in range(4):
-                J6 = self._wheel_jacobian(leg)
+            Jc = self._cache["Jc"] = np.empty((3 * len(self.foot_frames), self.model.nv))
+            for leg in range(len(self.foot_frames)):
+                J6 = self._foot_frame_jacobian(leg)
                 Jc[3 * leg:3 * leg + 3] = J6[:3] - self._skew_contact @ J6[3:]
         return Jc
 
@@ -193,22 +256,24 @@ class RobotModel:
         return self.data.com[0].copy()
 
     def com_jacobian(self) -> np.ndarray:
-        """3x26 Jacobian of the CoM velocity in the world frame."""
-        return self.data.Jcom.copy()
+        """3 x nv Jacobian of the CoM velocity in the world frame."""
+        return self._v_out(self.data.Jcom).copy()
 
     def base_angular_jacobian(self) -> np.ndarray:
-        """3x26 map from v to the base angular velocity in the world frame."""
+        """3 x nv map from v to the base angular velocity in the world frame."""
         J6 = pin.getFrameJacobian(self.model, self.data, self.base_frame, pin.LOCAL_WORLD_ALIGNED)
-        return J6[3:]
+        return self._v_out(J6[3:])
 
     def base_jacobian(self) -> np.ndarray:
-        """6x26 map from v to the base [linear, angular] velocity in the world frame."""
-        return pin.getFrameJacobian(self.model, self.data, self.base_frame, pin.LOCAL_WORLD_ALIGNED).copy()
+        """6 x nv map from v to the base [linear, angular] velocity in the world frame."""
+        return self._v_out(pin.getFrameJacobian(self.model, self.data, self.base_frame, pin.LOCAL_WORLD_ALIGNED)).copy()
 
     # -- helpers ----------------------------------------------------------------------------
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
-        return pin.integrate(self.model, q, v * dt)
+        if self._pq is None:
+            return pin.integrate(self.model, q, v * dt)
+        return self._q_out(pin.integrate(self.model, self._q_in(q), self._v_in(v * dt)))
 
     def com_at(self, q: np.ndarray) -> np.ndarray:
         self.forget()  # the kinematics in `data` are now those of q
-        return pin.centerOfMass(self.model, self.data, q).copy()
+        return pin.centerOfMass(self.model, self.data, self._q_in(q)).copy()

@@ -9,10 +9,6 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Collection, Mapping
 
-IK_LEVEL1_ROWS = 22
-"""Level-1 rows of the walk's IK: CoM 3 + base orientation 3 + feet 12 + shank pitch 4."""
-
-
 def check_positive(name: str, values) -> None:
     """ValueError naming `name` unless every value (one, or a tuple) is > 0."""
     for v in (values if isinstance(values, tuple) else (values,)):
@@ -49,24 +45,27 @@ def check_non_negative(name: str, values) -> None:
 
 @dataclass(frozen=True)
 class GainParams:
-    """Joint impedance gains, Eq. 9. Pitch-joint triples are [hip pitch, knee pitch, ankle pitch]."""
+    """Joint impedance gains, Eq. 9. The pitch tuples hold one value per variable-stiffness joint of
+    a leg (the robot file's `variable_stiffness`, on CENTAURO [hip pitch, knee pitch, ankle
+    pitch]); the yaw tuples one per other joint of a leg, in leg order (on CENTAURO [hip yaw,
+    ankle yaw]). Their lengths are checked against the robot (`sim.resolve`)."""
 
-    kp_high: tuple[float, float, float] = (2000.0, 2000.0, 1000.0)
+    kp_high: tuple[float, ...] = (2000.0, 2000.0, 1000.0)
     """Nm/rad. Fixed high stiffness of the pitch joints (Sec. 4.2.2.1). Default (2000, 2000, 1000).
     Range [0, 1e5]: fifty times the paper's high gain: 1 mrad of error then asks 100 Nm, a third of
     the peak torque."""
-    kp_low: tuple[float, float, float] = (600.0, 600.0, 300.0)
+    kp_low: tuple[float, ...] = (600.0, 600.0, 300.0)
     """Nm/rad. Fixed low stiffness of the pitch joints (Sec. 4.2.2.2). Default (600, 600, 300).
     Range [0, 1e5]: as kp_high."""
-    kd_pitch: tuple[float, float, float] = (40.0, 40.0, 20.0)
+    kd_pitch: tuple[float, ...] = (40.0, 40.0, 20.0)
     """Nms/rad. Damping of the pitch joints, constant in every mode (Sec. 4.1). Default (40, 40,
     20). Range [0, 1e3]: 25 times the paper's damping: at the joints' speeds (up to 8.8 rad/s) it
     saturates every joint."""
-    kp_yaw: tuple[float, float] = (1000.0, 50.0)
+    kp_yaw: tuple[float, ...] = (1000.0, 50.0)
     """Nm/rad. Fixed stiffness of [hip yaw, ankle yaw]; the paper does not give them (our choice:
     hip yaw as stiff as the hip pitch half-way, ankle yaw soft, it carries almost no load).
     Default (1000, 50). Range [0, 1e5]: as kp_high."""
-    kd_yaw: tuple[float, float] = (20.0, 1.0)
+    kd_yaw: tuple[float, ...] = (20.0, 1.0)
     """Nms/rad. Damping of [hip yaw, ankle yaw]. Ankle yaw stays below 5 Nms/rad: explicit PD at a
     1 kHz step diverges above that (reference README, measured). Default (20, 1). Range [0, 1e3]: as
     kd_pitch."""
@@ -165,8 +164,9 @@ class ControllerParams:
     stand_height: float = 0.74
     """m. Nominal pelvis height of the bent-knee stance (our choice: the straight-leg height is
     0.934 m): on the steps a back foot still on the ground, 0.6 m behind the CoM while the front
-    feet stand 10 cm higher, needs the knee's range that a higher stance uses up. Default 0.74.
-    Range [0.5, 0.9]: heights the legs reach with bent knees (straight legs: 0.934 m)."""
+    feet stand 10 cm higher, needs the knee's range that a higher stance uses up. Default 0.74
+    (CENTAURO's; a robot file sets its robot's). Range [0.05, 3]: from a robot a tenth of Solo-12's
+    size (0.23 m) to three times CENTAURO's; the stance itself checks that the legs reach it."""
 
     stance_foot_x: float = 0.45
     """m. Contact points' |x| from the pelvis origin in the nominal stance (our choice: 20 cm

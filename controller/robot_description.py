@@ -89,6 +89,10 @@ class RobotParams:
     to the sides of the pelvis origin, so a CoM moved farther leaves the crawl's support
     triangles."""
 
+    def is_nominal(self) -> bool:
+        """True when every knob is at its default (the reference description)."""
+        return self == RobotParams()
+
     def __post_init__(self) -> None:
         for name in ("pelvis_mass_scale", "leg_mass_scale"):
             if not getattr(self, name) > 0:

@@ -25,7 +25,7 @@ class StandController:
         self.q_des = q_nominal[7:].copy()
         # Standing has no stiffness QP: mode "variable" stands with the high gains, which is
         # where the walk's variable stiffness starts.
-        self.kp, self.kd = pitch_gains(params, "high" if mode == "variable" else mode)
+        self.kp, self.kd = pitch_gains(params, "high" if mode == "variable" else mode, model.spec)
 
     def planner_tick(self, t: float) -> None:
         """Standing has no plan."""
@@ -41,5 +41,5 @@ class StandController:
         m.update(q, v)
         f = least_squares_forces(m)
         tau_ff = m.nonlinear_effects()[6:] - m.contact_jacobian()[:, 6:].T @ f
-        return Command(tau_ff=tau_ff, q_des=self.q_des, qd_des=np.zeros(20),
+        return Command(tau_ff=tau_ff, q_des=self.q_des, qd_des=np.zeros(len(self.q_des)),
                        kp=self.kp, kd=self.kd, f_des=f)

@@ -39,7 +39,7 @@ import numpy as np
 
 from vsloco.controller import stiffness_native
 from vsloco.controller.params import ControllerParams, derive_fields
-from vsloco.controller.robot_description import leg_labels, pitch_joint_labels
+from vsloco.controller.robots import RobotSpec, robot_spec
 from vsloco.controller.solvers import solved
 from vsloco.formulations import force_qp, stiffness_qp
 
@@ -51,22 +51,30 @@ SHARED_FORCE_FIELDS = ("n_feet", "n_act", "alpha1", "alpha2", "mu", "fz_min", "f
                        "tangential_reg")
 """Fields of Eq. 18's Eq. 6 part ("exactly from the previous optimization Eq. 6", Sec. 3.2)."""
 
-_PITCH = tuple(pitch_joint_labels())
-_LEGS = tuple(leg_labels())
-LOG_CHANNELS = {
-    "kp_pitch": ((12,), "Nm/rad", "pitch-joint stiffness in use, legs LF RF LB RB x (hip, knee, ankle) (Eq. 18)",
-                 _PITCH),
-    "kp_dot": ((12,), "Nm/rad/s", "pitch-joint stiffness rate applied this tick (Eq. 18; 0 after a failed solve)",
-               _PITCH),
-    "kc_z": ((4,), "N/m", "Cartesian z-stiffness per leg from the stiffness in use, a_p kp (Eq. 19-20)", _LEGS),
-    "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)", _LEGS),
-    "e_tank": ((4,), "J", "tank energy per leg after this tick's update (Eq. 23-24)", _LEGS),
-    "tau_limit_slack": ((12,), "-", "torque-limit slack epsilon of the pitch joints, |tau| <= (1 + eps) tau_c "
-                                    "(Eq. 18d); NaN after a failed solve", _PITCH),
-    "storage_v": ((4,), "J", "storage function per leg, Eq. 14, over the pitch joints: 1/2 qd_err' M_i qd_err "
-                             "+ 1/2 q_err' Kp_i q_err, M_i the leg's pitch block of the whole-body M", _LEGS),
-}
-"""Eq. 18's log channels: name -> (per-row shape, unit, description, column labels)."""
+def log_channels(spec: RobotSpec) -> dict:
+    """Eq. 18's log channels for robot `spec`: name -> (per-row shape, unit, description, column
+    labels)."""
+    pitch, legs = tuple(spec.pitch_joint_labels()), tuple(spec.leg_labels())
+    n_pitch, n_legs = len(pitch), len(legs)
+    joints = ", ".join(j.replace("_", " ") for j in spec.variable_stiffness)
+    return {
+        "kp_pitch": ((n_pitch,), "Nm/rad", f"pitch-joint stiffness in use, legs {' '.join(spec.legs)} x ({joints}) "
+                     "(Eq. 18)", pitch),
+        "kp_dot": ((n_pitch,), "Nm/rad/s", "pitch-joint stiffness rate applied this tick (Eq. 18; 0 after a failed "
+                   "solve)", pitch),
+        "kc_z": ((n_legs,), "N/m", "Cartesian z-stiffness per leg from the stiffness in use, a_p kp (Eq. 19-20)",
+                 legs),
+        "kc_z_des": ((n_legs,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)", legs),
+        "e_tank": ((n_legs,), "J", "tank energy per leg after this tick's update (Eq. 23-24)", legs),
+        "tau_limit_slack": ((n_pitch,), "-", "torque-limit slack epsilon of the pitch joints, |tau| <= (1 + eps) "
+                            "tau_c (Eq. 18d); NaN after a failed solve", pitch),
+        "storage_v": ((n_legs,), "J", "storage function per leg, Eq. 14, over the pitch joints: 1/2 qd_err' M_i "
+                      "qd_err + 1/2 q_err' Kp_i q_err, M_i the leg's pitch block of the whole-body M", legs),
+    }
+
+
+LOG_CHANNELS = log_channels(robot_spec())
+"""Eq. 18's log channels for the default robot (`log_channels`)."""
 
 
 def z_stiffness_map(jc_act: np.ndarray, pitch_index, n_feet: int) -> np.ndarray:

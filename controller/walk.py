@@ -27,20 +27,30 @@ from vsloco.controller.ik_tasks import IKTaskStack, WalkGains
 from vsloco.controller.model import RobotModel
 from vsloco.controller.params import ControllerParams
 from vsloco.controller.planner import CrawlPlanner, PlannerParams
-from vsloco.controller.robot_description import AXES, leg_axis_labels
+from vsloco.controller.robots import RobotSpec, robot_spec
 from vsloco.controller.variable_stiffness import VariableStiffness
 
-LOG_CHANNELS = {
-    "feet_pos": ((12,), "m", "measured contact points, world frame, LF RF LB RB", tuple(leg_axis_labels())),
-    "feet_des": ((12,), "m", "planner's foot references, world frame", tuple(leg_axis_labels())),
-    "com_pos": ((3,), "m", "measured CoM, world frame", AXES),
-    "com_des": ((3,), "m", "CoM reference (jerk MPC, Eq. 1), world frame", AXES),
-    "phase": ((), "-", "planner phase: 0 all-stance, 1 swing, 2 contact search, 3 done"),
-    "swing_leg": ((), "-", "leg in swing (0 LF, 1 RF, 2 LB, 3 RB), -1 none"),
-    "solver_failures": ((), "-", "failed solves so far, all solvers (each fell back safely)"),
-}
-"""The walk's log channels, name -> (per-row shape, unit, description[, column labels]); its
-feedforward adds its own (`feedforward`)."""
+AXES = ("x", "y", "z")
+
+
+def log_channels(spec: RobotSpec) -> dict:
+    """The walk's log channels for robot `spec`, name -> (per-row shape, unit, description[,
+    column labels]); its feedforward adds its own (`feedforward`)."""
+    feet, legs = tuple(spec.leg_axis_labels()), " ".join(spec.legs)
+    numbered = ", ".join(f"{i} {leg}" for i, leg in enumerate(spec.legs))
+    return {
+        "feet_pos": ((len(feet),), "m", f"measured contact points, world frame, {legs}", feet),
+        "feet_des": ((len(feet),), "m", "planner's foot references, world frame", feet),
+        "com_pos": ((3,), "m", "measured CoM, world frame", AXES),
+        "com_des": ((3,), "m", "CoM reference (jerk MPC, Eq. 1), world frame", AXES),
+        "phase": ((), "-", "planner phase: 0 all-stance, 1 swing, 2 contact search, 3 done"),
+        "swing_leg": ((), "-", f"leg in swing ({numbered}), -1 none"),
+        "solver_failures": ((), "-", "failed solves so far, all solvers (each fell back safely)"),
+    }
+
+
+LOG_CHANNELS = log_channels(robot_spec())
+"""The walk's log channels for the default robot (`log_channels`)."""
 
 
 @dataclass
@@ -63,7 +73,7 @@ def build_parts(model: RobotModel, params: ControllerParams, planner_params: Pla
     """The walk's parts from the nominal stance q0 (module docstring). `solvers` by formulation
     name; `mpc_params`: the jerk MPC's Params (dt, horizon, n_halfplanes); `stiffness_params`:
     the stiffness QP's Params, needed in mode "variable" only."""
-    kp, kd = pitch_gains(params, mode if mode != "variable" else "high")
+    kp, kd = pitch_gains(params, mode if mode != "variable" else "high", model.spec)
     ik = IKTaskStack(model, solvers["ik_cascade"], q0, params.control_dt, gains)  # model at q0
     feet = model.feet_positions()
     com = model.com()
@@ -71,12 +81,12 @@ def build_parts(model: RobotModel, params: ControllerParams, planner_params: Pla
     com_plan = CoMPlan(solvers["jerk_mpc"], com[:2], com[2] - feet[:, 2].mean(),
                        com[:2] - feet[:, :2].mean(axis=0), mpc_params.dt, mpc_params.horizon,
                        mpc_params.n_halfplanes)
-    forces = ForceFeedforward(solvers["force_qp"], least_squares_forces(model), kp, model.pitch)
+    forces = ForceFeedforward(solvers["force_qp"], least_squares_forces(model), kp, model.pitch, model.spec)
     feedforward = forces
     if mode == "variable":
         stiffness = VariableStiffness(stiffness_params, params, solvers["stiffness_qp"],
                                       jc_act_nominal=model.contact_jacobian()[:, 6:])  # model at q0
-        feedforward = VariableFeedforward(stiffness, forces, kp)
+        feedforward = VariableFeedforward(stiffness, forces, kp, model.spec)
     return WalkParts(planner, com_plan, ik, feedforward, ContactEvents(planner), kd, com)
 
 
@@ -94,7 +104,7 @@ class WalkController:
         self.feedforward, self.events, self.kd = parts.feedforward, parts.events, parts.kd
         self.com_measured = parts.com_xyz
         """m. The CoM at the last tick's measured state (the MPC's re-anchor point)."""
-        self.LOG_CHANNELS = {**LOG_CHANNELS, **self.feedforward.LOG_CHANNELS}
+        self.LOG_CHANNELS = {**log_channels(model.spec), **self.feedforward.LOG_CHANNELS}
 
     def planner_tick(self, t: float) -> None:
         """10 Hz: solve the jerk MPC (Eq. 1) over the gait schedule from the reference CoM state."""

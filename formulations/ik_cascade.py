@@ -55,7 +55,9 @@ class Params:
     Range [0, 6]: a floating base has six velocities (derived at set-up)."""
     n_task1: int = 18
     """-, level-1 task rows m_1: CoM 3 + base orientation 3 + feet 4x3; default 18 (Table 1).
-    Range [1, 100]: derived from the controller's task layout (22) at set-up."""
+    At most nv: with nv rows (a point-foot quadruped's 18) level 1 fixes every velocity and
+    level 2 keeps its solution. Range [1, 100]: derived from the controller's task layout at
+    set-up."""
     n_task2: int = 20
     """-, level-2 task rows m_2: posture of the 20 joints; default 20 (Table 1, see module doc).
     Range [1, 100]: derived from the robot model (20) at set-up."""
@@ -75,9 +77,8 @@ class Params:
                                  positive_int=("nv", "n_task1", "n_task2"))
         if not isinstance(self.n_base, (int, np.integer)) or not 0 <= self.n_base < self.nv:
             raise ValueError(f"n_base: must be an integer in [0, nv), got {self.n_base!r}")
-        if self.n_task1 >= self.nv:
-            raise ValueError(f"n_task1: level 1 must leave a null space (n_task1 < nv = {self.nv}), "
-                             f"got {self.n_task1}")
+        if self.n_task1 > self.nv:
+            raise ValueError(f"n_task1: level 1 can hold at most nv = {self.nv} rows, got {self.n_task1}")
 
     @property
     def n_joints(self) -> int:
@@ -207,11 +208,18 @@ def build(params: Params, solver: str = "daqp", solver_options: dict | None = No
     p_mx = {name: ca.MX.sym(name, *shapes[name]) for name in INPUT_NAMES}
     r1 = qp_build.solve_declared(level1, NAME + "_level1", list(p_mx.values()), solver,
                                  solver_options)
-    z_basis = nullspace_function(params.n_task1, params.nv)(p_mx["J1"])  # once for both uses
-    p2 = list(p_mx.values()) + [r1.x, z_basis]
-    r2 = qp_build.solve_declared(level2, NAME + "_level2", p2, solver, solver_options)
     qd1 = r1.x
-    qd = level2_qd(level2)(r2.x, *p2)
+    if params.n_task1 < params.nv:
+        z_basis = nullspace_function(params.n_task1, params.nv)(p_mx["J1"])  # once for both uses
+        p2 = list(p_mx.values()) + [r1.x, z_basis]
+        r2 = qp_build.solve_declared(level2, NAME + "_level2", p2, solver, solver_options)
+        qd = level2_qd(level2)(r2.x, *p2)
+    else:  # level 1 fixes every velocity (nv rows, point-foot legs): level 2 has nothing to choose
+        zero = ca.MX(0.0)
+        r2 = qp_build.QpSolve(x=ca.MX(0, 1), lam_g=ca.MX(0, 1), lam_x=ca.MX(0, 1),
+                              cost=_task_cost(params, p_mx["J2"], p_mx["xd2"], qd1),
+                              stationarity=zero, primal_infeasibility=zero, complementarity=zero)
+        qd = qd1
     j1, j2 = p_mx["J1"], p_mx["J2"]
     s1 = qp_build.success_flag(r1, params.kkt_tol)
     s2 = qp_build.success_flag(r2, params.kkt_tol)

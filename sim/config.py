@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from vsloco.controller.params import ControllerParams, check_non_negative, check_positive
 from vsloco.controller.robot_description import RobotParams
+from vsloco.controller.robots import DEFAULT_ROBOT, robot_names
 from vsloco.controller.ik_tasks import WalkGains
 from vsloco.controller.planner import PlannerParams
 from vsloco.formulations import force_qp, ik_cascade, jerk_mpc, stiffness_qp
@@ -20,11 +21,6 @@ from vsloco.sim.scenarios import MODES, SCENARIOS  # noqa: F401  (re-exported)
 
 GRAVITY = 9.81
 """m/s^2. Gravity of the simulated world; every formulation's gravity is resolved to it."""
-
-DESIGN_LOAD_N = 1115.0
-"""N. The largest normal load one wheel is checked for in the contact's stability bound: the
-robot's whole weight (113.66 kg x 9.81 m/s^2)."""
-
 
 MAX_PUSHES = 100
 """Most timed pushes one run may carry (`SimParams.pushes`)."""
@@ -131,7 +127,7 @@ class SimParams:
             steps = 1.0 / (rate * self.physics_dt)
             if not math.isfinite(steps) or abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
                 raise ValueError(f"sim.{name}: period must be a whole number of physics steps")
-        violation = self.contact.stability_violation(self.physics_dt, DESIGN_LOAD_N)
+        violation = self.contact.stability_violation(self.physics_dt, self.contact.design_load)
         if violation:
             raise ValueError(violation)
 
@@ -165,6 +161,10 @@ With planner.lift_guard on top, both modes succeeded on 20 of 20 at both seeds."
 class RunConfig:
     """One closed-loop run."""
 
+    robot: str = DEFAULT_ROBOT
+    """Which robot: the name of a robot file (`vsloco.controller.robots`; `vsloco config robot`
+    lists them). The controller's model and the simulated world are built from its description.
+    Default 'centauro' (the shipped parameter table; others may need the extra vsloco[robots])."""
     scenario: str = "walk"
     """Which scenario: 'stand' or 'walk'. Default 'walk' (the blind crawl)."""
     mode: str = "variable"
@@ -211,6 +211,8 @@ class RunConfig:
     `controller.control_dt`."""
 
     def __post_init__(self) -> None:
+        if self.robot not in robot_names():
+            raise ValueError(f"robot: no robot file {self.robot!r} (robots: {', '.join(robot_names())})")
         if self.scenario not in SCENARIOS:
             raise ValueError(f"scenario: must be one of {', '.join(SCENARIOS)}, got {self.scenario!r}")
         if self.mode not in MODES:

@@ -72,13 +72,19 @@ class ContactParams:
     effective_mass: float = 1.5
     """kg. The smallest effective mass a wheel contact presents (smallest eigenvalue of the
     contact point's operational inertia in the nominal stance, reference contact.md; 6.6 kg
-    vertically). Used only by the stability check. Default 1.5. Range [0.1, 120]: no contact
-    presents more than the robot's whole mass (113.66 kg)."""
+    vertically). Used only by the stability check, which also takes the robot's own at its
+    nominal stance when that is smaller (`vsloco.sim.runner.check_contact`). Default 1.5.
+    Range [0.001, 120]: no contact presents more than the robot's whole mass (113.66 kg); a
+    small robot's foot presents grams."""
+    design_load: float = 1115.0
+    """N. The largest normal load one foot is checked for in the stability bound: the robot's
+    whole weight (113.66 kg x 9.81 m/s^2); set-up takes the robot's weight when that is larger.
+    Default 1115. Range [1, 1e5]: a 0.1 kg robot to a 10 t one."""
 
     def __post_init__(self) -> None:
         if self.model not in CONTACT_MODELS:
             raise ValueError(f"contact.model: must be one of {', '.join(CONTACT_MODELS)}, got {self.model!r}")
-        for name in ("stiffness", "tangential_stiffness", "effective_mass"):
+        for name in ("stiffness", "tangential_stiffness", "effective_mass", "design_load"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"contact.{name}: must be positive and finite, got {value}")

@@ -38,9 +38,9 @@ from typing import Any
 import numpy as np
 
 from vsloco.controller.planner import PHASE_NAMES
-from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, PITCH_IN_LEG
 from vsloco.formulations import stiffness_qp
 from vsloco.sim.metrics import CHATTER_FORCE_N, channel
+from vsloco.sim.runlog import log_spec
 
 WINDOW_S = 1.0
 """s. The report looks at this long before the fall."""
@@ -55,8 +55,10 @@ TRACKING_CAUSE_RAD = 0.2
 """rad. Pitch-joint tracking error above which the fall is put on tracking."""
 CAUSES = ("solver failures", "torque limit", "tracking loss", "support loss", "tipped")
 """The values of `cause`, in the order they are tested."""
-PITCH = [leg * len(JOINTS_PER_LEG) + j for leg in range(len(LEG_NAMES)) for j in PITCH_IN_LEG]
-"""Actuated indices of the pitch joints, leg by leg (the controller's joint order)."""
+def _pitch(log: Any) -> list[int]:
+    """Actuated indices of the pitch joints of the log's robot, leg by leg (the controller's
+    joint order)."""
+    return log_spec(log).pitch_indices()
 
 
 def _get(log: Any, name: str) -> np.ndarray | None:
@@ -64,8 +66,10 @@ def _get(log: Any, name: str) -> np.ndarray | None:
     return None if values is None else values.astype(float)
 
 
-def _leg(i: int) -> str | None:
-    return LEG_NAMES[i] if 0 <= i < len(LEG_NAMES) else None
+def _leg(log: Any, i: int) -> str | None:
+    """The name of leg `i` of the log's robot (None for no leg)."""
+    legs = log_spec(log).legs
+    return legs[i] if 0 <= i < len(legs) else None
 
 
 def _phase(v: float) -> str:
@@ -104,7 +108,7 @@ def fall_report(log: Any, window_s: float = WINDOW_S, tau_c_leg=TAU_C_LEG) -> di
     sl = slice(lo, end + 1)
     lead_err = _tracking(log, sl, lead, rep)
     _stiffness_and_tanks(log, sl, at, rep)
-    lead_ratio = _torque(log, sl, lead, np.tile(np.asarray(tau_c_leg, float), 4), rep)
+    lead_ratio = _torque(log, sl, lead, np.tile(np.asarray(tau_c_leg, float), log_spec(log).n_legs), rep)
     fails = _get(log, "solver_failures")
     n_fail = 0
     if fails is not None:
@@ -136,14 +140,14 @@ def _support(log, t, lo: int, end: int, rep: dict) -> tuple[int | None, int | No
     phase, swing = _get(log, "phase"), _get(log, "swing_leg")
     leg, k = _support_loss(fz, swing, lo) if fz is not None else (None, None)
     at = k if k is not None else end
-    rep["first_leg_unloaded"] = _leg(leg) if leg is not None else None
+    rep["first_leg_unloaded"] = _leg(log, leg) if leg is not None else None
     rep["unloaded_before_fall_s"] = float(t[end] - t[k]) if k is not None else None
     if phase is not None:
         rep["phase_at_unloading"] = _phase(phase[at])
         rep["phase_at_fall"] = _phase(phase[end])
     if swing is not None:
-        rep["swing_leg_at_unloading"] = _leg(int(swing[at]))
-        rep["swing_leg_at_fall"] = _leg(int(swing[end]))
+        rep["swing_leg_at_unloading"] = _leg(log, int(swing[at]))
+        rep["swing_leg_at_fall"] = _leg(log, int(swing[end]))
     if fz is not None:
         rep["fz_at_fall_N"] = [float(v) for v in fz[end]]
     return leg, k
@@ -154,11 +158,13 @@ def _tracking(log, sl: slice, lead: slice, rep: dict) -> float:
     q, q_des = _get(log, "q"), _get(log, "q_des")
     if q is None or q_des is None:
         return 0.0
-    err = np.abs(q_des[sl][:, PITCH] - q[sl][:, PITCH])
+    spec = log_spec(log)
+    pitch = spec.pitch_indices()
+    err = np.abs(q_des[sl][:, pitch] - q[sl][:, pitch])
     rep["tracking_rms_rad"] = float(np.sqrt(np.mean(err ** 2)))
     rep["tracking_max_rad"] = float(err.max())
-    rep["tracking_max_leg"] = LEG_NAMES[int(np.argmax(err.max(axis=0))) // 3]
-    lead_err = float(np.max(np.abs(q_des[lead][:, PITCH] - q[lead][:, PITCH])))
+    rep["tracking_max_leg"] = spec.legs[int(np.argmax(err.max(axis=0))) // len(spec.pitch_in_leg)]
+    lead_err = float(np.max(np.abs(q_des[lead][:, pitch] - q[lead][:, pitch])))
     rep["tracking_max_lead_up_rad"] = lead_err
     return lead_err
 
@@ -166,7 +172,7 @@ def _tracking(log, sl: slice, lead: slice, rep: dict) -> float:
 def _stiffness_and_tanks(log, sl: slice, at: int, rep: dict) -> None:
     kp = _get(log, "kp_pitch")
     if kp is None and _get(log, "kp") is not None:
-        kp = _get(log, "kp")[:, PITCH]
+        kp = _get(log, "kp")[:, _pitch(log)]
     if kp is not None:
         rep["kp_pitch_min_Nm_rad"] = float(np.min(kp[sl]))
         rep["kp_pitch_max_Nm_rad"] = float(np.max(kp[sl]))
@@ -185,8 +191,8 @@ def _torque(log, sl: slice, lead: slice, tau_c: np.ndarray, rep: dict) -> float:
     lead_ratio = 0.0
     tau = _get(log, "tau")
     if tau is not None:
-        rep["torque_ratio_max"] = float(np.max(np.abs(tau[sl][:, PITCH]) / tau_c))
-        lead_ratio = float(np.max(np.abs(tau[lead][:, PITCH]) / tau_c))
+        rep["torque_ratio_max"] = float(np.max(np.abs(tau[sl][:, _pitch(log)]) / tau_c))
+        lead_ratio = float(np.max(np.abs(tau[lead][:, _pitch(log)]) / tau_c))
         rep["torque_ratio_max_lead_up"] = lead_ratio
     slack = _get(log, "tau_limit_slack")
     if slack is not None:

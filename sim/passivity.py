@@ -44,10 +44,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vsloco.controller.robot_description import pitch_joint_indices
+from vsloco.sim.runlog import log_spec
 
-PITCH = tuple(pitch_joint_indices())
-"""Actuated indices of the 12 pitch joints, leg by leg (log schema: leg * 5 + joint)."""
+
+def log_pitch(log: Any, pitch: Sequence[int] | None = None) -> tuple[int, ...]:
+    """`pitch`, else the actuated indices of the pitch joints of the log's robot, leg by leg."""
+    return tuple(log_spec(log).pitch_indices()) if pitch is None else tuple(pitch)
 TOL_J = 1e-6
 """J. Tolerance of the audit's inequalities (the QP's tank rows hold to the solver's tolerance)."""
 
@@ -56,17 +58,17 @@ def _per_leg_sum(x: np.ndarray, n_legs: int) -> np.ndarray:
     return x.reshape(len(x), n_legs, -1).sum(axis=2)
 
 
-def stiffness_power(log: Any, pitch: Sequence[int] = PITCH) -> np.ndarray:
+def stiffness_power(log: Any, pitch: Sequence[int] | None = None) -> np.ndarray:
     """(N, legs) 1/2 q~' Kp_dot_i q~ in W: the stiffness term of Eq. 15's bracket alone (what
     the stiffness variation injects, negative where it takes energy out), from q, q_des and kp_dot."""
-    p = np.asarray(pitch, dtype=int)
+    p = np.asarray(log_pitch(log, pitch), dtype=int)
     q_err = np.asarray(log["q_des"])[:, p] - np.asarray(log["q"])[:, p]
     return _per_leg_sum(0.5 * np.asarray(log["kp_dot"]) * q_err ** 2, np.asarray(log["e_tank"]).shape[1])
 
 
-def passivity_power(log: Any, pitch: Sequence[int] = PITCH) -> np.ndarray:
+def passivity_power(log: Any, pitch: Sequence[int] | None = None) -> np.ndarray:
     """(N, legs) P_i of Eq. 15's bracket in W, from q, q_des, qd, qd_des, kd and kp_dot."""
-    p = np.asarray(pitch, dtype=int)
+    p = np.asarray(log_pitch(log, pitch), dtype=int)
     q_err = np.asarray(log["q_des"])[:, p] - np.asarray(log["q"])[:, p]
     qd_err = np.asarray(log["qd_des"])[:, p] - np.asarray(log["qd"])[:, p]
     kd = np.asarray(log["kd"])[:, p]
@@ -74,7 +76,7 @@ def passivity_power(log: Any, pitch: Sequence[int] = PITCH) -> np.ndarray:
     return _per_leg_sum(0.5 * kp_dot * q_err ** 2 - kd * qd_err ** 2, np.asarray(log["e_tank"]).shape[1])
 
 
-def audit(log: Any, e_max: float, dt: float, e0: float | None = None, pitch: Sequence[int] = PITCH,
+def audit(log: Any, e_max: float, dt: float, e0: float | None = None, pitch: Sequence[int] | None = None,
           tol: float = TOL_J) -> dict[str, Any]:
     """The audit's time series (N x legs) and flags (module docstring). `e0` is the tanks'
     energy before the first tick (default: full, e_max)."""
@@ -116,7 +118,7 @@ def _finite_stat(x: np.ndarray, fn) -> float | None:
 
 
 def audit_summary(log: Any, e_max: float, dt: float, e0: float | None = None,
-                  pitch: Sequence[int] = PITCH, tol: float = TOL_J) -> dict[str, Any]:
+                  pitch: Sequence[int] | None = None, tol: float = TOL_J) -> dict[str, Any]:
     """The audit's entries of summary.json: tank range, passivity margin (smallest over legs and
     ticks), Eq. 16's own margin without the tank, storage and supply at the end, epsilon stats
     (over the ticks with a solution), and the violation counts."""

@@ -1,13 +1,13 @@
 """The compliant physics step's work outside DART in C (`World.step` under compliant contact).
 
 From DART's generalized positions and velocities (`Skeleton.getPositions/getVelocities`, DART's
-dof order) one call computes the wheels' centres and spatial velocities [angular, linear] (world
+dof order) one call computes the feet' centres and spatial velocities [angular, linear] (world
 frame, at the centres: what `getTransform().translation()` and `getSpatialVelocity(World,
 World)` give) by forward kinematics over the joint transforms read from DART once
 (`PhysicsModel`), runs the compliant contact's pair loop on them (`sim.contact_native`'s C
 function, compiled into the same library, so the contact forces are exactly those it computes
 from the same centres and velocities), and maps the contact forces to generalized forces,
-tau = sum_i J_i(p_i)^T f_i (J_i the linear Jacobian of the contact point p_i, fixed to wheel
+tau = sum_i J_i(p_i)^T f_i (J_i the linear Jacobian of the contact point p_i, fixed to foot
 i, w.r.t. DART's generalized velocities), added to the joint torques: one `setForces` replaces
 DART's external forces. The physics is DART's applying those forces; the numbers differ from
 it by round-off.
@@ -21,7 +21,7 @@ T_parent * T_parent_to_joint * Rot(axis, q) * T_child_to_joint^-1, a weld joint'
 without the rotation.
 
 `load` returns None without a C compiler or with `VSLOCO_PHYSICS_NATIVE=0`; the world then
-reads the wheels from DART and applies the forces with `addExtForce`.
+reads the feet from DART and applies the forces with `addExtForce`.
 """
 from __future__ import annotations
 
@@ -37,16 +37,16 @@ _KERNEL = r"""
    (3, world), angular w (3), linear v (3, at p); world frame. */
 #define WS 24
 
-/* Model (int64 words; pointers as integers): n_bodies, n_wheels, n_dofs, parent*, dof*
+/* Model (int64 words; pointers as integers): n_bodies, n_feet, n_dofs, parent*, dof*
    (>= 0 revolute, -1 weld, -2 the root FreeJoint), tp* (12 per body: R row major, t),
-   tc* (12 per body: the inverse of the child-to-joint transform), axis* (3 per body), wheel*
-   (body index per wheel), ws*, centres*, spatial*, base* (n_dofs: joint torques), gen*
+   tc* (12 per body: the inverse of the child-to-joint transform), axis* (3 per body), foot*
+   (body index per foot), ws*, centres*, spatial*, base* (n_dofs: joint torques), gen*
    (n_dofs: output). */
 typedef struct {
     int64_t nb, nw, nd;
     const int64_t *parent, *dof;
     const double *tp, *tc, *axis;
-    const int64_t *wheel;
+    const int64_t *foot;
     double *ws, *centres, *spatial;
     const double *base;
     double *gen;
@@ -58,7 +58,7 @@ static model_t unpack(const int64_t *m)
     o.nb = m[0]; o.nw = m[1]; o.nd = m[2];
     o.parent = (const int64_t *)(intptr_t)m[3]; o.dof = (const int64_t *)(intptr_t)m[4];
     o.tp = (const double *)(intptr_t)m[5]; o.tc = (const double *)(intptr_t)m[6];
-    o.axis = (const double *)(intptr_t)m[7]; o.wheel = (const int64_t *)(intptr_t)m[8];
+    o.axis = (const double *)(intptr_t)m[7]; o.foot = (const int64_t *)(intptr_t)m[8];
     o.ws = (double *)(intptr_t)m[9]; o.centres = (double *)(intptr_t)m[10];
     o.spatial = (double *)(intptr_t)m[11]; o.base = (const double *)(intptr_t)m[12];
     o.gen = (double *)(intptr_t)m[13];
@@ -148,7 +148,7 @@ static void fk(const model_t *M, const double *pos, const double *vel)
         }
     }
     for (int64_t i = 0; i < M->nw; ++i) {
-        const double *o = M->ws + WS * M->wheel[i];
+        const double *o = M->ws + WS * M->foot[i];
         for (int k = 0; k < 3; ++k) {
             M->centres[3 * i + k] = o[9 + k];
             M->spatial[6 * i + k] = o[18 + k];
@@ -157,14 +157,14 @@ static void fk(const model_t *M, const double *pos, const double *vel)
     }
 }
 
-/* gen = base + sum_c J(point_c on wheel which[c])^T force_c, over the workspace's state. */
+/* gen = base + sum_c J(point_c on foot which[c])^T force_c, over the workspace's state. */
 static void jtf(const model_t *M, int64_t m, const int64_t *which, const double *force,
                 const double *point)
 {
     for (int64_t i = 0; i < M->nd; ++i) M->gen[i] = M->base[i];
     for (int64_t c = 0; c < m; ++c) {
         const double *f = force + 3 * c, *x = point + 3 * c;
-        for (int64_t b = M->wheel[which[c]]; b >= 0; b = M->parent[b]) {
+        for (int64_t b = M->foot[which[c]]; b >= 0; b = M->parent[b]) {
             const double *o = M->ws + WS * b;
             int64_t d = M->dof[b];
             if (d >= 0) {
@@ -272,29 +272,29 @@ def _tree(skel) -> tuple:
 
 class PhysicsModel:
     """DART's kinematic tree of `skel` as the kernel's arrays, and the kernel's buffers: the
-    wheels' centres and spatial velocities are written into `centres` and `spatial` (the
+    feet' centres and spatial velocities are written into `centres` and `spatial` (the
     compliant contact's `centres_in` and `spatial_in`), the generalized forces into `gen`
     from the joint torques in `base` (DART's dof order)."""
 
-    def __init__(self, fn, skel, wheels, centres: np.ndarray, spatial: np.ndarray,
+    def __init__(self, fn, skel, feet, centres: np.ndarray, spatial: np.ndarray,
                  base: np.ndarray) -> None:
         parent, dof, tp, tc, axis = _tree(skel)
         nb, nd = len(parent), skel.getNumDofs()
         self.n_dofs = nd
-        self.wheel_bodies = np.array([w.getIndexInSkeleton() for w in wheels], dtype=np.int64)
+        self.foot_bodies = np.array([w.getIndexInSkeleton() for w in feet], dtype=np.int64)
         self.centres, self.spatial, self.base = centres, spatial, base
         self.gen = np.zeros(nd)
         """N, Nm. The generalized forces of the last step (DART's dof order)."""
         self.ws = np.zeros((nb, 24))
         self._keep = (parent, dof, tp, tc, axis)
-        nw = len(wheels)
+        nw = len(feet)
         for a, shape in ((centres, (nw, 3)), (spatial, (nw, 6)), (base, (nd,))):
             if not (a.flags.c_contiguous and a.dtype == np.float64 and a.shape == shape):
-                raise ValueError(f"buffers must be C-contiguous float64 of shapes (n_wheels, 3), "
-                                 f"(n_wheels, 6) and (n_dofs,); got {a.shape}")
+                raise ValueError(f"buffers must be C-contiguous float64 of shapes (n_feet, 3), "
+                                 f"(n_feet, 6) and (n_dofs,); got {a.shape}")
         ptr = lambda a: a.ctypes.data  # noqa: E731
-        self.words = np.array([nb, len(wheels), nd, ptr(parent), ptr(dof), ptr(tp), ptr(tc), ptr(axis),
-                               ptr(self.wheel_bodies), ptr(self.ws), ptr(centres), ptr(spatial),
+        self.words = np.array([nb, len(feet), nd, ptr(parent), ptr(dof), ptr(tp), ptr(tc), ptr(axis),
+                               ptr(self.foot_bodies), ptr(self.ws), ptr(centres), ptr(spatial),
                                ptr(base), ptr(self.gen)], dtype=np.int64)
         self.ptr = self.words.ctypes.data
         self.step = fn
@@ -313,7 +313,7 @@ class PhysicsModel:
         self._contact_args: tuple | None = None
 
     def fk(self, pos: np.ndarray, vel: np.ndarray) -> None:
-        """The wheels' centres and spatial velocities into `centres` and `spatial`, from DART's
+        """The feet' centres and spatial velocities into `centres` and `spatial`, from DART's
         generalized positions and velocities."""
         pos = np.ascontiguousarray(pos, dtype=float)
         vel = np.ascontiguousarray(vel, dtype=float)
@@ -323,15 +323,15 @@ class PhysicsModel:
 
     def jtf(self, which, force, point) -> np.ndarray:
         """`gen` = `base` + the contact forces' generalized forces at the state of the last `fk`
-        (or step): forces (m, 3) at world points (m, 3) on the wheels `which` (m,)."""
+        (or step): forces (m, 3) at world points (m, 3) on the feet `which` (m,)."""
         which = np.ascontiguousarray(which, dtype=np.int64).reshape(-1)
         force = np.ascontiguousarray(force, dtype=float)
         point = np.ascontiguousarray(point, dtype=float)
         m = len(which)
         if force.shape != (m, 3) or point.shape != (m, 3):
             raise ValueError(f"force and point must be ({m}, 3) for {m} contacts")
-        if m and not (0 <= which.min() and which.max() < len(self.wheel_bodies)):
-            raise ValueError(f"wheel indices must lie in [0, {len(self.wheel_bodies)})")
+        if m and not (0 <= which.min() and which.max() < len(self.foot_bodies)):
+            raise ValueError(f"foot indices must lie in [0, {len(self.foot_bodies)})")
         self._jtf(self.ptr, len(which), which.ctypes.data, force.ctypes.data, point.ctypes.data)
         return self.gen
 
@@ -339,9 +339,9 @@ class PhysicsModel:
         """The address of the pair loop's arguments `args` (`CompliantContact._native_args`)
         packed as int64 words, repacked when they change."""
         if args is not self._contact_args:
-            # the pair loop must read the buffers the kinematics write, for these wheels
+            # the pair loop must read the buffers the kinematics write, for these feet
             if (args[5], args[6], args[11]) != (self.centres.ctypes.data, self.spatial.ctypes.data,
-                                                len(self.wheel_bodies)):
+                                                len(self.foot_bodies)):
                 raise ValueError("the contact's buffers are not the kernel's")
             self._contact_words[:] = args
             self._contact_args = args

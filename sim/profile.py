@@ -22,7 +22,7 @@ import numpy as np
 SECTIONS = (
     ("physics", "DART's physics step and its state read-out"),
     ("joint_impedance", "Eq. 9 at every physics step, joint state read-out included"),
-    ("contact_model", "the compliant contact's forces, the wheels' state, applying the forces (the world's step without DART's)"),
+    ("contact_model", "the compliant contact's forces, the feet's state, applying the forces (the world's step without DART's)"),
     ("estimator", "the contact estimator (400 Hz)"),
     ("planner_mpc", "the gait planner, its references and the jerk MPC (10 Hz, and the 200 Hz references)"),
     ("ik", "the whole-body IK (task stack and its QP cascade)"),
@@ -102,8 +102,8 @@ def instrument(setup, timers: Timers) -> None:
     model = getattr(ctrl, "model", setup.model)
     for name in ("update", "update_kinematics", "mass_matrix", "nonlinear_effects", "feet_positions",
                  "contact_jacobian", "com", "com_jacobian", "foot_jacobian", "base_jacobian", "base_angular_jacobian",
-                 "wheel_rotation", "wheel_angular_jacobian", "pitch_axis", "integrate", "com_at",
-                 "base_pose", "wheel_centres"):
+                 "foot_rotation", "foot_angular_jacobian", "pitch_axis", "integrate", "com_at",
+                 "base_pose", "foot_origins"):
         if hasattr(model, name):
             timers.patch(model, name, "model_update")
 
@@ -117,7 +117,8 @@ def profile_run(cfg, progress: bool = False) -> dict:
 
     terrain = get_terrain(cfg.terrain)
     cfg = resolve(cfg, terrain=terrain)
-    setup = runner.build(cfg, terrain, {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name})
+    setup = runner.build(cfg, terrain, {"robot": cfg.robot, "scenario": cfg.scenario, "seed": cfg.seed,
+                                            "terrain": terrain.name})
     timers = Timers()
     instrument(setup, timers)
     from vsloco.sim.processes import Signals

@@ -32,13 +32,11 @@ import types
 import typing
 from typing import Any, Collection
 
-from vsloco.controller.params import IK_LEVEL1_ROWS, Contradiction, derive_fields
-from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, PITCH_IN_LEG, WHEEL_RADIUS
+from vsloco.controller.params import Contradiction, derive_fields
+from vsloco.controller.robots import robot_spec
 from vsloco.controller.variable_stiffness import shared_sources
 from vsloco.sim.config import GRAVITY, RunConfig
 
-N_LEGS = len(LEG_NAMES)
-N_ACT = N_LEGS * len(JOINTS_PER_LEG)
 MODEL = "the robot model"
 
 MAX_LOG_ROWS = 1_000_000
@@ -182,27 +180,30 @@ def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) 
     has it (else it is loaded here). Raises ValueError with one line."""
     _check_finite(cfg, "")
     _check_ranges(cfg)
+    check_gain_lengths(cfg)
     _check_rules(cfg)
     sp, pp, ctrl = cfg.sim, cfg.planner, cfg.controller
+    spec = robot_spec(cfg.robot)
+    n_legs, n_act = spec.n_legs, spec.n_act
     mpc = derive_fields(cfg.mpc, "mpc", {
         "t_all_stance": (pp.t_all_stance, "planner.t_all_stance"),
         "t_swing": (pp.t_swing, "planner.t_swing"),
         "dt": (1.0 / sp.planner_rate_hz, "1 / sim.planner_rate_hz"),
-        "n_legs": (N_LEGS, MODEL),
+        "n_legs": (n_legs, MODEL),
         "gravity": (GRAVITY, "the simulated gravity"),
         "horizon": (_horizon(cfg, given), "one crawl cycle, 4 x (planner.t_all_stance + planner.t_swing) / mpc.dt"),
     }, given)
     ik = derive_fields(cfg.ik, "ik", {
-        "nv": (6 + N_ACT, MODEL), "n_base": (6, MODEL), "n_task2": (N_ACT, MODEL),
-        "n_task1": (IK_LEVEL1_ROWS, "the controller's task layout"),
+        "nv": (6 + n_act, MODEL), "n_base": (6, MODEL), "n_task2": (n_act, MODEL),
+        "n_task1": (spec.n_task1, "the controller's task layout"),
         "dt": (ctrl.control_dt, "controller.control_dt"),
     }, given)
-    model = {"n_feet": (N_LEGS, MODEL), "n_act": (N_ACT, MODEL), "gravity": (GRAVITY, "the simulated gravity")}
+    model = {"n_feet": (n_legs, MODEL), "n_act": (n_act, MODEL), "gravity": (GRAVITY, "the simulated gravity")}
     fqp = derive_fields(cfg.force_qp, "force_qp", model, given)
     uses_sqp = cfg.scenario == "walk" and cfg.mode == "variable"
     try:
         sqp = derive_fields(cfg.stiffness_qp, "stiffness_qp", {
-            "joints_per_leg": (len(JOINTS_PER_LEG), MODEL), "pitch_joints": (PITCH_IN_LEG, MODEL),
+            "joints_per_leg": (len(spec.leg_joints), MODEL), "pitch_joints": (spec.pitch_in_leg, MODEL),
             **shared_sources(fqp, ctrl)}, given)
     except Contradiction:
         raise
@@ -224,12 +225,28 @@ def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) 
     return out
 
 
+def check_gain_lengths(cfg: RunConfig) -> None:
+    """ValueError unless the joint gains have one entry per joint of a leg of the robot: the
+    pitch triples (kp_high, kp_low, kd_pitch) one per variable-stiffness joint, the others
+    (kp_yaw, kd_yaw) one per joint without variable stiffness, in leg order."""
+    spec, g = robot_spec(cfg.robot), cfg.controller.gains
+    n_vs = len(spec.variable_stiffness)
+    n_fixed = len(spec.leg_joints) - n_vs
+    for name, n, what in (("kp_high", n_vs, "variable-stiffness"), ("kp_low", n_vs, "variable-stiffness"),
+                          ("kd_pitch", n_vs, "variable-stiffness"), ("kp_yaw", n_fixed, "other"),
+                          ("kd_yaw", n_fixed, "other")):
+        if len(getattr(g, name)) != n:
+            raise ValueError(f"controller.gains.{name}: {len(getattr(g, name))} values, robot {cfg.robot!r} has "
+                             f"{n} {what} joints a leg")
+
+
 def _horizon(cfg: RunConfig, given: Collection[str] | None) -> int:
     """Steps of the MPC horizon: the one given, which must cover a crawl cycle, else the
     default stretched to cover one."""
     p = cfg.planner
     dt = 1.0 / cfg.sim.planner_rate_hz
-    needed = int(math.ceil(N_LEGS * (p.t_all_stance + p.t_swing) / dt - 1e-9))
+    n_legs = robot_spec(cfg.robot).n_legs
+    needed = int(math.ceil(n_legs * (p.t_all_stance + p.t_swing) / dt - 1e-9))
     horizon = cfg.mpc.horizon
     most = field_ranges(type(cfg.mpc))["horizon"][1]
     if needed > most:
@@ -240,7 +257,7 @@ def _horizon(cfg: RunConfig, given: Collection[str] | None) -> int:
     if explicit and horizon < needed:
         raise ValueError(f"mpc.horizon: {horizon} steps of {dt:g} s do not cover one crawl cycle, "
                          f"4 x (planner.t_all_stance + planner.t_swing) = "
-                         f"{N_LEGS * (p.t_all_stance + p.t_swing):g} s ({needed} steps)")
+                         f"{n_legs * (p.t_all_stance + p.t_swing):g} s ({needed} steps)")
     return horizon if explicit else max(horizon, needed)
 
 
@@ -339,15 +356,15 @@ def check_start(terrain, cfg: RunConfig) -> None:
     if not math.isfinite(ground):
         raise ValueError(f"{name}: no support under the robot's origin (0, 0)")
     feet = cfg.controller.stance_feet_xy()
-    for leg, (x, y) in zip(LEG_NAMES, feet):
+    for leg, (x, y) in zip(robot_spec(cfg.robot).legs, feet):
         h = terrain.height_at(x, y)
         if not math.isfinite(h):
-            raise ValueError(f"{name}: no support under the {leg} wheel at ({x:g}, {y:g})")
+            raise ValueError(f"{name}: no support under the {leg} foot at ({x:g}, {y:g})")
         if abs(h - ground) > START_TOLERANCE:
-            raise ValueError(f"{name}: the {leg} wheel at ({x:g}, {y:g}) stands at {h:g} m, the robot is "
+            raise ValueError(f"{name}: the {leg} foot at ({x:g}, {y:g}) stands at {h:g} m, the robot is "
                              f"placed for {ground:g} m (the height at the origin)")
     mx, my, mz = BODY_CLEARANCE
-    x_hi = max(abs(x) for x, _ in feet) + WHEEL_RADIUS + mx
+    x_hi = max(abs(x) for x, _ in feet) + robot_spec(cfg.robot).contact_radius + mx
     y_hi = max(abs(y) for _, y in feet) + my
     z_lo, z_hi = ground + START_TOLERANCE, ground + cfg.controller.stand_height + mz
     for k, box in enumerate(terrain.boxes):

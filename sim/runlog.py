@@ -64,9 +64,7 @@ from typing import TYPE_CHECKING, Any, Mapping, TextIO
 
 import numpy as np
 
-from vsloco.controller.robot_description import (
-    AXES, JOINTS_PER_LEG, LEG_NAMES, joint_labels, leg_axis_labels, leg_labels,
-)
+from vsloco.controller.robots import DEFAULT_ROBOT, RobotSpec, robot_spec
 
 if TYPE_CHECKING:  # pandas is optional (vsloco[analysis]) and imported by `to_frame` only
     import pandas
@@ -75,50 +73,83 @@ LOG_NAME = "log.npz"
 SUMMARY_NAME = "summary.json"
 CONFIG_NAME = "config.toml"
 
-LEGS = LEG_NAMES
-JOINTS = tuple(joint.replace("_", " ") for joint in JOINTS_PER_LEG)
-"""The joints of a leg as figure labels: hip yaw, hip pitch, knee pitch, ankle pitch, ankle yaw."""
-N_JOINTS = len(LEGS) * len(JOINTS)
+AXES = ("x", "y", "z")
+"""World-frame axes, the components of a 3-vector."""
 
-_JOINT_COLUMNS = tuple(joint_labels())
-_FOOT_COLUMNS = tuple(leg_axis_labels())
-_LEG_COLUMNS = tuple(leg_labels())
-STANDARD_CHANNELS: dict[str, tuple[tuple[int, ...], str, str, tuple[str, ...] | None]] = {
-    "t": ((), "s", "simulated time at the control tick", None),
-    "base_pos": ((3,), "m", "pelvis origin, world frame", AXES),
-    "base_quat": ((4,), "-", "pelvis orientation quaternion (x, y, z, w)", ("x", "y", "z", "w")),
-    "base_rpy": ((3,), "rad", "pelvis roll, pitch, yaw (ZYX)", ("roll", "pitch", "yaw")),
-    "q": ((N_JOINTS,), "rad", "measured actuated joint positions", _JOINT_COLUMNS),
-    "qd": ((N_JOINTS,), "rad/s", "measured actuated joint velocities", _JOINT_COLUMNS),
-    "q_des": ((N_JOINTS,), "rad", "joint position references (whole-body IK, Eq. 2)", _JOINT_COLUMNS),
-    "qd_des": ((N_JOINTS,), "rad/s", "joint velocity references", _JOINT_COLUMNS),
-    "tau_ff": ((N_JOINTS,), "Nm", "feedforward torques (Eq. 8)", _JOINT_COLUMNS),
-    "tau": ((N_JOINTS,), "Nm", "torques applied in the last physics step of the tick (Eq. 9)", _JOINT_COLUMNS),
-    "kp": ((N_JOINTS,), "Nm/rad", "joint stiffness gains in use", _JOINT_COLUMNS),
-    "kd": ((N_JOINTS,), "Nms/rad", "joint damping gains in use", _JOINT_COLUMNS),
-    "f_des": ((12,), "N", "desired contact forces, world frame (Eq. 6 / Eq. 18)", _FOOT_COLUMNS),
-    "f_est": ((12,), "N", "estimated contact forces, world frame (Eq. 10)", _FOOT_COLUMNS),
-    "f_true": ((12,), "N", "ground-truth contact forces (evaluation only)", _FOOT_COLUMNS),
-    "contact": ((4,), "-", "contact state per leg used by the planner (1 contact, 0 swing)", _LEG_COLUMNS),
-    "phase": ((), "-", "planner phase code (Figure 3)", None),
-    "e_tank": ((4,), "J", "tank energy per leg (Eq. 15-18d)", _LEG_COLUMNS),
-    "kc_z": ((4,), "N/m", "achieved Cartesian z-stiffness per leg (Eq. 19)", _LEG_COLUMNS),
-    "kc_z_des": ((4,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)", _LEG_COLUMNS),
-}
-"""name -> (per-row shape, unit, description, column labels or None)."""
+
+def robot_channels(spec: RobotSpec) -> dict[str, tuple[tuple[int, ...], str, str, tuple[str, ...] | None]]:
+    """The standard channels for robot `spec`: name -> (per-row shape, unit, description, column
+    labels or None)."""
+    joints, feet, legs = tuple(spec.joint_labels()), tuple(spec.leg_axis_labels()), tuple(spec.leg_labels())
+    nj, nf, nl = len(joints), len(feet), len(legs)
+    return {
+        "t": ((), "s", "simulated time at the control tick", None),
+        "base_pos": ((3,), "m", "base origin, world frame", AXES),
+        "base_quat": ((4,), "-", "base orientation quaternion (x, y, z, w)", ("x", "y", "z", "w")),
+        "base_rpy": ((3,), "rad", "base roll, pitch, yaw (ZYX)", ("roll", "pitch", "yaw")),
+        "q": ((nj,), "rad", "measured actuated joint positions", joints),
+        "qd": ((nj,), "rad/s", "measured actuated joint velocities", joints),
+        "q_des": ((nj,), "rad", "joint position references (whole-body IK, Eq. 2)", joints),
+        "qd_des": ((nj,), "rad/s", "joint velocity references", joints),
+        "tau_ff": ((nj,), "Nm", "feedforward torques (Eq. 8)", joints),
+        "tau": ((nj,), "Nm", "torques applied in the last physics step of the tick (Eq. 9)", joints),
+        "kp": ((nj,), "Nm/rad", "joint stiffness gains in use", joints),
+        "kd": ((nj,), "Nms/rad", "joint damping gains in use", joints),
+        "f_des": ((nf,), "N", "desired contact forces, world frame (Eq. 6 / Eq. 18)", feet),
+        "f_est": ((nf,), "N", "estimated contact forces, world frame (Eq. 10)", feet),
+        "f_true": ((nf,), "N", "ground-truth contact forces (evaluation only)", feet),
+        "contact": ((nl,), "-", "contact state per leg used by the planner (1 contact, 0 swing)", legs),
+        "phase": ((), "-", "planner phase code (Figure 3)", None),
+        "e_tank": ((nl,), "J", "tank energy per leg (Eq. 15-18d)", legs),
+        "kc_z": ((nl,), "N/m", "achieved Cartesian z-stiffness per leg (Eq. 19)", legs),
+        "kc_z_des": ((nl,), "N/m", "desired Cartesian z-stiffness per leg (Sec. 4.2.1)", legs),
+    }
+
+
+def log_spec(log_or_meta) -> RobotSpec:
+    """The robot of a log (its meta's `robot`; a log written before robots were an input is the
+    default robot's)."""
+    meta = getattr(log_or_meta, "meta", log_or_meta)
+    if isinstance(meta, Mapping) and isinstance(meta.get("meta"), Mapping):  # a loaded log (`load_log`)
+        meta = meta["meta"]
+    name = meta.get("robot") if isinstance(meta, Mapping) else None
+    return robot_spec(str(name) if name else DEFAULT_ROBOT)
+
+
+def leg_names(log_or_meta) -> tuple[str, ...]:
+    """The legs of a log's robot (figure labels)."""
+    return log_spec(log_or_meta).legs
+
+
+def joint_names_in_leg(log_or_meta) -> tuple[str, ...]:
+    """The joints of a leg of a log's robot as figure labels (hip yaw, hip pitch, ...)."""
+    return tuple(joint.replace("_", " ") for joint in log_spec(log_or_meta).leg_joints)
+
+
+STANDARD_CHANNELS = robot_channels(robot_spec())
+"""The standard channels for the default robot (`robot_channels`); a log of another robot keeps
+its own in its schema."""
+LEGS = robot_spec().legs
+"""The default robot's legs (figures read a log's own: `leg_names`)."""
+JOINTS = joint_names_in_leg({})
+"""The default robot's joints of a leg as figure labels (figures read a log's own:
+`joint_names_in_leg`)."""
+N_JOINTS = len(LEGS) * len(JOINTS)
 
 # The channels every closed-loop run logs (stand and walk); add e_tank etc. for variable mode.
 BASIC_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des",
                   "tau_ff", "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact", "phase")
 
 # summary.json: these keys first, in this order; the rest sorted after them.
-SUMMARY_KEYS = ("scenario", "mode", "terrain", "duration_s", "sim_dt", "fell", "fall_reason",
+SUMMARY_KEYS = ("robot", "scenario", "mode", "terrain", "duration_s", "sim_dt", "fell", "fall_reason",
                 "base_final_xyz", "base_max_drift_m", "realtime_factor", "control_tick_median_ms")
 
 
-def standard_channels(*names: str) -> dict[str, tuple[int, ...]]:
-    """Per-row shapes of standard channels, e.g. `RunLog(standard_channels(*BASIC_CHANNELS), n)`."""
-    return {name: STANDARD_CHANNELS[name][0] for name in names}
+def standard_channels(*names: str, spec: RobotSpec | None = None) -> dict[str, tuple[int, ...]]:
+    """Per-row shapes of standard channels, e.g. `RunLog(standard_channels(*BASIC_CHANNELS), n)`
+    (of robot `spec`; default the default robot)."""
+    table = STANDARD_CHANNELS if spec is None else robot_channels(spec)
+    return {name: table[name][0] for name in names}
 
 
 class RunLog:

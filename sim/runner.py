@@ -25,28 +25,31 @@ import numpy as np
 from vsloco.controller.command import Command, Controller, Report
 from vsloco.controller.estimator import ContactEstimator
 from vsloco.controller.model import RobotModel
-from vsloco.controller.robot_description import leg_labels
+from vsloco.controller.robots import RobotFileError
 from vsloco.controller.stance import nominal_stance
 from vsloco.controller.stand import StandController
 from vsloco.controller.walk import WalkController
-from vsloco.sim.config import RunConfig
+from vsloco.sim.config import GRAVITY, RunConfig
 from vsloco.sim.folders import hold
 from vsloco.sim.processes import Interrupted, Signals
 from vsloco.sim.resolve import resolve
 from vsloco.sim.runlog import (
-    LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, standard_channels, write_summary,
+    LOG_NAME, SUMMARY_NAME, Progress, RunLog, fall_check, robot_channels, standard_channels, write_summary,
 )
 from vsloco.sim.terrain import get_terrain
 from vsloco.sim.world import World, quat_to_matrix
 
 LOG_CHANNELS = ("t", "base_pos", "base_quat", "base_rpy", "q", "qd", "q_des", "qd_des", "tau_ff",
                 "tau", "kp", "kd", "f_des", "f_est", "f_true", "contact")
-PEAK_CHANNEL = {
-    "fz_true_peak": ((4,), "N", "largest ground-truth vertical force per foot over the physics "
-                     "steps since the previous tick (impacts last a few ms)", tuple(leg_labels())),
-    "fz_true_mean": ((4,), "N", "ground-truth vertical force per foot averaged over the physics "
-                     "steps since the previous tick (impulse / control period)", tuple(leg_labels())),
-}
+def peak_channels(spec) -> dict:
+    """The loop's own channels for robot `spec`: name -> (shape, unit, description, labels)."""
+    legs = tuple(spec.leg_labels())
+    return {
+        "fz_true_peak": ((len(legs),), "N", "largest ground-truth vertical force per foot over the physics "
+                         "steps since the previous tick (impacts last a few ms)", legs),
+        "fz_true_mean": ((len(legs),), "N", "ground-truth vertical force per foot averaged over the physics "
+                         "steps since the previous tick (impulse / control period)", legs),
+    }
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -94,9 +97,41 @@ def build_initial_state(model: RobotModel, cfg: RunConfig, ground_z: float) -> n
     return q0
 
 
+def contact_effective_mass(model: RobotModel) -> float:
+    """kg. The smallest effective mass a foot's contact point presents at the model's state: the
+    smallest eigenvalue of the operational inertia (J M^-1 J^T)^-1 over the feet."""
+    M, Jc = model.mass_matrix(), model.contact_jacobian()
+    smallest = math.inf
+    for leg in range(model.spec.n_legs):
+        J = Jc[3 * leg:3 * leg + 3]
+        smallest = min(smallest, float(1.0 / np.linalg.eigvalsh(J @ np.linalg.solve(M, J.T)).max()))
+    return smallest
+
+
+def check_contact(model: RobotModel, cfg: RunConfig) -> None:
+    """SetupError unless the compliant contact is stable for this robot (`ContactParams.
+    stability_violation`) with its feet's effective mass at the model's state (the nominal
+    stance) when that is below sim.contact.effective_mass, and its weight when that is above
+    sim.contact.design_load: a light robot's feet make the config's bound optimistic."""
+    contact = cfg.sim.contact
+    m_eff, weight = contact_effective_mass(model), model.mass * GRAVITY
+    checked = dataclasses.replace(contact, effective_mass=min(m_eff, contact.effective_mass),
+                                  design_load=max(weight, contact.design_load))
+    violation = checked.stability_violation(cfg.sim.physics_dt, checked.design_load)
+    if violation:
+        raise SetupError(f"robot {cfg.robot!r} (feet present {m_eff:.3g} kg at the nominal stance, weight "
+                         f"{weight:.4g} N; set sim.contact.effective_mass and design_load): {violation}")
+
+
 def check_start_state(cfg: RunConfig) -> None:
-    """Raise SetupError if the robot cannot take its starting stance (checked before a run)."""
-    build_initial_state(RobotModel(), cfg, 0.0)
+    """Raise SetupError if the robot cannot take its starting stance, or its contact would be
+    unstable (checked before a run)."""
+    try:
+        model = RobotModel(spec=cfg.robot)
+    except RobotFileError as exc:  # the description cannot be loaded (the extra is missing, say)
+        raise SetupError(str(exc)) from None
+    build_initial_state(model, cfg, 0.0)
+    check_contact(model, cfg)
 
 
 def make_controller(cfg: RunConfig, model: RobotModel, q0: np.ndarray, terrain) -> Controller:
@@ -174,7 +209,8 @@ def run(cfg: RunConfig, out_dir: Path | str, progress: bool = True) -> dict:
     out_dir = Path(out_dir)
     terrain = get_terrain(cfg.terrain)
     cfg = resolve(cfg, terrain=terrain)
-    meta = {"scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name, "config": dataclasses.asdict(cfg)}
+    meta = {"robot": cfg.robot, "scenario": cfg.scenario, "seed": cfg.seed, "terrain": terrain.name,
+            "config": dataclasses.asdict(cfg)}
     with hold(out_dir, "a vsloco run"), Signals() as signals:
         try:
             setup = build(cfg, terrain, meta)
@@ -207,7 +243,7 @@ def _save_empty(cfg: RunConfig, terrain_name: str, meta: dict, out_dir: Path, si
     reason = f"interrupted during set-up ({signal.Signals(signum).name})"
     RunLog(standard_channels(*LOG_CHANNELS), 1, meta=meta).save(out_dir / LOG_NAME, complete=False,
                                                                  stop_reason=reason)
-    write_summary(out_dir / SUMMARY_NAME, {"scenario": cfg.scenario, "mode": cfg.mode, "terrain": terrain_name,
+    write_summary(out_dir / SUMMARY_NAME, {"robot": cfg.robot, "scenario": cfg.scenario, "mode": cfg.mode, "terrain": terrain_name,
                                            "duration_s": 0.0, "interrupted": True, "stopped_early": True,
                                            "stop_reason": reason, "seed": cfg.seed})
 
@@ -216,17 +252,20 @@ def build(cfg: RunConfig, terrain, meta: dict) -> Setup:
     """Model, world, controller, estimator and the empty log of a run."""
     sp = cfg.sim
     dt = sp.physics_dt
-    model = RobotModel()
+    model = RobotModel(spec=cfg.robot)
     q0 = build_initial_state(model, cfg, terrain.height_at(0.0, 0.0))
+    check_contact(model, cfg)
     world = World(terrain, physics_dt=dt, friction=sp.friction, robot=sp.robot,  # the model stays nominal
-                  contact=sp.contact, pushes=sp.pushes)
-    world.set_state(q0, np.zeros(26))
+                  contact=sp.contact, pushes=sp.pushes, spec=cfg.robot)
+    world.set_state(q0, np.zeros(model.model.nv))
     controller = make_controller(cfg, model, q0, terrain)
     estimator = ContactEstimator(model, cfg.controller.estimator, _period_steps(sp.estimator_rate_hz, dt) * dt)
     n_steps = int(round(cfg.duration / dt))
-    extra = {**PEAK_CHANNEL, **controller.LOG_CHANNELS}  # name -> (shape, unit, description[, labels])
-    channels = standard_channels(*LOG_CHANNELS)
-    channels.update({name: spec[0] for name, spec in extra.items()})
+    peak = peak_channels(model.spec)
+    standard = robot_channels(model.spec)
+    # name -> (shape, unit, description[, labels]); the standard ones of this robot, then the rest
+    extra = {**{name: standard[name] for name in LOG_CHANNELS}, **peak, **controller.LOG_CHANNELS}
+    channels = {name: spec[0] for name, spec in extra.items()}
     log = RunLog(channels, n_steps // _period_steps(sp.control_rate_hz, dt) + 2,
                  info={name: spec[1:] for name, spec in extra.items()}, meta=meta)
     return Setup(cfg, terrain, model, world, controller, estimator, log, q0)
@@ -235,7 +274,10 @@ def build(cfg: RunConfig, terrain, meta: dict) -> Setup:
 def loop(s: Setup, signals: Signals, progress: bool) -> LoopState:
     """The multi-rate loop (module doc) until the duration, a fall, the goal, a signal or a
     non-finite torque."""
-    sp, world, st = s.cfg.sim, s.world, LoopState()
+    n_legs = s.model.spec.n_legs
+    sp, world = s.cfg.sim, s.world
+    st = LoopState(tau=np.zeros(s.model.n_joints), f_est=np.zeros(3 * n_legs), fz_peak=np.zeros(n_legs),
+                   fz_sum=np.zeros(n_legs))
     dt = sp.physics_dt
     est_steps, ctrl_steps, plan_steps = (_period_steps(r, dt) for r in
                                          (sp.estimator_rate_hz, sp.control_rate_hz, sp.planner_rate_hz))
@@ -254,7 +296,7 @@ def loop(s: Setup, signals: Signals, progress: bool) -> LoopState:
                 q, v = world.state()  # once per step, shared by the estimator and the controller
                 q_meas, v_meas = measured_state(q, v, sp, rng)
                 if est:
-                    tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, 20)
+                    tau_meas = world.tau_applied + (rng.normal(0.0, sp.torque_noise_std, s.model.n_joints)
                                                     if sp.torque_noise_std > 0 else 0.0)
                     st.f_est = s.estimator.update(q_meas, v_meas, tau_meas)
             if k % plan_steps == 0:
@@ -298,7 +340,7 @@ def _control_tick(s: Setup, st: LoopState, t: float, q, v, q_meas, v_meas) -> bo
                  kd=cmd.kd, f_des=cmd.f_des, f_est=st.f_est, f_true=s.world.f_true,
                  contact=s.estimator.in_contact().astype(float), fz_true_peak=st.fz_peak,
                  fz_true_mean=st.fz_sum / max(st.steps_in_tick, 1), **cmd.extra)
-    st.fz_peak, st.fz_sum, st.steps_in_tick = np.zeros(4), np.zeros(4), 0
+    st.fz_peak, st.fz_sum, st.steps_in_tick = np.zeros(len(st.fz_peak)), np.zeros(len(st.fz_sum)), 0
     sp = s.cfg.sim
     st.fell, st.fall_reason = fall_check(q[2] - s.terrain.height_at(q[0], q[1]), rpy,
                                          sp.fall_height, sp.fall_tilt_deg)
@@ -319,7 +361,7 @@ def summarize(s: Setup, st: LoopState, report: Report) -> dict:
     sim_time = _sim_time(s, st)
     q, _ = s.world.state()
     summary = {
-        "scenario": cfg.scenario, "mode": cfg.mode, "terrain": s.terrain.name,
+        "robot": cfg.robot, "scenario": cfg.scenario, "mode": cfg.mode, "terrain": s.terrain.name,
         "duration_s": sim_time, "sim_dt": cfg.sim.physics_dt, "fell": st.fell, "fall_reason": st.fall_reason,
         "base_final_xyz": q[:3], "base_max_drift_m": st.max_drift,
         "realtime_factor": sim_time / st.wall if st.wall > 0 else None,

@@ -12,10 +12,10 @@ controller's convention (`vsloco.controller.model`) explicitly:
 With R the base rotation, v_dart = T v_pin where T maps v_lin -> R v_lin and omega -> R omega,
 and generalized forces map as tau_pin = T^T tau_dart.
 
-Wheel contacts are either compliant (default, `vsloco.sim.contact`: the wheels' rigid collisions
+Foot contacts are either compliant (default, `vsloco.sim.contact`: the feet' rigid collisions
 are off and the project's Hunt-Crossley and bristle-friction forces are applied every physics step
 at the contact points, so the ground-truth contact forces are those forces; `sim.physics_native`
-computes the wheels' state and the forces' generalized forces in C, else DART's external forces
+computes the feet' state and the forces' generalized forces in C, else DART's external forces
 serve, the same physics up to round-off) or
 DART's rigid contacts, whose ground-truth forces (evaluation only) are recovered every physics
 step from DART's generalized constraint forces: Jc_dart^T f = tau_constraint, solved for the 12
@@ -28,9 +28,8 @@ import warnings
 import dartpy as dart
 import numpy as np
 
-from vsloco.controller.robot_description import (
-    WHEEL_RADIUS, RobotParams, joint_names, urdf_for, wheel_link_names,
-)
+from vsloco.controller.robot_description import RobotParams
+from vsloco.controller.robots import RobotSpec, check_layout, description_text, robot_spec
 from vsloco.sim import physics_native
 from vsloco.sim.contact import CompliantContact, ContactParams
 from vsloco.sim.config import GRAVITY
@@ -89,9 +88,9 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     return q if q[3] >= 0 else -q
 
 
-def velocity_map(R: np.ndarray) -> np.ndarray:
-    """T (26x26) with v_dart = T v_pin at base rotation R."""
-    T = np.eye(26)
+def velocity_map(R: np.ndarray, nv: int = 26) -> np.ndarray:
+    """T (nv x nv) with v_dart = T v_pin at base rotation R (nv = 6 + the actuated joints)."""
+    T = np.eye(nv)
     T[0:6, 0:6] = 0.0
     T[0:3, 3:6] = R   # DART angular (world) from pinocchio angular (base)
     T[3:6, 0:3] = R   # DART linear (world) from pinocchio linear (base)
@@ -103,7 +102,10 @@ class World:
 
     def __init__(self, terrain: Terrain, *, physics_dt: float = 0.0005, friction: float = 0.8,
                  robot: RobotParams | None = None, contact: ContactParams | None = None,
-                 pushes: tuple = ()) -> None:
+                 pushes: tuple = (), spec: RobotSpec | str | None = None) -> None:
+        spec = robot_spec() if spec is None else robot_spec(spec) if isinstance(spec, str) else spec
+        check_layout(spec)
+        self.spec = spec
         self.terrain = terrain
         self.dt = physics_dt
         self.pushes = tuple(pushes)
@@ -115,36 +117,33 @@ class World:
         self.world.setTimeStep(physics_dt)
         self.world.setGravity([0.0, 0.0, -GRAVITY])
         loader = dart.utils.DartLoader()
-        self.skel = loader.parseSkeletonString(urdf_for(robot), "")
+        self.skel = loader.parseSkeletonString(description_text(spec, robot), "")
         if self.skel is None:
             raise RuntimeError("DART could not parse the robot description")
         self.world.addSkeleton(self.skel)
         self.skel.disableSelfCollisionCheck()
-        names = joint_names()
+        names = spec.joint_names()
         dof_names = [self.skel.getDof(i).getName() for i in range(self.skel.getNumDofs())]
         # DART's dof order (tree order) mapped by name to the project's joint order.
         self.joint_dofs = np.array([dof_names.index(n) for n in names])
         if dof_names[:6] != ["rootJoint_rot_x", "rootJoint_rot_y", "rootJoint_rot_z",
                              "rootJoint_pos_x", "rootJoint_pos_y", "rootJoint_pos_z"]:
             raise RuntimeError(f"unexpected DART root dofs: {dof_names[:6]}")
-        self.wheels = [self.skel.getBodyNode(n) for n in wheel_link_names()]
-        self.pelvis = self.skel.getBodyNode("pelvis")
-        for wheel in self.wheels:
-            for k in range(wheel.getNumShapeNodes()):
-                sn = wheel.getShapeNode(k)
-                if sn.hasDynamicsAspect():
-                    sn.getDynamicsAspect().setFrictionCoeff(mu)
+        self.feet = [self.skel.getBodyNode(n) for n in spec.foot_links()]
+        self.base_body = self.skel.getBodyNode(spec.base_link)
+        self.contact_radius = spec.contact_radius
         self.contact_params = contact if contact is not None else ContactParams()
+        self._foot_shapes(mu)
         self.contact: CompliantContact | None = None
         if self.contact_params.model == "compliant":
-            for wheel in self.wheels:
-                wheel.setCollidable(False)
-            self.contact = CompliantContact(self.contact_params, terrain.boxes, WHEEL_RADIUS,
-                                            len(self.wheels), physics_dt, mu)
+            for foot in self.feet:
+                foot.setCollidable(False)
+            self.contact = CompliantContact(self.contact_params, terrain.boxes, spec.contact_radius,
+                                            len(self.feet), physics_dt, mu)
         self._add_terrain(terrain, mu)
         self.mass = self.skel.getMass()
-        self.tau_applied = np.zeros(20)
-        self.f_true = np.zeros(12)
+        self.tau_applied = np.zeros(len(names))
+        self.f_true = np.zeros(3 * len(self.feet))
         self._forces = np.zeros(self.skel.getNumDofs())
         self._world_frame = dart.dynamics.Frame.World()
         self._pos, self._vel = np.zeros(self.skel.getNumDofs()), np.zeros(self.skel.getNumDofs())
@@ -163,7 +162,7 @@ class World:
         if fn is None:
             return None
         try:
-            return physics_native.PhysicsModel(fn, self.skel, self.wheels, self.contact.centres_in,
+            return physics_native.PhysicsModel(fn, self.skel, self.feet, self.contact.centres_in,
                                                self.contact.spatial_in, self._forces)
         except ValueError as exc:  # a tree the kernel does not take: DART's own path serves
             warnings.warn(f"physics kernel not used: {exc}", RuntimeWarning, stacklevel=3)
@@ -176,6 +175,20 @@ class World:
     touches boxes that take part: the physics is that of the whole terrain. DART's costs grow
     with the number of colliding shapes: set-up about quadratically (10,000 boxes at once: 1.7
     to 2.4 s), each physics step linearly (2.6 ms with 6,000 boxes, 0.1 ms on flat ground)."""
+
+    def _foot_shapes(self, mu: float) -> None:
+        """The feet's collision spheres for DART's rigid contacts (a description without
+        collision shapes, example-robot-data's stripped, gets one of the contact radius), with the
+        ground friction."""
+        for foot in self.feet:
+            if self.contact_params.model != "compliant" and foot.getNumShapeNodes() == 0:
+                node = foot.createShapeNode(dart.dynamics.SphereShape(max(self.contact_radius, 1e-3)))
+                node.createCollisionAspect()
+                node.createDynamicsAspect()
+            for k in range(foot.getNumShapeNodes()):
+                sn = foot.getShapeNode(k)
+                if sn.hasDynamicsAspect():
+                    sn.getDynamicsAspect().setFrictionCoeff(mu)
 
     def _add_terrain(self, terrain: Terrain, mu: float) -> None:
         # One static body carrying the boxes as shape nodes: DART adds a body node to a skeleton
@@ -197,7 +210,7 @@ class World:
 
     def update_terrain(self, x: float, y: float) -> None:
         """Boxes near the base at (x, y) take part in collisions, far ones leave (TERRAIN_RADIUS).
-        Under compliant contact no box ever does: the wheels, the robot's only collision shapes,
+        Under compliant contact no box ever does: the feet, the robot's only collision shapes,
         touch the terrain through `CompliantContact`, so DART has nothing to collide."""
         if self.contact is not None:
             return
@@ -224,13 +237,13 @@ class World:
     # -- state in the controller's convention ---------------------------------------------
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         R = quat_to_matrix(q[3:7])
-        pos = np.zeros(26)
+        n = len(self.joint_dofs)
+        pos = np.zeros(6 + n)
         pos[0:3] = _matrix_to_rotvec(R)
         pos[3:6] = q[0:3]
-        pos[6 + np.arange(20)] = 0.0
         pos[self.joint_dofs] = q[7:]
         self.skel.setPositions(pos)
-        vel = velocity_map(R) @ np.concatenate([v[:6], np.zeros(20)])
+        vel = velocity_map(R, 6 + n) @ np.concatenate([v[:6], np.zeros(n)])
         vel[self.joint_dofs] = v[6:]
         self.skel.setVelocities(vel)
         self._pv_time = None
@@ -239,18 +252,18 @@ class World:
         pos = self.skel.getPositions()
         vel = self.skel.getVelocities()
         R = _rotvec_to_matrix(pos[0:3])
-        q = np.empty(27)
+        q = np.empty(7 + len(self.joint_dofs))
         q[0:3] = pos[3:6]
         q[3:7] = matrix_to_quat(R)
         q[7:] = pos[self.joint_dofs]
-        v = np.empty(26)
+        v = np.empty(6 + len(self.joint_dofs))
         v[0:3] = R.T @ vel[3:6]
         v[3:6] = R.T @ vel[0:3]
         v[6:] = vel[self.joint_dofs]
         return q, v
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Actuated joint positions and velocities (20 each), cheaper than state(). The next
+        """Actuated joint positions and velocities (one per actuated joint), cheaper than state(). The next
         `step` reuses this read of DART's state: change the state only through `set_state` and
         `step` in between."""
         pos, vel = self._pos, self._vel
@@ -265,16 +278,16 @@ class World:
 
     # -- stepping ---------------------------------------------------------------------------
     def _contact_jacobian_dart(self) -> np.ndarray:
-        """12x26 contact-point Jacobian in DART's coordinates (world frame)."""
+        """3L x nv contact-point Jacobian in DART's coordinates (world frame)."""
         rows = []
-        for wheel in self.wheels:
-            R = wheel.getWorldTransform().rotation()
-            offset = R.T @ np.array([0.0, 0.0, -WHEEL_RADIUS])
-            rows.append(self.skel.getLinearJacobian(wheel, offset, dart.dynamics.Frame.World()))
+        for foot in self.feet:
+            R = foot.getWorldTransform().rotation()
+            offset = R.T @ np.array([0.0, 0.0, -self.contact_radius])
+            rows.append(self.skel.getLinearJacobian(foot, offset, dart.dynamics.Frame.World()))
         return np.vstack(rows)
 
     def step(self, tau: np.ndarray) -> None:
-        """One physics step with joint torques `tau` (20, project order), exactly as applied."""
+        """One physics step with joint torques `tau` (one per actuated joint, project order), exactly as applied."""
         self._forces[self.joint_dofs] = tau
         if self.pushes:
             self._apply_pushes(self._steps * self.dt)
@@ -305,10 +318,10 @@ class World:
     def _apply_pushes(self, t: float) -> None:
         force = self.push_force(t)
         if force.any():  # DART clears external forces after every step
-            self.pelvis.addExtForce(force, self.pelvis.getLocalCOM(), False, True)
+            self.base_body.addExtForce(force, self.base_body.getLocalCOM(), False, True)
 
     def _step_native(self, tau: np.ndarray) -> None:
-        """The compliant step by the C kernel: the wheels' state from DART's generalized state,
+        """The compliant step by the C kernel: the feet' state from DART's generalized state,
         the pair loop, and the contact forces as generalized forces beside the joint torques
         (`sim.physics_native`); the Python paths of `CompliantContact` serve the steps the
         kernel's pair loop leaves to them (the broad phase due, a centre inside a box)."""
@@ -334,17 +347,17 @@ class World:
         self.f_true = np.array(total, dtype=float)
 
     def _step_compliant(self, tau: np.ndarray) -> None:
-        world, wheels, contact = self._world_frame, self.wheels, self.contact
+        world, feet, contact = self._world_frame, self.feet, self.contact
         # getTransform() is DART's world transform, read without the copy getWorldTransform makes;
-        # the spatial velocity is [angular, linear], both at the wheel centre, world frame.
+        # the spatial velocity is [angular, linear], both at the foot centre, world frame.
         if contact.native is not None:
-            for i, wheel in enumerate(wheels):
-                contact.centres_in[i] = wheel.getTransform().translation()
-                contact.spatial_in[i] = wheel.getSpatialVelocity(world, world)
+            for i, foot in enumerate(feet):
+                contact.centres_in[i] = foot.getTransform().translation()
+                contact.spatial_in[i] = foot.getSpatialVelocity(world, world)
             which, force, point, total = contact.contacts_buffered()
         else:
-            centres = [wheel.getTransform().translation().tolist() for wheel in wheels]
-            spatial = [wheel.getSpatialVelocity(world, world).tolist() for wheel in wheels]
+            centres = [foot.getTransform().translation().tolist() for foot in feet]
+            spatial = [foot.getSpatialVelocity(world, world).tolist() for foot in feet]
             out = contact.contacts(centres, spatial)
             if out is None:  # a centre inside a box: the array version
                 sv = np.array(spatial)
@@ -354,7 +367,7 @@ class World:
             else:
                 which, force, point, total = out
         for i, f, p in zip(which, force, point):
-            wheels[i].addExtForce(f, p, False, False)
+            feet[i].addExtForce(f, p, False, False)
         self.world.step()
         self.tau_applied = np.array(tau, dtype=float)
         self.f_true = np.array(total, dtype=float)

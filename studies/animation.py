@@ -27,7 +27,7 @@ from matplotlib.ticker import MultipleLocator
 from PIL import Image
 
 from vsloco.controller.model import RobotModel
-from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, WHEEL_RADIUS
+from vsloco.sim.runlog import log_spec
 from vsloco.sim.terrain import Terrain, TerrainError, get_terrain
 from vsloco.studies.log_analysis import as_log
 
@@ -59,20 +59,40 @@ class _QuantizingPillowWriter(PillowWriter):
             self._frames.append(rgb.quantize(palette=self._palette, dither=Image.Dither.NONE))
 
 
+def base_box(model: RobotModel) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Side outline of the base in its own frame (x range, z range): PELVIS_BOX on the default
+    robot, else around the legs' first joints."""
+    from vsloco.controller.robots import DEFAULT_ROBOT
+    if model.spec.name == DEFAULT_ROBOT:
+        return PELVIS_BOX
+    model.update(model.neutral(), np.zeros(model.model.nv))
+    hips = model._joint_positions([model.model.getJointId(model.spec.joint(model.spec.leg_joints[0], leg))
+                                   for leg in range(model.spec.n_legs)])
+    half = 0.15 * float(np.ptp(hips[:, 0]))
+    return (float(hips[:, 0].min()) - half / 2, float(hips[:, 0].max()) + half / 2), (-half / 2, half / 2)
+
+
+def leg_sides(model: RobotModel) -> list[str]:
+    """"L" or "R" per leg: the side of its foot in the zero posture (y > 0: left)."""
+    model.update(model.neutral(), np.zeros(model.model.nv))
+    return ["L" if y > 0 else "R" for y in model.foot_origins()[:, 1]]
+
+
 def skeleton(model: RobotModel, base_pos, base_quat, q_joints):
     """World points of one configuration: (pelvis outline 4x3, legs 4x6x3 from the hip-yaw
     origin to the wheel centre)."""
-    q = np.concatenate([base_pos, base_quat, q_joints])
+    spec = model.spec
+    q = model._q_in(np.concatenate([base_pos, base_quat, q_joints]))
     m, d = model.model, model.data
     model.forget()
     pin.forwardKinematics(m, d, q)
     pin.updateFramePlacements(m, d)
-    legs = np.empty((4, len(JOINTS_PER_LEG) + 1, 3))
-    for leg in range(4):
-        for k, name in enumerate(JOINTS_PER_LEG):
-            legs[leg, k] = d.oMi[m.getJointId(f"{name}_{leg + 1}")].translation
+    legs = np.empty((spec.n_legs, len(spec.leg_joints) + 1, 3))
+    for leg in range(spec.n_legs):
+        for k, name in enumerate(spec.leg_joints):
+            legs[leg, k] = d.oMi[m.getJointId(spec.joint(name, leg))].translation
         legs[leg, -1] = d.oMf[model.foot_frames[leg]].translation
-    (x0, x1), (z0, z1) = PELVIS_BOX
+    (x0, x1), (z0, z1) = base_box(model)
     corners = np.array([[x0, 0, z0], [x1, 0, z0], [x1, 0, z1], [x0, 0, z1]])
     R = pin.Quaternion(np.asarray(base_quat, dtype=float)).normalized().toRotationMatrix()
     pelvis = corners @ R.T + np.asarray(base_pos, dtype=float)
@@ -126,7 +146,9 @@ def make_gif(log: Any, out_path: Path | str, fps: float = 10.0, every: int | Non
         raise ValueError("make_gif: the log has no rows with a base pose and joint positions")
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    model = RobotModel()
+    model = RobotModel(spec=log_spec(log))
+    legs_names = model.spec.legs
+    radius = model.spec.contact_radius
     world_terrain, note = _terrain_of(log, terrain)
 
     fig = Figure(figsize=(WIDTH_PX / DPI, HEIGHT_PX / DPI), dpi=DPI)
@@ -148,20 +170,20 @@ def make_gif(log: Any, out_path: Path | str, fps: float = 10.0, every: int | Non
         ax.axhline(0.0, color="#6b5a45", lw=1.0)
 
     # Artists: left legs first (behind), right legs in front.
-    order = [leg for leg in range(4) if LEG_NAMES[leg][0] == "L"] + \
-            [leg for leg in range(4) if LEG_NAMES[leg][0] == "R"]
+    sides = leg_sides(model)
+    order = [leg for leg in range(4) if sides[leg] == "L"] + [leg for leg in range(4) if sides[leg] == "R"]
     z_base = {"L": 3, "R": 6}
     pelvis_patch = Polygon(np.zeros((4, 2)), closed=True, facecolor="0.55", edgecolor="0.2",
                            lw=1.2, zorder=5)
     ax.add_patch(pelvis_patch)
     lines, wheels, refs = {}, {}, {}
     for leg in order:
-        side = LEG_NAMES[leg][0]
+        side = sides[leg]
         colour = LEFT_COLOUR if side == "L" else RIGHT_COLOUR
         alpha = 0.6 if side == "L" else 1.0
         (lines[leg],) = ax.plot([], [], "-o", color=colour, lw=3, ms=3.5, alpha=alpha,
                                 zorder=z_base[side], solid_capstyle="round")
-        wheels[leg] = Circle((0, 0), WHEEL_RADIUS, edgecolor=colour, facecolor="none", lw=1.5,
+        wheels[leg] = Circle((0, 0), max(radius, 0.01), edgecolor=colour, facecolor="none", lw=1.5,
                              alpha=alpha, zorder=z_base[side] + 1)
         ax.add_patch(wheels[leg])
         (refs[leg],) = ax.plot([], [], "x", color=colour, ms=6, mew=1.5, alpha=alpha, zorder=8)
@@ -206,7 +228,7 @@ def make_gif(log: Any, out_path: Path | str, fps: float = 10.0, every: int | Non
             if speed > 1.05:
                 text += f"  (x{speed:.1f})"
             if swing_leg is not None and np.isfinite(swing_leg[k]) and swing_leg[k] >= 0:
-                text += f"  swing {LEG_NAMES[int(swing_leg[k])]}"
+                text += f"  swing {legs_names[int(swing_leg[k])]}"
             stamp.set_text(text)
             if camera == "follow":
                 cx = float(base[k, 0])

@@ -132,6 +132,10 @@ SET_HELP = ("override one configuration key (dotted, e.g. controller.cartesian_s
             "=30000; the value is read as TOML, else as text); repeatable; `vsloco config` lists the keys")
 
 
+ROBOT_HELP = ("robot file: centauro (default, shipped), centauro_erd (example-robot-data's description; "
+              "pip install \"vsloco[robots]\"); `vsloco config robot` lists them")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from vsloco.sim.scenarios import MODES, SCENARIOS
 
@@ -143,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("sim", help="run one closed-loop simulation, leave a run folder")
     sim.add_argument("--scenario", choices=SCENARIOS, default=None,
                      help="scenario (default: the config's, 'walk')")
+    sim.add_argument("--robot", default=None, metavar="NAME", help=ROBOT_HELP)
     sim.add_argument("--duration", type=_non_negative_float, default=None, metavar="S",
                      help="simulated time in seconds")
     sim.add_argument("--mode", choices=MODES, default=None,
@@ -210,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     prof = sub.add_parser("profile", help="run a short walk and split its loop's wall time into physics, "
                           "impedance, contact, estimator, planner and MPC, IK, QP, model, logging")
     prof.add_argument("--scenario", choices=SCENARIOS, default=None, help="scenario (default 'walk')")
+    prof.add_argument("--robot", default=None, metavar="NAME", help=ROBOT_HELP)
     prof.add_argument("--duration", type=_number(float, 0.01, "a number"), default=None, metavar="S",
                       help="simulated time in seconds, at least 0.01 (default 8)")
     prof.add_argument("--mode", choices=MODES, default=None, help="pitch-joint stiffness mode (default 'variable')")
@@ -237,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--set", action="append", default=None, metavar="KEY=VALUE", dest="set_",
                        help=SET_HELP)
     study.add_argument("--seed", type=_seed, default=None, metavar="N", help="random seed")
+    study.add_argument("--robot", default=None, metavar="NAME", help=ROBOT_HELP)
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
     study.add_argument("--figures", action="store_true",
@@ -343,7 +350,8 @@ def resolve_config(args: argparse.Namespace):
     from vsloco.studies.config_io import ConfigError, find_key, load_config, load_run_config
 
     overrides: dict[str, Any] = set_overrides(args.set_)
-    flags = {f"--{key}": (key, getattr(args, key)) for key in ("scenario", "mode", "terrain", "duration", "seed")}
+    flags = {f"--{key}": (key, getattr(args, key))
+             for key in ("robot", "scenario", "mode", "terrain", "duration", "seed")}
     flag_keys = (("--distance", "distance", args.distance),
                  ("--no-touchdown-adaptation", "touchdown_adaptation",
                   False if args.no_touchdown_adaptation else None))
@@ -774,8 +782,8 @@ def study_config(args: argparse.Namespace, fixed_keys: Sequence[str]):
     from vsloco.studies.config_io import ConfigError, load_run_config
 
     overrides = set_overrides(args.set_, fixed_keys)
-    overrides |= flag_overrides({"--duration": ("duration", args.duration), "--seed": ("seed", args.seed)},
-                                overrides)
+    overrides |= flag_overrides({"--duration": ("duration", args.duration), "--seed": ("seed", args.seed),
+                                 "--robot": ("robot", args.robot)}, overrides)
     try:
         return load_run_config(args.config, overrides)
     except ConfigError as exc:

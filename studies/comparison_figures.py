@@ -15,23 +15,23 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from vsloco.sim.metrics import TOUCHDOWN_WINDOW_S, tracking_rms, vertical_peak_forces
-from vsloco.sim.runlog import JOINTS, LEGS
-from vsloco.studies.log_analysis import (FORCE_CHANNEL, LANDING_CHANNELS, PITCH, as_log, has_forces,
+from vsloco.studies.log_analysis import (FORCE_CHANNEL, LANDING_CHANNELS, as_log, has_forces, layout,
                                          joint_index, landing_speeds, rms, run_peaks, swing_profiles)
 from vsloco.studies.plotting import circle_largest, finish, save, touchdown_marks
 
 
 def _compare_tracking(logs: Mapping[str, dict]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(next(iter(logs.values())))  # the log's robot
     fig = Figure(figsize=(13, 10), layout="constrained")
-    axes = fig.subplots(4, 3, sharex=True)
+    axes = fig.subplots(len(LEGS), len(PITCH), sharex=True, squeeze=False)
     for k, (label, log) in enumerate(logs.items()):
         err = log["q_des"] - log["q"]
-        for leg in range(4):
+        for leg in range(len(LEGS)):
             for c, j in enumerate(PITCH):
-                e = err[:, joint_index(leg, j)]
+                e = err[:, joint_index(leg, j, len(JOINTS))]
                 axes[leg, c].plot(log["t"], e, color=f"C{k}", lw=0.9,
                                   label=f"{label} (rms {rms(e):.3g})")
-    for leg in range(4):
+    for leg in range(len(LEGS)):
         for c, j in enumerate(PITCH):
             axes[leg, c].set_title(f"{LEGS[leg]} {JOINTS[j]}", fontsize="small")
             axes[leg, c].legend(loc="best", fontsize="xx-small")
@@ -41,6 +41,7 @@ def _compare_tracking(logs: Mapping[str, dict]) -> Figure:
 
 
 def _compare_touchdowns(logs: Mapping[str, dict]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(next(iter(logs.values())))  # the log's robot
     fig = Figure(figsize=(12, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     for k, (label, log) in enumerate(logs.items()):
@@ -63,6 +64,7 @@ def _compare_touchdowns(logs: Mapping[str, dict]) -> Figure:
 
 
 def _compare_landings(logs: Mapping[str, dict]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(next(iter(logs.values())))  # the log's robot
     fig = Figure(figsize=(13, 4.2), layout="constrained")
     ax_z, ax_v, ax_f = fig.subplots(1, 3)
     t_swing = None
@@ -108,9 +110,10 @@ def _compare_landings(logs: Mapping[str, dict]) -> Figure:
 
 
 def _compare_bars(logs: Mapping[str, dict]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(next(iter(logs.values())))  # the log's robot
     labels = list(logs)
     peak, rms_values = [], []
-    pitch = [joint_index(leg, j) for leg in range(4) for j in PITCH]
+    pitch = [joint_index(leg, j, len(JOINTS)) for leg in range(len(LEGS)) for j in PITCH]
     for log in logs.values():
         _, peaks = run_peaks(log)
         peak.append(max((p[1] for p in peaks if p), default=np.nan))

@@ -61,20 +61,42 @@ def load_run_config(path: Path | str | None, overrides: Mapping[str, Any] | None
     from vsloco.sim.resolve import resolve
     data, origin = _raw(path, overrides)
     cfg = _build(RunConfig, data, "", origin)
-    try:
-        return resolve(cfg, given=set(_leaf_keys(data, "")))
+    try:  # a robot file's values of derived keys are the sizes they are checked with, then derived
+        return resolve(cfg, given=set(_leaf_keys(data, "")) - origin.robot_keys)
     except ValueError as exc:
         raise ConfigError(f"config: {_one_line(exc)}{origin.any()}") from None
 
 
 def _raw(path: Path | str | None, overrides: Mapping[str, Any] | None) -> tuple[dict[str, Any], "_Origin"]:
-    """The file's tables with the overrides merged in, and where each value came from."""
+    """The robot file's config table, under the file's tables with the overrides merged in, and
+    where each value came from."""
     data: dict[str, Any] = _read_toml(Path(path)) if path is not None else {}
     cli_keys: set[str] = set()
     for key, value in (overrides or {}).items():
         if value is not None:
             _merge_dotted(data, key, value, cli_keys)
-    return data, _Origin(None if path is None else str(path), cli_keys)
+    robot_keys: set[str] = set()
+    robot = data.get("robot", RunConfig.robot)
+    if isinstance(robot, str):  # a wrong type is reported by the build, with the key
+        from vsloco.controller.robots import RobotFileError, robot_spec
+        try:
+            spec = robot_spec(robot)
+        except RobotFileError as exc:
+            raise ConfigError(f"config: {exc}") from None
+        robot_keys = set(_leaf_keys(spec.config, "")) - set(_leaf_keys(data, ""))
+        data = _under(spec.config, data)
+    return data, _Origin(None if path is None else str(path), cli_keys, robot_keys, robot)
+
+
+def _under(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    """`top` merged over a copy of `base`, table by table."""
+    out = dict(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _under(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def _leaf_keys(data: Mapping[str, Any], prefix: str):
@@ -125,10 +147,14 @@ class _Origin:
 
     file: str | None
     cli_keys: set[str]
+    robot_keys: set[str] = dataclasses.field(default_factory=set)
+    robot: str = ""
 
     def of(self, key: str) -> str:
         if key in self.cli_keys:
             return " (command line)"
+        if key in self.robot_keys:
+            return f" (robot file {self.robot}.toml)"
         return f" in {self.file}" if self.file else ""
 
     def any(self) -> str:

@@ -21,13 +21,14 @@ from typing import Any, Callable
 import numpy as np
 from matplotlib.figure import Figure
 
-from vsloco.sim.runlog import JOINTS, load_log
+from vsloco.sim.runlog import load_log
 from vsloco.studies import stiffness_figures, walk_figures
-from vsloco.studies.log_analysis import PITCH, WALK_CHANNELS, Z, joint_index
+from vsloco.studies.log_analysis import WALK_CHANNELS, Z, joint_index, layout
 from vsloco.studies.plotting import per_leg, save
 
 
 def _base(log: dict[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, pos = log["t"], log["base_pos"]
     fig = Figure(figsize=(10, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True).ravel()
@@ -46,11 +47,12 @@ def _base(log: dict[str, Any]) -> Figure:
 
 
 def _tracking(log: dict[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, err = log["t"], log["q_des"] - log["q"]
 
     def draw(ax, leg):
         for j in PITCH:
-            ax.plot(t, err[:, joint_index(leg, j)], label=JOINTS[j])
+            ax.plot(t, err[:, joint_index(leg, j, len(JOINTS))], label=JOINTS[j])
     return per_leg("Pitch-joint tracking error q_des - q", "error [rad]", draw, True, log)
 
 
@@ -59,6 +61,7 @@ _FORCE_STYLES = (("f_des", "desired", "-"), ("f_est", "estimated", "--"),
 
 
 def _forces(log: dict[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t = log["t"]
 
     def draw(ax, leg):
@@ -69,25 +72,29 @@ def _forces(log: dict[str, Any]) -> Figure:
 
 
 def _joint_draw(log: dict[str, Any], channel: str, joints: tuple[int, ...]) -> Callable:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, data = log["t"], log[channel]
 
     def draw(ax, leg):
         for j in joints:
-            ax.plot(t, data[:, joint_index(leg, j)], label=JOINTS[j])
+            ax.plot(t, data[:, joint_index(leg, j, len(JOINTS))], label=JOINTS[j])
     return draw
 
 
 def _tau_ff(log: dict[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     draw = _joint_draw(log, "tau_ff", tuple(range(len(JOINTS))))
     return per_leg("Feedforward torques", "tau_ff [Nm]", draw, True, log)
 
 
 def _stiffness(log: dict[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     draw = _joint_draw(log, "kp", PITCH)
     return per_leg("Pitch-joint stiffness", "k_p [Nm/rad]", draw, True, log)
 
 
 def _tank(log: dict[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, e = log["t"], log["e_tank"]
 
     def draw(ax, leg):

@@ -28,9 +28,18 @@ LANDING_CHANNELS = ("swing_leg", "feet_pos", "feet_des")
 """Channels `swing_profiles` and `landing_speeds` read (with the forces and touchdowns)."""
 
 
-def joint_index(leg: int, joint: int) -> int:
-    """Actuated joint index of joint `joint` (0..4) of leg `leg` (0..3)."""
-    return leg * len(JOINTS) + joint
+def joint_index(leg: int, joint: int, joints_per_leg: int | None = None) -> int:
+    """Actuated joint index of joint `joint` of leg `leg` (`joints_per_leg` a leg; default the
+    default robot's)."""
+    return leg * (len(JOINTS) if joints_per_leg is None else joints_per_leg) + joint
+
+
+def layout(log: Any) -> tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...]]:
+    """(legs, the joints of a leg as figure labels, the pitch joints' indices in a leg) of the
+    log's robot (its meta's `robot`, `vsloco.sim.runlog.log_spec`)."""
+    from vsloco.sim.runlog import joint_names_in_leg, log_spec
+    spec = log_spec(log)
+    return spec.legs, joint_names_in_leg(log), spec.pitch_in_leg
 
 
 def swing_intervals(t: np.ndarray, contact_leg: np.ndarray) -> list[tuple[float, float]]:

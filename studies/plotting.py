@@ -10,8 +10,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from vsloco.sim.runlog import LEGS
-from vsloco.studies.log_analysis import swing_intervals
+from vsloco.studies.log_analysis import layout, swing_intervals
 
 KIND_COLOURS = {"early": "C2", "nominal": "C0", "late": "C3", "blind": "C4", "step-up": "C1",
                 "unknown": "0.4"}
@@ -90,6 +89,7 @@ def shade_contact_swings(ax, log: dict[str, Any], leg: int) -> None:
 def per_leg(title: str, ylabel: str, draw: Callable[[Any, int], None], shade_swings: bool,
             log: dict[str, Any]) -> Figure:
     """A 2 x 2 figure, one panel per leg, each drawn by `draw(ax, leg)`."""
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     fig = Figure(figsize=(10, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True).ravel()
     for leg, ax in enumerate(axes):

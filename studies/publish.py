@@ -272,6 +272,9 @@ def provenance(study: StudyFolder, page: str) -> dict[str, Any]:
     last = sessions[-1] if sessions else {}
     meta: dict[str, Any] = {"page": page, "study": study.name, "folder": study.path.name,
                             "published": _now(), "sessions": len(sessions)}
+    robot = (study.record.get("config") or {}).get("robot")
+    if robot:
+        meta["robot"] = robot
     if last:
         meta |= {"command": last.get("command"), "command_note": "recorded at run time",
                  "code": last.get("code"), "finished": last.get("finished"), "date_note": "recorded at run time",
@@ -306,16 +309,26 @@ PUBLISHER = "studies/publish.py"
 _IMPORT = re.compile(r"^\s*from vsloco\.studies\.experiments(?:\.(\w+))? import ([\w, ()]+)", re.M)
 
 
-def code_paths(study: str | None, top: Path) -> list[str]:
-    """git pathspecs of the code the results of `study` depend on: CODE_PATHS without the other
-    studies' modules in EXPERIMENTS that the study's module does not import (followed through
-    their own imports) and without PUBLISHER. All of CODE_PATHS for an unknown study."""
+ROBOT_FILES = Path("controller") / "robot"
+"""The robot files (`vsloco.controller.robots`): a robot's file changes only its own runs."""
+
+
+def code_paths(study: str | None, top: Path, robot: str | None = None) -> list[str]:
+    """git pathspecs of the code the results of `study` (run on `robot`, default the default
+    robot) depend on: CODE_PATHS without the other studies' modules in EXPERIMENTS that the
+    study's module does not import (followed through their own imports), without PUBLISHER and
+    without the other robots' robot files. All of CODE_PATHS but those robot files for an unknown
+    study."""
+    from vsloco.controller.robots import DEFAULT_ROBOT
+    robot = robot or DEFAULT_ROBOT
+    others = [f":(exclude){(ROBOT_FILES / p.name).as_posix()}" for p in sorted((top / ROBOT_FILES).glob("*.toml"))
+              if p.stem != robot]
     folder = top / EXPERIMENTS
     modules = {p.stem for p in folder.glob("*.py") if p.stem != "__init__"}
     from vsloco.studies.experiments import STUDIES
     own = STUDIES[study][0] if study in STUDIES else None
     if own not in modules:
-        return list(CODE_PATHS)  # an unknown study: everything counts
+        return [*CODE_PATHS, *others]  # an unknown study: all the code counts
     needed, todo = set(), [own]
     while todo:
         name = todo.pop()
@@ -324,11 +337,12 @@ def code_paths(study: str | None, top: Path) -> list[str]:
         needed.add(name)
         for sub, names in _IMPORT.findall((folder / f"{name}.py").read_text(encoding="utf-8")):
             todo += [sub] if sub else [n.strip(" ()") for n in names.split(",")]
-    return [*CODE_PATHS, f":(exclude){PUBLISHER}",
+    return [*CODE_PATHS, f":(exclude){PUBLISHER}", *others,
             *(f":(exclude){(EXPERIMENTS / m).as_posix()}.py" for m in sorted(modules - needed))]
 
 
-def _change(made: Mapping[str, Any], now: Mapping[str, Any], study: str | None = None) -> tuple[str, str | None]:
+def _change(made: Mapping[str, Any], now: Mapping[str, Any], study: str | None = None,
+            robot: str | None = None) -> tuple[str, str | None]:
     """The state of runs made with the code `made` against the code `now` (see `code_change`)."""
     current = version_label(now)
     if not made.get("commit"):
@@ -340,7 +354,7 @@ def _change(made: Mapping[str, Any], now: Mapping[str, Any], study: str | None =
     known = _git(top, "cat-file", "-e", f"{made['commit']}^{{commit}}")
     if known is None or known.returncode != 0:
         return "unknown", f"made with {version_label(made)}, a commit this checkout does not have ({current} now)"
-    diff = _git(top, "diff", "--quiet", made["commit"], "--", *code_paths(study, top))
+    diff = _git(top, "diff", "--quiet", made["commit"], "--", *code_paths(study, top, robot))
     if diff is None or diff.returncode not in (0, 1):
         return "unknown", f"made with {version_label(made)}; git cannot compare it with the code now ({current})"
     if diff.returncode == 1:
@@ -356,7 +370,7 @@ def code_change(meta: Mapping[str, Any], now: Mapping[str, Any] | None = None) -
     A study resumed with other code holds runs of each session's code: the worst state counts."""
     now = code_version() if now is None else now
     codes = meta.get("codes") or [meta.get("code") or {}]
-    states = [_change(made or {}, now, meta.get("study")) for made in codes]
+    states = [_change(made or {}, now, meta.get("study"), meta.get("robot")) for made in codes]
     rank = {"stale": 0, "unknown": 1, "current": 2}
     return min(states, key=lambda state: rank[state[0]])
 

@@ -50,7 +50,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from vsloco.controller.robot_description import JOINTS_PER_LEG, LEG_NAMES, WHEEL_RADIUS
+from vsloco.sim.runlog import log_spec
 
 REPLAY_NAME = "replay.rrd"
 TIMELINE = "sim_time"
@@ -61,7 +61,9 @@ GRAVITY = 9.81
 INSTALL_HINT = 'the replay needs the Rerun SDK: pip install "vsloco[replay]"'
 CAPSULE_RADIUS = 0.035
 """m. Radius of a link drawn as a capsule (the description gives it no shape)."""
-PITCH_NAMES = ("hip", "knee", "ankle")
+MESH_SUFFIXES = (".stl", ".obj", ".glb", ".gltf")
+"""Mesh files the Rerun SDK draws (Asset3D); a link with only other meshes (COLLADA .dae, as
+HyQ's and ANYmal's) is drawn as a capsule."""
 PLOT_WINDOW = 4.0
 """s. Each plot shows this long either side of the time cursor."""
 
@@ -122,6 +124,8 @@ class Shape:
     """m. Shape origin in the link frame (a box's, cylinder's, sphere's centre; a capsule's start)."""
     quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     """-. Shape orientation in the link frame (x, y, z, w)."""
+    file: str = ""
+    """A mesh's file (kind "mesh"; size is then its scale per axis)."""
 
 
 @dataclass(frozen=True)
@@ -159,10 +163,28 @@ def _geometry(elem: ET.Element) -> Shape | None:
             return Shape("cylinder", (float(child.get("radius")), float(child.get("length"))), pos, quat)
         if child.tag == "sphere":
             return Shape("sphere", (float(child.get("radius")),), pos, quat)
-    return None  # meshes: not drawn
+        if child.tag == "mesh":
+            path = _mesh_file(child.get("filename") or "")
+            if path is not None:
+                return Shape("mesh", _floats(child.get("scale"), (1.0, 1.0, 1.0)), pos, quat, path)
+    return None  # meshes the SDK cannot draw
 
 
-def urdf_links(urdf: str) -> list[Link]:
+def _mesh_file(uri: str) -> str | None:
+    """The file of a mesh URI of example-robot-data's descriptions (package://example-robot-data/
+    robots/...) if the Rerun SDK draws it (MESH_SUFFIXES) and it is there; else None."""
+    prefix = "package://example-robot-data/robots/"
+    if not uri.startswith(prefix) or Path(uri).suffix.lower() not in MESH_SUFFIXES:
+        return None
+    from vsloco.controller.robots import RobotFileError, example_robot_data_dir
+    try:
+        path = example_robot_data_dir() / uri[len(prefix):]
+    except RobotFileError:
+        return None
+    return str(path) if path.is_file() else None
+
+
+def urdf_links(urdf: str, spec=None) -> list[Link]:
     """The links of a URDF, parents before children, with the shapes they are drawn with: the
     description's visual shapes, else its collision shapes; a link with neither is a capsule
     to its (first) child joint, and the root a box over its child joints (the hip mounts)."""
@@ -173,7 +195,9 @@ def urdf_links(urdf: str) -> list[Link]:
         children.setdefault(j.find("parent").get("link"), []).append(j)
     elems = {lk.get("name"): lk for lk in root.findall("link")}
     base = next(name for name in elems if name not in joints)
-    leg_of = {f"{n}_{i + 1}": i for i in range(4) for n in JOINTS_PER_LEG}
+    from vsloco.controller.robots import robot_spec
+    spec = robot_spec() if spec is None else spec
+    leg_of = {spec.joint(n, i): i for i in range(spec.n_legs) for n in spec.leg_joints}
     out: list[Link] = []
     order = [(base, -1)]
     while order:
@@ -206,21 +230,21 @@ def urdf_links(urdf: str) -> list[Link]:
 
 
 def link_poses(links: list[Link], base_pos: np.ndarray, base_quat: np.ndarray,
-               q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+               q: np.ndarray, spec=None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World pose of every link at every row: {link: (positions (N, 3), quaternions (N, 4) x y z
     w)}, from pinocchio's frame placements of the controller's model (`RobotModel`, nominal
     description). `base_pos`, `base_quat` (x y z w) the root's pose per row, `q` (N, 20) the
     joint angles in the project's order (the log's `q`)."""
     import pinocchio as pin
     from vsloco.controller.model import RobotModel
-    robot = RobotModel()
+    robot = RobotModel(spec=spec, visuals=True)
     m, d = robot.model, robot.data
     frames = [(link.name, m.getFrameId(link.name)) for link in links]
     base_quat = base_quat / np.linalg.norm(base_quat, axis=1, keepdims=True)
     n = len(q)
     poses = {name: (np.empty((n, 3)), np.empty((n, 4))) for name, _ in frames}
     for row in range(n):
-        pin.framesForwardKinematics(m, d, np.concatenate([base_pos[row], base_quat[row], q[row]]))
+        pin.framesForwardKinematics(m, d, robot._q_in(np.concatenate([base_pos[row], base_quat[row], q[row]])))
         for name, fid in frames:
             pose = d.oMf[fid]
             poses[name][0][row] = pose.translation
@@ -313,6 +337,10 @@ def _log_shape(rec, rr, path: str, shape: Shape, color=None) -> type:
     elif shape.kind == "sphere":
         arch = rr.Ellipsoids3D
         item = rr.Ellipsoids3D(half_sizes=[[shape.size[0]] * 3], centers=[shape.pos], fill_mode="solid", **kw)
+    elif shape.kind == "mesh":  # its own entity: the mesh's pose and scale in the link frame, then the file
+        arch = rr.Asset3D
+        rec.log(path, rr.Transform3D(translation=shape.pos, quaternion=shape.quat, scale=shape.size), static=True)
+        item = rr.Asset3D(path=shape.file, **({} if color is None else {"albedo_factor": color}))
     else:
         arch = rr.Capsules3D
         item = rr.Capsules3D(lengths=[shape.size[1]], radii=[shape.size[0]], translations=[shape.pos],
@@ -394,11 +422,12 @@ def write_replay(run_dir: Path | str, out: Path | str | None = None) -> Path:
     return out
 
 
-def robot_urdf() -> str:
-    """The nominal description: a model-mismatch run changes masses only (RobotParams), never
-    the kinematics the replay draws."""
-    from vsloco.controller.robot_description import urdf_for
-    return urdf_for(None)
+def robot_urdf(spec=None) -> str:
+    """The nominal description of robot `spec` (default the default robot) with its visual
+    geometry: a model-mismatch run changes masses only (RobotParams), never the kinematics the
+    replay draws."""
+    from vsloco.controller.robots import description_text, robot_spec
+    return description_text(robot_spec() if spec is None else spec, None, visuals=True)
 
 
 def _terrain_boxes(meta: Mapping[str, Any]):
@@ -448,9 +477,10 @@ def _write(rr, log: Mapping[str, Any], path: Path) -> None:
                                                 colors=_terrain_colors(boxes), fill_mode="solid"),
                     static=True)
 
-        links = urdf_links(robot_urdf())
+        spec = log_spec(log)
+        links = urdf_links(robot_urdf(spec), spec)
         poses = link_poses(links, np.asarray(log["base_pos"], float), np.asarray(log["base_quat"], float),
-                           np.asarray(log["q"], float))
+                           np.asarray(log["q"], float), spec)
         stance = stance_mask(log)
         swing = ~stance
         change = np.flatnonzero(np.r_[True, np.any(swing[1:] != swing[:-1], axis=1)])
@@ -460,21 +490,22 @@ def _write(rr, log: Mapping[str, Any], path: Path) -> None:
             pos, quat = poses[link.name]
             rec.send_columns(path_l, indexes=times, columns=rr.Transform3D.columns(translation=pos, quaternion=quat))
             for k, shape in enumerate(link.shapes):
-                sp = path_l if len(link.shapes) == 1 else f"{path_l}/shape_{k}"
+                sp = path_l if len(link.shapes) == 1 and shape.kind != "mesh" else f"{path_l}/shape_{k}"
                 if link.leg < 0:
                     _log_shape(rec, rr, sp, shape, color=PELVIS_COLOR)
                     continue
                 arch = _log_shape(rec, rr, sp, shape)
                 colors = np.where(swing[change, link.leg][:, None], np.array([*SWING_COLOR, 255], np.uint8),
                                   np.array([*LEG_COLORS[link.leg], 255], np.uint8)).astype(np.uint8)
-                rec.send_columns(sp, indexes=change_times, columns=arch.columns(colors=colors))
+                column = {"albedo_factor": colors} if arch is rr.Asset3D else {"colors": colors}
+                rec.send_columns(sp, indexes=change_times, columns=arch.columns(**column))
 
         wheels = [lk.name for lk in links if lk.leg >= 0 and lk.parent is not None
                   and not any(c.parent == lk.name for c in links)]
         if "feet_pos" in log:
             feet = np.asarray(log["feet_pos"], float).reshape(n, 4, 3)
         else:  # the wheel spheres' lowest points
-            feet = np.stack([poses[w][0] for w in wheels], axis=1) - np.array([0.0, 0.0, WHEEL_RADIUS])
+            feet = np.stack([poses[w][0] for w in wheels], axis=1) - np.array([0.0, 0.0, spec.contact_radius])
         for name, entity, color in (("f_true", "true", TRUE_FORCE_COLOR), ("f_est", "estimated", EST_FORCE_COLOR)):
             if name in log:
                 vec = np.asarray(log[name], float).reshape(n * 4, 3) * FORCE_SCALE
@@ -519,18 +550,21 @@ def series_entities(log: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """The time series of a log's replay: entity path -> values (N,), one per log row."""
     n = len(log["t"])
     out: dict[str, np.ndarray] = {}
+    spec = log_spec(log)
+    n_legs, pitch_names, joints = spec.n_legs, spec.variable_stiffness, spec.leg_joints
 
     def per_leg(channel: str, width: int):
-        return np.asarray(log[channel], float).reshape(n, 4, width) if channel in log else None
+        return np.asarray(log[channel], float).reshape(n, n_legs, width) if channel in log else None
 
     kz, kz_des = per_leg("kc_z", 1), per_leg("kc_z_des", 1)
-    kp, slack, tank = per_leg("kp_pitch", 3), per_leg("tau_limit_slack", 3), per_leg("e_tank", 1)
-    for i, leg in enumerate(LEG_NAMES):
+    npitch = len(pitch_names)
+    kp, slack, tank = per_leg("kp_pitch", npitch), per_leg("tau_limit_slack", npitch), per_leg("e_tank", 1)
+    for i, leg in enumerate(spec.legs):
         if kz_des is not None:
             out[f"plots/stiffness_z/{leg}/desired"] = kz_des[:, i, 0]
         if kz is not None:
             out[f"plots/stiffness_z/{leg}/actual"] = kz[:, i, 0]
-        for j, joint in enumerate(PITCH_NAMES):
+        for j, joint in enumerate(pitch_names):
             if kp is not None:
                 out[f"plots/kp_pitch/{leg}/{joint}"] = kp[:, i, j]
             if slack is not None:
@@ -539,8 +573,8 @@ def series_entities(log: Mapping[str, Any]) -> dict[str, np.ndarray]:
             out[f"plots/tank/{leg}"] = tank[:, i, 0]
         if "q_des" in log:
             err = np.asarray(log["q_des"], float) - np.asarray(log["q"], float)
-            for j, joint in enumerate(JOINTS_PER_LEG):
-                out[f"plots/tracking/{leg}/{joint}"] = err[:, 5 * i + j]
+            for j, joint in enumerate(joints):
+                out[f"plots/tracking/{leg}/{joint}"] = err[:, len(joints) * i + j]
         for name, label in (("f_true", "true"), ("f_est", "estimated")):
             if name in log:
                 out[f"plots/fz/{leg}/{label}"] = np.asarray(log[name], float)[:, 3 * i + 2]
@@ -553,7 +587,8 @@ def series_entities(log: Mapping[str, Any]) -> dict[str, np.ndarray]:
 def _series(rr, rec, log, times, n: int) -> None:
     for path, values in series_entities(log).items():
         parts = path.split("/")
-        leg = next((LEG_NAMES.index(p) for p in parts if p in LEG_NAMES), None)
+        legs = log_spec(log).legs
+        leg = next((legs.index(p) for p in parts if p in legs), None)
         color = LEG_COLORS[leg] if leg is not None else (200, 200, 200)
         if parts[-1] in ("desired", "estimated"):
             color = tuple(min(255, c + 70) for c in color)
@@ -589,7 +624,7 @@ def _events(rr, rec, log, meta, t: np.ndarray) -> None:
     level = {"early": "WARN", "late": "WARN", "step-up": "INFO"}
     rec.send_columns("events", indexes=[rr.TimeColumn(TIMELINE, duration=ts)],
                      columns=rr.TextLog.columns(
-                         text=[f"touchdown {LEG_NAMES[int(e['leg'])]} {e['kind']} at t = {float(e['t']):.3f} s"
+                         text=[f"touchdown {log_spec(meta).legs[int(e['leg'])]} {e['kind']} at t = {float(e['t']):.3f} s"
                                for e in events],
                          level=[level.get(e["kind"], "DEBUG") for e in events]))
     taken = [e for e in events if e.get("pos") is not None]

@@ -17,8 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
-from vsloco.sim.runlog import JOINTS, LEGS
-from vsloco.studies.log_analysis import PITCH, as_log, swing_spans
+from vsloco.studies.log_analysis import as_log, layout, swing_spans
 from vsloco.studies.plotting import finish, save, shade
 
 STIFFNESS_CHANNELS = ("kc_z", "kc_z_des", "kp_pitch", "tau_limit_slack", "e_tank", "swing_leg")
@@ -30,17 +29,18 @@ def _spans(log: Mapping[str, Any], leg: int):
 
 
 def fig7_stiffness(log: Mapping[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t = log["t"]
     fig = Figure(figsize=(16, 7), layout="constrained")
     axes = fig.subplots(2, 4, sharex=True)
-    for leg in range(4):
+    for leg in range(len(LEGS)):
         top, bottom = axes[0, leg], axes[1, leg]
         for ax in (top, bottom):
             shade(ax, _spans(log, leg))
         top.plot(t, log["kc_z_des"][:, leg], "r--", lw=1.4, label="desired")
         top.plot(t, log["kc_z"][:, leg], color="C0", lw=1.0, label="actual (Eq. 19)")
         for c, j in enumerate(PITCH):
-            bottom.plot(t, log["kp_pitch"][:, leg * 3 + c], lw=1.0, label=JOINTS[j])
+            bottom.plot(t, log["kp_pitch"][:, leg * len(PITCH) + c], lw=1.0, label=JOINTS[j])
         for ax, panels, what, ylabel in ((top, "ABCD", "Cartesian z-stiffness", "K_z [N/m]"),
                                          (bottom, "EFGH", "joint stiffness", "k_p [Nm/rad]")):
             ax.set_title(f"({panels[leg]}) {LEGS[leg]}: {what}")
@@ -52,13 +52,14 @@ def fig7_stiffness(log: Mapping[str, Any]) -> Figure:
 
 
 def fig8_epsilon(log: Mapping[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, eps = log["t"], log["tau_limit_slack"]
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     for leg, ax in enumerate(axes.ravel()):
         shade(ax, _spans(log, leg))
         for c, j in enumerate(PITCH):
-            e = eps[:, leg * 3 + c]
+            e = eps[:, leg * len(PITCH) + c]
             peak = np.nanmax(e) if np.isfinite(e).any() else np.nan
             ax.plot(t, e, lw=1.0, label=f"{JOINTS[j]} (max {peak:.3g})")
         ax.set_title(f"({'ABCD'[leg]}) {LEGS[leg]}")
@@ -71,6 +72,7 @@ def fig8_epsilon(log: Mapping[str, Any]) -> Figure:
 
 
 def fig9_tank_energy(log: Mapping[str, Any], e_max: float | None = None) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, e = log["t"], log["e_tank"]
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)

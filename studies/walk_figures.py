@@ -21,8 +21,7 @@ from typing import Any, Mapping
 from matplotlib.figure import Figure
 
 from vsloco.sim.metrics import TOUCHDOWN_WINDOW_S, touchdown_peaks, tracking_rms, vertical_peak_forces
-from vsloco.sim.runlog import JOINTS, LEGS
-from vsloco.studies.log_analysis import (FORCE_CHANNEL, PITCH, Z, as_log, has_forces, joint_index,
+from vsloco.studies.log_analysis import (FORCE_CHANNEL, Z, as_log, has_forces, joint_index, layout,
                                          log_touchdowns, rms, swing_spans)
 from vsloco.studies.plotting import circle_largest, dedup_legend, finish, save, shade, touchdown_marks
 
@@ -32,10 +31,11 @@ FORCE_STYLES = (("f_des", "desired", "-", 1.4), ("f_est", "estimated", "--", 1.2
 
 
 def fig6_contact_forces(log: Mapping[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t = log["t"]
     fig = Figure(figsize=(16, 7), layout="constrained")
     axes = fig.subplots(2, 4, sharex=True)
-    for leg in range(4):
+    for leg in range(len(LEGS)):
         spans = swing_spans(log, leg)
         top, bottom = axes[0, leg], axes[1, leg]
         shade(top, spans)
@@ -44,7 +44,7 @@ def fig6_contact_forces(log: Mapping[str, Any]) -> Figure:
             if name in log:
                 top.plot(t, log[name][:, leg * 3 + Z], style, lw=width, label=label)
         for j in PITCH:
-            bottom.plot(t, log["tau_ff"][:, joint_index(leg, j)], lw=1.0, label=JOINTS[j])
+            bottom.plot(t, log["tau_ff"][:, joint_index(leg, j, len(JOINTS))], lw=1.0, label=JOINTS[j])
         top.set_title(f"({'ABCD'[leg]}) {LEGS[leg]}: vertical contact force")
         bottom.set_title(f"({'EFGH'[leg]}) {LEGS[leg]}: feedforward torques")
         top.set_ylabel("f_z [N]")
@@ -56,6 +56,7 @@ def fig6_contact_forces(log: Mapping[str, Any]) -> Figure:
 
 
 def fig10_joint_tracking(log: Mapping[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, err = log["t"], log["q_des"] - log["q"]
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
@@ -63,18 +64,19 @@ def fig10_joint_tracking(log: Mapping[str, Any]) -> Figure:
         if "swing_leg" in log:
             shade(ax, swing_spans(log, leg))
         for j in PITCH:
-            e = err[:, joint_index(leg, j)]
+            e = err[:, joint_index(leg, j, len(JOINTS))]
             ax.plot(t, e, lw=1.0, label=f"{JOINTS[j]} (rms {rms(e):.3g})")
         ax.set_title(LEGS[leg])
         ax.set_ylabel("q_des - q [rad]")
         ax.legend(loc="best", fontsize="small")
-    pitch = [joint_index(leg, j) for leg in range(4) for j in PITCH]
+    pitch = [joint_index(leg, j, len(JOINTS)) for leg in range(len(LEGS)) for j in PITCH]
     overall = tracking_rms(log, pitch)
     finish(axes, f"Pitch-joint tracking errors (Figure 10), rms over all {overall:.4g} rad", fig)
     return fig
 
 
 def fig11_touchdown_forces(log: Mapping[str, Any], window: float = TOUCHDOWN_WINDOW_S) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t, fz = log["t"], vertical_peak_forces(log, FORCE_CHANNEL)
     events = log_touchdowns(log)
     peaks = touchdown_peaks(t, fz, events, window)
@@ -100,6 +102,7 @@ def fig11_touchdown_forces(log: Mapping[str, Any], window: float = TOUCHDOWN_WIN
 
 
 def fig_feet_and_com(log: Mapping[str, Any]) -> Figure:
+    LEGS, JOINTS, PITCH = layout(log)  # the log's robot
     t = log["t"]
     fig = Figure(figsize=(11, 9), layout="constrained")
     axes = fig.subplots(3, 2, sharex=True)

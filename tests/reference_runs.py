@@ -145,7 +145,16 @@ def load(path: Path = REFERENCE) -> tuple[dict, dict]:
     return runs, recorded
 
 
+ADDED_SUMMARY_FIELDS = {"robot": "centauro"}
+"""Summary fields added after the stored runs were recorded, with the value they must have."""
+
+
 def _summary_failures(new: dict, old: dict) -> list[str]:
+    failures = [f"summary {key}: {new.get(key)!r}, expected {value!r}"
+                for key, value in ADDED_SUMMARY_FIELDS.items() if key not in old and new.get(key) != value]
+    if failures:
+        return failures
+    new = {k: v for k, v in new.items() if k in old or k not in ADDED_SUMMARY_FIELDS}
     if sorted(new) != sorted(old):
         return [f"summary fields differ: {sorted(set(new) ^ set(old))}"]
     failures = []

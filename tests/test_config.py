@@ -68,7 +68,7 @@ def test_unknown_table(tmp_path):
     ("seed = 1.5\n", "seed", "int"),
     ("[sim]\nfriction = false\n", "sim.friction", "float"),
     ("mode = 3\n", "mode", "str"),
-    ("[controller.gains]\nkp_high = [1.0, 2.0]\n", "controller.gains.kp_high", "3 floats"),
+    ("[sim.robot]\npelvis_com_offset = [0.0, 0.1]\n", "sim.robot.pelvis_com_offset", "3 floats"),
     ("[controller.gains]\nkp_high = 5.0\n", "controller.gains.kp_high", "list"),
     ('[controller.gains]\nkp_yaw = [1.0, "a"]\n', "controller.gains.kp_yaw", "float"),
     ("[controller]\ngains = 1.0\n", "controller.gains", "table"),

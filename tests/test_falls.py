@@ -4,7 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from vsloco.sim.falls import PITCH, SUPPORT_FORCE_N, fall_report
+from vsloco.controller.robots import robot_spec
+from vsloco.sim.falls import SUPPORT_FORCE_N, fall_report
+
+PITCH = robot_spec().pitch_indices()
 from vsloco.studies import cli
 
 

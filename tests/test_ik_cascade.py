@@ -185,7 +185,7 @@ def test_params_validation():
     with pytest.raises(ValueError, match="^lam:"):
         ik_cascade.Params(lam=0.0)
     with pytest.raises(ValueError, match="^n_task1:"):
-        ik_cascade.Params(n_task1=26)
+        ik_cascade.Params(n_task1=27)  # more rows than velocities (nv = 26 rows is allowed: level 2 keeps level 1's)
     with pytest.raises(ValueError, match="^dt:"):
         ik_cascade.Params(dt=-1.0)
 

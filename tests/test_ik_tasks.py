@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from stand_ins import FAILED, Solver, ok, robot  # noqa: F401  (robot: a fixture)
-from vsloco.controller.ik_tasks import N_TASK1, IKTaskStack, WalkGains, ik_limits
+from vsloco.controller.ik_tasks import IKTaskStack, WalkGains, ik_limits
+from vsloco.controller.robots import robot_spec
+
+N_TASK1 = robot_spec().n_task1
 
 
 def test_ik_limits_keep_knees_bent_on_their_own_side(robot):

@@ -7,16 +7,23 @@ import numpy as np
 import pytest
 
 from vsloco.controller.model import RobotModel
-from vsloco.controller.robot_description import WHEEL_RADIUS
+from vsloco.controller.robots import RobotFileError, robot_names, robot_spec
 from vsloco.sim.terrain import flat
 from vsloco.sim.world import World, matrix_to_quat, quat_to_matrix, velocity_map
 
 N_STATES = 20
 
 
-@pytest.fixture(scope="module")
-def pair():
-    return RobotModel(), World(flat())
+@pytest.fixture(scope="module", params=robot_names())
+def pair(request):
+    """The controller's model and the world of every robot with a robot file (those of
+    example-robot-data when it is installed)."""
+    try:
+        return RobotModel(spec=request.param), World(flat(), spec=request.param)
+    except RobotFileError as exc:
+        if robot_spec(request.param).description == "example-robot-data":
+            pytest.skip(str(exc))
+        raise
 
 
 def random_state(rng, model):
@@ -25,7 +32,7 @@ def random_state(rng, model):
     quat = rng.normal(size=4)
     q[3:7] = quat / np.linalg.norm(quat)
     q[7:] = rng.uniform(model.q_min, model.q_max) * 0.8
-    v = rng.normal(size=26)
+    v = rng.normal(size=model.model.nv)
     return q, v
 
 
@@ -50,13 +57,14 @@ def test_dynamics_and_kinematics_agree_with_dart(pair):
         world.set_state(q, v)
         model.update(q, v)
         R = quat_to_matrix(q[3:7])
-        T = velocity_map(R)
-        P = np.zeros((26, 26))  # DART dof index -> project index, for the joints
+        nv = model.model.nv
+        T = velocity_map(R, nv)
+        P = np.zeros((nv, nv))  # DART dof index -> project index, for the joints
         P[:6, :6] = np.eye(6)
-        P[world.joint_dofs, 6 + np.arange(20)] = 1.0
+        P[world.joint_dofs, 6 + np.arange(nv - 6)] = 1.0
         Tp = P @ T
         # v_dart = Tp v_pin; with omega_base = v[3:6], dT/dt = R [omega]x on both blocks.
-        Tdot = np.zeros((26, 26))
+        Tdot = np.zeros((nv, nv))
         Rd = R @ np.array([[0, -v[5], v[4]], [v[5], 0, -v[3]], [-v[4], v[3], 0]])
         Tdot[0:3, 3:6] = Rd
         Tdot[3:6, 0:3] = Rd
@@ -65,16 +73,17 @@ def test_dynamics_and_kinematics_agree_with_dart(pair):
         assert np.abs(Tp.T @ Md @ Tp - model.mass_matrix()).max() < 1e-8
         h_from_dart = Tp.T @ (hd + Md @ (P @ Tdot) @ v)
         assert np.abs(h_from_dart - model.nonlinear_effects()).max() < 1e-8
-        feet_dart = np.array([w.getWorldTransform().translation() for w in world.wheels])
-        assert np.abs(feet_dart - model.wheel_centres()).max() < 1e-8
-        assert np.abs(feet_dart - np.array([0, 0, WHEEL_RADIUS]) - model.feet_positions()).max() < 1e-8
+        feet_dart = np.array([w.getWorldTransform().translation() for w in world.feet])
+        assert np.abs(feet_dart - model.foot_origins()).max() < 1e-8
+        radius = model.spec.contact_radius
+        assert np.abs(feet_dart - np.array([0, 0, radius]) - model.feet_positions()).max() < 1e-8
         Jc_dart = world._contact_jacobian_dart()
         assert np.abs(Jc_dart @ Tp - model.contact_jacobian()).max() < 1e-8
         assert np.abs(world.skel.getCOM() - model.com()).max() < 1e-8
 
 
-def test_pitch_axes_mirror_between_sides(pair):
-    model, _ = pair
+def test_pitch_axes_mirror_between_sides():
+    model = RobotModel()
     q = model.neutral()
     model.update(q, np.zeros(26))
     J = model.contact_jacobian()
@@ -100,8 +109,8 @@ def test_the_kinematics_only_update_gives_the_full_updates_kinematics_and_never_
                  (full.contact_jacobian(), kin.contact_jacobian()), (full.feet_positions(), kin.feet_positions()),
                  (full.hip_positions(), kin.hip_positions()),
                  (full.base_angular_jacobian(), kin.base_angular_jacobian())]
-        pairs += [(full.wheel_angular_jacobian(i), kin.wheel_angular_jacobian(i, copy=False)) for i in range(4)]
-        pairs += [(full.wheel_rotation(i), kin.wheel_rotation(i)) for i in range(4)]
+        pairs += [(full.foot_angular_jacobian(i), kin.foot_angular_jacobian(i, copy=False)) for i in range(4)]
+        pairs += [(full.foot_rotation(i), kin.foot_rotation(i)) for i in range(4)]
         for a, b in pairs:
             np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
         kin.update(q, np.zeros(26))  # the kinematics-only state is not taken for this full one

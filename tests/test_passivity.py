@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from vsloco.formulations.stiffness_qp import tank_update
-from vsloco.sim.passivity import PITCH, audit, audit_summary
+from vsloco.controller.robots import robot_spec
+from vsloco.sim.passivity import audit, audit_summary
+
+PITCH = tuple(robot_spec().pitch_indices())
 
 DT = 0.005
 E_MAX = 5.0

@@ -35,14 +35,14 @@ def _random_states(skel, n, seed):
         yield pos, rng.normal(0.0, 2.0, 26), rng
 
 
-def test_wheel_centres_and_velocities_are_dart_s():
+def test_foot_origins_and_velocities_are_dart_s():
     w = _world()
     ph = w.physics
     for pos, vel, _ in _random_states(w.skel, 30, 1):
         w.skel.setPositions(pos)
         w.skel.setVelocities(vel)
         ph.fk(pos, vel)
-        for i, wheel in enumerate(w.wheels):
+        for i, wheel in enumerate(w.feet):
             np.testing.assert_allclose(ph.centres[i], wheel.getTransform().translation(), rtol=0, atol=1e-12)
             np.testing.assert_allclose(ph.spatial[i], wheel.getSpatialVelocity(WORLD, WORLD), rtol=0, atol=1e-12)
 
@@ -60,7 +60,7 @@ def test_generalized_forces_are_the_contact_jacobians_transposed():
         forces = rng.normal(0.0, 200.0, (len(which), 3))
         expected = ph.base.copy()
         for i, p, f in zip(which, points, forces):
-            wheel = w.wheels[i]
+            wheel = w.feet[i]
             tf = wheel.getTransform()
             offset = tf.rotation().T @ (p - tf.translation())
             expected += w.skel.getLinearJacobian(wheel, offset, WORLD).T @ f
@@ -157,7 +157,7 @@ def test_bad_contact_arrays_are_refused_before_the_c_code_reads_them():
     ph = _world().physics
     with pytest.raises(ValueError, match=r"\(2, 3\)"):
         ph.jtf([0, 1], [[0.0, 0.0, 100.0]], [[0.0, 0.0, 0.0]])
-    with pytest.raises(ValueError, match="wheel indices"):
+    with pytest.raises(ValueError, match="foot indices"):
         ph.jtf([4], [[0.0, 0.0, 100.0]], [[0.0, 0.0, 0.0]])
 
 

@@ -254,7 +254,8 @@ def test_every_value_the_walk_uses_is_the_saved_one(tmp_path, monkeypatch, mode)
     np.testing.assert_array_equal(kp[c.model.pitch], np.tile(kp_pitch, 4))
     np.testing.assert_array_equal(c.kd[c.model.pitch], np.tile(gains.kd_pitch, 4))
     assert made["world"] == {"physics_dt": saved.sim.physics_dt, "friction": saved.sim.friction,
-                             "robot": saved.sim.robot, "contact": saved.sim.contact, "pushes": saved.sim.pushes}
+                             "robot": saved.sim.robot, "contact": saved.sim.contact, "pushes": saved.sim.pushes,
+                             "spec": saved.robot}
     assert load_log(out / "log.npz")["meta"]["config"] == json.loads(json.dumps(dataclasses.asdict(saved)))
 
 

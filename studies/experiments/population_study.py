@@ -109,14 +109,30 @@ class TerrainSample:
     """Nm. Torque measurement noise of the run (sim.torque_noise_std)."""
     seed: int
     """Seed of the run's random numbers (noise)."""
+    risers_x_m: tuple[float, float] | None = None
+    """m. The risers' x before their shifts on a robot other than the default one (the built-in
+    steps' 0.60 and 1.40 m moved to its front feet and scaled, `robot_scale`); None: those."""
 
     @property
     def riser_x(self) -> tuple[float, float]:
         from vsloco.sim.terrain import STEP1_X, STEP2_X
-        return STEP1_X + self.shift1_m, STEP2_X + self.shift2_m
+        x1, x2 = (STEP1_X, STEP2_X) if self.risers_x_m is None else self.risers_x_m
+        return x1 + self.shift1_m, x2 + self.shift2_m
 
     def tags(self) -> dict[str, Any]:
-        return {f"terrain.{f.name}": getattr(self, f.name) for f in dataclasses.fields(self)}
+        return {f"terrain.{f.name}": getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None}
+
+
+def scaled_terrain(t: TerrainSample, scaling) -> TerrainSample:
+    """Terrain `t` of the default robot's family on the robot of `scaling` (`robot_scale`):
+    shifts, rises and the risers' places scaled to its legs, the torque noise to its actuators."""
+    from vsloco.sim.terrain import STEP1_X, STEP2_X
+    return dataclasses.replace(
+        t, shift1_m=scaling.length(t.shift1_m), shift2_m=scaling.length(t.shift2_m),
+        rise1_m=scaling.length(t.rise1_m), rise2_m=scaling.length(t.rise2_m),
+        torque_noise_std=round(scaling.torque(t.torque_noise_std), 4),
+        risers_x_m=(scaling.x(STEP1_X), scaling.x(STEP2_X)))
 
 
 def sample_terrains(n: int, family_seed: int) -> list[TerrainSample]:
@@ -166,10 +182,15 @@ def run_label(mode: str, index: int) -> str:
 
 def study_runs(base: RunConfig, out_dir: Path, n: int) -> list[SweepRun]:
     """The sweep: every mode on its terrains, each run with its own copy of the terrain file."""
+    from vsloco.studies.experiments.robot_scale import for_config
     from vsloco.studies.experiments.robustness_study import check_offset
     terrains = sample_terrains(n, base.seed)
-    for t in terrains:
-        check_offset(t.shift1_m, base.controller.stance_foot_x)
+    scaling = for_config(base)
+    if scaling is None:
+        for t in terrains:
+            check_offset(t.shift1_m, base.controller.stance_foot_x)
+    else:  # the default robot's terrains, checked there, scaled to this robot
+        terrains = [scaled_terrain(t, scaling) for t in terrains]
     runs = []
     for label, counts in mode_counts(n).items():
         change = MODES[label]
@@ -180,7 +201,8 @@ def study_runs(base: RunConfig, out_dir: Path, n: int) -> list[SweepRun]:
             sim = dataclasses.replace(base.sim, friction=t.friction, torque_noise_std=t.torque_noise_std)
             cfg = dataclasses.replace(base, scenario="walk", mode=change["mode"], planner=planner, sim=sim,
                                       terrain=str(terrain_file), seed=t.seed,
-                                      distance=base.steps_goal_x + t.shift2_m)
+                                      distance=(base.steps_goal_x + t.shift2_m if scaling is None else
+                                                t.riser_x[1] + scaling.length(GOAL_PAST_RISER2_M)))
             runs.append(SweepRun(name, cfg, {"terrain.toml": terrain_toml(t)},
                                  {"mode_label": label, **t.tags()}))
     return runs
@@ -303,6 +325,9 @@ def population_markdown(stats: Mapping[str, Mapping], paired: Mapping[str, Mappi
              f"cm up or down, friction {FRICTION_RANGE[0]} to {FRICTION_RANGE[1]}, torque noise "
              f"{TORQUE_NOISE_RANGE_NM[0]:g} to {TORQUE_NOISE_RANGE_NM[1]:g} Nm; the same terrains for every "
              f"mode. Time limit per run: {meta['duration_limit_s']:g} s.", "",
+             *([f"Robot {meta['robot']}: every length of these terrains times {meta['scale']:g} (its leg length "
+                f"over CENTAURO's), the risers as far ahead of its front feet (scaled), the torque noise times "
+                f"{meta['torque_ratio']:.4g} (its peak torque over CENTAURO's).", ""] if meta.get("robot") else []),
              "Variable mode: " + "; ".join(f"{k} {v}" for k, v in meta.get("variable_settings", {}).items())
              + "." + (f" Runs of {', '.join(m for m in stats if m not in meta['modes_run'])} are taken from "
                       f"{meta['reference']} (its own settings)." if meta.get("reference") else ""), "",
@@ -519,10 +544,15 @@ def run_population(base: RunConfig, out_dir: Path | str, progress: bool = True, 
             "modes": mode_counts(n), "modes_run": list(labels),
             "reference": None if reference is None else str(reference),
             "variable_settings": variable_settings(base)}
+    from vsloco.studies.experiments.robot_scale import for_config
+    scaling = for_config(base)
+    if scaling is not None:
+        meta.update(robot=base.robot, scale=scaling.scale, torque_ratio=scaling.torque_ratio)
     md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(population_markdown(stats, paired, meta), encoding="utf-8")
     js.write_text(json.dumps(jsonable({**meta, "stats": stats, "paired_vs_high": paired,
-                                        "terrains": [t.tags() for t in sample_terrains(n, base.seed)]}),
+                                        "terrains": [(t if scaling is None else scaled_terrain(t, scaling)).tags()
+                                                     for t in sample_terrains(n, base.seed)]}),
                              indent=2) + "\n", encoding="utf-8")
     files = [result.table, md, js]
     if figures:

@@ -111,11 +111,13 @@ class StepSpec:
     height_m: float
     """m. Height of the step (positive either way)."""
     shift_m: float
-    """m. The riser's shift from RISER_X_M."""
+    """m. The riser's shift from `riser0_m`."""
+    riser0_m: float = RISER_X_M
+    """m. The riser's x before its shift (RISER_X_M on the default robot, `Plan.riser0_m`)."""
 
     @property
     def riser_x_m(self) -> float:
-        return round(RISER_X_M + self.shift_m, 6)
+        return round(self.riser0_m + self.shift_m, 6)
 
     @property
     def start_level_m(self) -> float:
@@ -143,8 +145,10 @@ def step_toml(spec: StepSpec) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_label(mode: str, spec: StepSpec, shift_index: int, seed_index: int) -> str:
-    return f"{mode}-{spec.direction}-h{round(100 * spec.height_m):02d}-s{shift_index}-r{seed_index}"
+def run_label(mode: str, spec: StepSpec, shift_index: int, seed_index: int, scale: float = 1.0) -> str:
+    """The run's folder name: the height in cm, or in mm on a robot scaled from the default one."""
+    h = f"h{round(100 * spec.height_m):02d}" if scale == 1.0 else f"h{round(1000 * spec.height_m):03d}mm"
+    return f"{mode}-{spec.direction}-{h}-s{shift_index}-r{seed_index}"
 
 
 def check_modes(modes: Sequence[str] | None, quick: bool = False) -> tuple[str, ...]:
@@ -187,6 +191,23 @@ class Plan:
     shifts_m: tuple[float, ...]
     seeds: tuple[int, ...]
     modes: tuple[str, ...]
+    scale: float = 1.0
+    """-. The robot's leg length over the default robot's (`robot_scale`): heights, the riser's
+    place past the front feet, the goal and the feet's tolerance are the default robot's times
+    it, so the heights are the same fractions of leg length on every robot."""
+    riser0_m: float = RISER_X_M
+    """m. The riser's x before its shift: the front contact points plus 15 cm times `scale`."""
+    torque_noise_std: float = TORQUE_NOISE_STD_NM
+    """Nm. The torque measurement noise: TORQUE_NOISE_STD_NM times the robot's peak torque over
+    the default robot's."""
+
+    @property
+    def goal_past_riser_m(self) -> float:
+        return GOAL_PAST_RISER_M * self.scale
+
+    @property
+    def foot_level_tolerance_m(self) -> float:
+        return FOOT_LEVEL_TOLERANCE_M * self.scale
 
     @property
     def runs_per_cell(self) -> int:
@@ -199,32 +220,51 @@ class Plan:
 
 def study_plan(base: RunConfig, modes: Sequence[str] | None = None, quick: bool = False,
                n: int | None = None) -> Plan:
-    """The runs: QUICK_* with `quick`, else HEIGHTS_M with `cell_size(n)` runs per cell."""
+    """The runs: QUICK_* with `quick`, else HEIGHTS_M with `cell_size(n)` runs per cell; on a
+    robot other than the default one, every length scaled to its legs (`Plan.scale`)."""
     step = base.planner.step_length
+    scaled = robot_scaling(base)
     if quick:
-        return Plan(QUICK_HEIGHTS_M, shifts_m(step, QUICK_SHIFTS), tuple(base.seed + k for k in range(QUICK_SEEDS)),
+        plan = Plan(QUICK_HEIGHTS_M, shifts_m(step, QUICK_SHIFTS), tuple(base.seed + k for k in range(QUICK_SEEDS)),
                     check_modes(modes, quick=True))
-    n_shifts, n_seeds = cell_size(n)
-    return Plan(HEIGHTS_M, shifts_m(step, n_shifts), tuple(base.seed + k for k in range(n_seeds)), check_modes(modes))
+    else:
+        n_shifts, n_seeds = cell_size(n)
+        plan = Plan(HEIGHTS_M, shifts_m(step, n_shifts), tuple(base.seed + k for k in range(n_seeds)),
+                    check_modes(modes))
+    if scaled is None:
+        return plan
+    scale, riser0, noise = scaled
+    return dataclasses.replace(plan, heights_m=tuple(round(h * scale, 4) for h in plan.heights_m), scale=scale,
+                               riser0_m=riser0, torque_noise_std=noise)
+
+
+def robot_scaling(base: RunConfig) -> tuple[float, float, float] | None:
+    """(leg length over the default robot's, the riser's x before its shift, the torque noise)
+    of `base`'s robot (`robot_scale`); None on the default robot (the study's own figures)."""
+    from vsloco.studies.experiments.robot_scale import for_config
+    scaling = for_config(base)
+    if scaling is None:
+        return None
+    return scaling.scale, scaling.x(RISER_X_M), scaling.torque(TORQUE_NOISE_STD_NM)
 
 
 def study_runs(base: RunConfig, out_dir: Path, plan: Plan) -> list[SweepRun]:
     """Every mode on every step, each run with its own copy of the terrain file."""
     runs = []
-    sim = dataclasses.replace(base.sim, torque_noise_std=TORQUE_NOISE_STD_NM)
+    sim = dataclasses.replace(base.sim, torque_noise_std=plan.torque_noise_std)
     for label in plan.modes:
         change = MODES[label]
         planner = dataclasses.replace(base.planner, touchdown_adaptation=change["touchdown_adaptation"])
         for direction in DIRECTIONS:
             for h in plan.heights_m:
                 for i, shift in enumerate(plan.shifts_m):
-                    spec = StepSpec(direction, h, shift)
+                    spec = StepSpec(direction, h, shift, plan.riser0_m)
                     for j, seed in enumerate(plan.seeds):
-                        name = run_label(label, spec, i, j)
+                        name = run_label(label, spec, i, j, plan.scale)
                         terrain_file = (Path(out_dir) / name / "terrain.toml").resolve()
                         cfg = dataclasses.replace(base, scenario="walk", mode=change["mode"], planner=planner,
                                                   sim=sim, terrain=str(terrain_file), seed=seed,
-                                                  distance=spec.riser_x_m + GOAL_PAST_RISER_M)
+                                                  distance=spec.riser_x_m + plan.goal_past_riser_m)
                         tags = {"mode_label": label, "direction": direction, "height_m": h, "shift_m": shift,
                                 "riser_x_m": spec.riser_x_m, "seed": seed}
                         runs.append(SweepRun(name, cfg, {"terrain.toml": step_toml(spec)}, tags))
@@ -232,13 +272,14 @@ def study_runs(base: RunConfig, out_dir: Path, plan: Plan) -> list[SweepRun]:
 
 
 def leg_length_m(base: RunConfig) -> float:
-    """m. Mean over the legs of the hip-pitch joint to wheel-centre distance in the nominal stance."""
+    """m. Mean over the legs of the hip-pitch joint (the robot file's reach_from) to foot-link
+    origin (the wheel centre) distance in the nominal stance."""
     from vsloco.controller.model import RobotModel
     from vsloco.controller.stance import nominal_stance
     c = base.controller
-    model = RobotModel(base.sim.robot)
+    model = RobotModel(base.sim.robot, spec=base.robot)
     nominal_stance(model, c.stand_height, feet_xy=np.array(c.stance_feet_xy()))  # leaves the model there
-    return float(np.mean(np.linalg.norm(model.wheel_centres() - model.hip_positions(), axis=1)))
+    return float(np.mean(np.linalg.norm(model.foot_origins() - model.hip_positions(), axis=1)))
 
 
 def final_feet_post(run_dir: Path) -> dict[str, Any]:
@@ -253,22 +294,27 @@ def final_feet_post(run_dir: Path) -> dict[str, Any]:
     return {"final_feet_xyz": feet[rows[-1]].reshape(4, 3).tolist() if len(rows) else None}
 
 
-def feet_on_level(feet_xyz: Any, riser_x: float, level: float) -> bool | None:
-    """All four wheels on the far tread: centre x at least a wheel radius past the riser and the
-    contact point within FOOT_LEVEL_TOLERANCE_M of `level`. None without feet."""
-    from vsloco.controller.robot_description import WHEEL_RADIUS
+def feet_on_level(feet_xyz: Any, riser_x: float, level: float, robot: str | None = None,
+                  tolerance: float = FOOT_LEVEL_TOLERANCE_M) -> bool | None:
+    """All four feet on the far tread: centre x at least a contact radius (of `robot`, default
+    the default robot) past the riser and the contact point within `tolerance` of `level`. None
+    without feet."""
+    from vsloco.controller.robots import DEFAULT_ROBOT, robot_spec
     if feet_xyz is None:
         return None
+    radius = robot_spec(robot or DEFAULT_ROBOT).contact_radius
     feet = np.asarray(feet_xyz, dtype=float).reshape(4, 3)
-    past = feet[:, 0] >= riser_x + WHEEL_RADIUS
-    on = np.abs(feet[:, 2] - level) <= FOOT_LEVEL_TOLERANCE_M
+    past = feet[:, 0] >= riser_x + radius
+    on = np.abs(feet[:, 2] - level) <= tolerance
     return bool(np.all(past & on))
 
 
-def run_outcome(summary: Mapping[str, Any], riser_x: float, far_level: float) -> dict[str, Any]:
+def run_outcome(summary: Mapping[str, Any], riser_x: float, far_level: float,
+                tolerance: float = FOOT_LEVEL_TOLERANCE_M) -> dict[str, Any]:
     """success (the module's rule), and the failure's kind: 'fell', 'short of goal' (no fall, the
-    base did not reach the goal), 'feet off the level' (goal reached, a wheel not on the far tread)."""
-    on = feet_on_level(summary.get("final_feet_xyz"), riser_x, far_level)
+    base did not reach the goal), 'feet off the level' (goal reached, a foot not on the far tread).
+    The feet are those of the summary's robot."""
+    on = feet_on_level(summary.get("final_feet_xyz"), riser_x, far_level, summary.get("robot"), tolerance)
     run_ok = bool(summary.get("success"))
     if summary.get("fell"):
         failure = "fell"
@@ -344,6 +390,9 @@ def _rate(c: Mapping[str, Any]) -> str:
 
 def command_line(plan: Plan, base: RunConfig, quick: bool) -> str:
     parts = ["vsloco study step-height"]
+    from vsloco.controller.robots import DEFAULT_ROBOT
+    if base.robot != DEFAULT_ROBOT:
+        parts.append(f"--robot {base.robot}")
     if quick:
         parts.append("--quick")
     elif plan.runs_per_cell != N_SHIFTS * N_SEEDS:
@@ -360,17 +409,17 @@ def step_height_markdown(stats: Mapping[str, Any], plan: Plan, meta: Mapping[str
     lines = ["# Success against step height (vsloco study step-height)", "",
              f"Command: `{meta['command']}` (with --config and --set as each run's config.toml records).", "",
              f"One step of height h, up and down, h {', '.join(f'{100 * h:g}' for h in plan.heights_m)} cm; "
-             f"riser at x = {RISER_X_M:.2f} m plus {len(plan.shifts_m)} shift(s) "
+             f"riser at x = {plan.riser0_m:.3g} m plus {len(plan.shifts_m)} shift(s) "
              f"({', '.join(f'{100 * s:g}' for s in plan.shifts_m)} cm, over one step length of "
              f"{100 * meta['step_length_m']:g} cm); {len(plan.seeds)} seed(s) ({', '.join(map(str, plan.seeds))}) "
-             f"of {TORQUE_NOISE_STD_NM:g} Nm torque measurement noise; modes {', '.join(plan.modes)}. "
-             f"{plan.runs_per_cell} runs per cell, {plan.n_runs} runs. Goal: base {GOAL_PAST_RISER_M:g} m past "
+             f"of {plan.torque_noise_std:g} Nm torque measurement noise; modes {', '.join(plan.modes)}. "
+             f"{plan.runs_per_cell} runs per cell, {plan.n_runs} runs. Goal: base {plan.goal_past_riser_m:g} m past "
              f"the riser; time limit {meta['duration_limit_s']:g} s per run.", "",
              f"Leg length (hip-pitch joint to wheel centre, nominal stance at "
              f"{meta['stand_height_m']:g} m): {leg:.3f} m.", "",
              "Success: the run's own (base at the goal, no fall) and, at its end, all four wheels on the far "
              f"tread (wheel centre at least a wheel radius past the riser, contact point within "
-             f"{100 * FOOT_LEVEL_TOLERANCE_M:g} cm of the tread). Rates: successes over the runs that ended "
+             f"{100 * plan.foot_level_tolerance_m:g} cm of the tread). Rates: successes over the runs that ended "
              "without error, Wilson 95% intervals.", ""]
     heads = ["h [cm]", "h / leg"] + [f"{m} {d}" for m in plan.modes for d in DIRECTIONS]
     body = [[f"{100 * h:g}", f"{h / leg:.3f}"] + [_rate(stats["cells"][m][d][h]) for m in plan.modes
@@ -457,7 +506,7 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
 
     def describe(label: str, summary: dict, row: dict) -> str:
         run = by_label[label]
-        out = run_outcome(summary, run.tags["riser_x_m"], _far_level(run.tags))
+        out = run_outcome(summary, run.tags["riser_x_m"], _far_level(run.tags), plan.foot_level_tolerance_m)
         what = "success" if out["success"] else out["failure"]
         return (f"{what} | base x {(summary.get('base_final_xyz') or [0])[0]:.2f} m of goal "
                 f"{summary.get('goal_x') or 0:.2f} m | {row.get('wall_s') or 0:.0f} s wall")
@@ -468,7 +517,8 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
     for run in runs:
         summary = result.summaries[run.label] or {}
         status = result.rows[run.label]["status"]
-        out = run_outcome(summary, run.tags["riser_x_m"], _far_level(run.tags)) if status == "ok" else {}
+        out = (run_outcome(summary, run.tags["riser_x_m"], _far_level(run.tags), plan.foot_level_tolerance_m)
+               if status == "ok" else {})
         rows.append({"label": run.label, **run.tags, "status": status, **out, "fell": summary.get("fell"),
                      "duration_s": summary.get("duration_s"), "distance_m": summary.get("distance_m"),
                      "final_feet_xyz": summary.get("final_feet_xyz")})
@@ -477,8 +527,9 @@ def run_step_height(base: RunConfig, out_dir: Path | str, progress: bool = True,
             "heights_m": list(plan.heights_m), "shifts_m": list(plan.shifts_m), "seeds": list(plan.seeds),
             "runs_per_cell": plan.runs_per_cell, "n_runs": plan.n_runs, "leg_length_m": leg,
             "stand_height_m": base.controller.stand_height, "step_length_m": base.planner.step_length,
-            "riser_x_m": RISER_X_M, "goal_past_riser_m": GOAL_PAST_RISER_M,
-            "torque_noise_std_Nm": TORQUE_NOISE_STD_NM, "foot_level_tolerance_m": FOOT_LEVEL_TOLERANCE_M,
+            "robot": base.robot, "scale": plan.scale,
+            "riser_x_m": plan.riser0_m, "goal_past_riser_m": plan.goal_past_riser_m,
+            "torque_noise_std_Nm": plan.torque_noise_std, "foot_level_tolerance_m": plan.foot_level_tolerance_m,
             "duration_limit_s": base.duration}
     md, js = out_dir / PAGE, (out_dir / PAGE).with_suffix(".json")
     md.write_text(step_height_markdown(stats, plan, meta), encoding="utf-8")
