@@ -21,17 +21,20 @@ import numpy as np
 import pinocchio as pin
 
 from vsloco.controller.robot_description import RobotParams
-from vsloco.controller.robots import RobotSpec, check_layout, description_text, robot_spec
+from vsloco.controller.robots import RobotFileError, RobotSpec, check_layout, description_text, robot_spec
 
 
-def _joint_axis(joint) -> np.ndarray:
-    """A revolute joint's axis in its own frame."""
+def _joint_axis(joint) -> int | np.ndarray:
+    """A revolute joint's axis in its own frame: the index of the frame's column it lies along
+    (up to sign: the shank rows of the IK do not depend on it), else the unit axis."""
     short = joint.shortname()
-    for suffix, axis in (("RX", (1.0, 0.0, 0.0)), ("RY", (0.0, 1.0, 0.0)), ("RZ", (0.0, 0.0, 1.0))):
+    for suffix, k in (("RX", 0), ("RY", 1), ("RZ", 2)):
         if short.endswith(suffix):
-            return np.array(axis)
+            return k
     if "Unaligned" in short:
-        return np.array(joint.extract().axis, dtype=float)
+        axis = np.array(joint.extract().axis, dtype=float)
+        k = int(np.argmax(np.abs(axis)))
+        return k if abs(abs(axis[k]) - 1.0) < 1e-12 else axis / np.linalg.norm(axis)
     raise RuntimeError(f"joint model {short}: not a revolute joint")
 
 
@@ -57,10 +60,15 @@ class RobotModel:
         # Pinocchio's joint order follows the URDF tree; map it to the project's, explicitly.
         missing = [n for n in names if not self.model.existJointName(n)]
         if missing:
-            raise RuntimeError(f"robot {spec.name!r}: the description has no joint {missing[0]!r}")
-        if self.model.nv != 6 + n_joints or any(self.model.joints[self.model.getJointId(n)].nv != 1 for n in names):
-            raise RuntimeError(f"robot {spec.name!r}: the description has {self.model.nv - 6} joint velocities, "
-                               f"the robot file names {n_joints} one-degree joints (lock the others)")
+            raise RobotFileError(f"robot {spec.name!r}: the description has no joint {missing[0]!r}")
+        if (self.model.nv != 6 + n_joints or self.model.nq != 7 + n_joints
+                or any(self.model.joints[self.model.getJointId(n)].nv != 1
+                       or self.model.joints[self.model.getJointId(n)].nq != 1 for n in names)):
+            raise RobotFileError(f"robot {spec.name!r}: the description has {self.model.nv - 6} joint velocities, "
+                                 f"the robot file names {n_joints} revolute joints (lock the others)")
+        for link in (spec.base_link, *spec.foot_links()):
+            if not self.model.existFrame(link):
+                raise RobotFileError(f"robot {spec.name!r}: the description has no link {link!r}")
         idx_v = [self.model.joints[self.model.getJointId(n)].idx_v for n in names]
         idx_q = [self.model.joints[self.model.getJointId(n)].idx_q for n in names]
         # Pinocchio orders joints by the URDF tree (children by joint name); the controller's
@@ -233,8 +241,11 @@ class RobotModel:
         return J.copy() if copy else J
 
     def pitch_axis(self, leg: int) -> np.ndarray:
-        """World direction of leg `leg`'s reach_from joint axis (the leg's pitch axes are parallel)."""
-        return self.data.oMi[self._reach_from[leg]].rotation @ self._pitch_axis_local[leg]
+        """World direction of leg `leg`'s reach_from joint axis, up to sign (the leg's pitch axes
+        are parallel)."""
+        axis = self._pitch_axis_local[leg]
+        R = self.data.oMi[self._reach_from[leg]].rotation
+        return R[:, axis].copy() if isinstance(axis, int) else R @ axis
 
     def contact_jacobian(self, copy: bool = True) -> np.ndarray:
         """Jc, 3L x nv: the feet stacked in leg order. With ``copy`` False, the array kept

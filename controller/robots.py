@@ -247,7 +247,9 @@ def read_robot_file(path: Path) -> RobotSpec:
         foot_link=_str(data, "foot_link", where), contact_radius=float(radius), variable_stiffness=vs,
         **_leg_fields(data, legs, leg_joints, where), locked=_number_table(data, "locked", where, positive=False),
         config=_table(data.get("config", {}), where),
-        sources={str(k): str(v) for k, v in data.get("sources", {}).items()}, path=str(path))
+        sources={str(k): str(v) for k, v in (data.get("sources") if isinstance(data.get("sources"), dict)
+                                             else {}).items()}, path=str(path))
+    _check_names(spec, data, where)
     for role in ("knee", "reach_from") + (() if spec.reach_to == "foot" else ("reach_to",)):
         if getattr(spec, role) not in leg_joints:
             raise RobotFileError(f"{where}: roles.{role}: {getattr(spec, role)!r} is not one of leg_joints")
@@ -255,6 +257,26 @@ def read_robot_file(path: Path) -> RobotSpec:
         if name not in leg_joints:
             raise RobotFileError(f"{where}: {name!r} is not one of leg_joints")
     return spec
+
+
+def _check_names(spec: RobotSpec, data: dict, where: str) -> None:
+    """RobotFileError unless the names and formats of `spec` are usable: distinct legs and
+    joints, `joint_name` and `foot_link` formats with only {joint}, {leg} and {name}, a shank
+    task with a yaw joint to solve it with, sources as a table."""
+    for key, names in (("legs", spec.legs), ("leg_joints", spec.leg_joints)):
+        if len(set(names)) != len(names):
+            raise RobotFileError(f"{where}: {key}: names must be distinct")
+    for key, text in (("joint_name", spec.joint_name), ("foot_link", spec.foot_link)):
+        try:
+            text.format(joint="j", leg=1, name="n")
+        except (KeyError, IndexError, ValueError) as exc:
+            raise RobotFileError(f"{where}: {key}: {text!r} may use only {{joint}}, {{leg}} and {{name}} "
+                                 f"({type(exc).__name__}: {exc})") from None
+    if spec.shank_task and not spec.yaw_joints:
+        raise RobotFileError(f"{where}: shank_task needs roles.yaw_joints (the stance solves the shank with the "
+                             f"first)")
+    if not isinstance(data.get("sources", {}), dict):
+        raise RobotFileError(f"{where}: sources: must be a table of texts")
 
 
 def _table(value, where: str) -> dict:
@@ -270,14 +292,14 @@ def robot_spec(name: str = DEFAULT_ROBOT) -> RobotSpec:
     """The robot file of robot `name`. Raises RobotFileError naming the robots there are."""
     path = robot_dir() / f"{name}.toml"
     if not path.is_file():
-        raise RobotFileError(f"robot.name: no robot {name!r} (robots: {', '.join(robot_names())})")
+        raise RobotFileError(f"robot: no robot {name!r} (robots: {', '.join(robot_names())})")
     return read_robot_file(path)
 
 
 def check_layout(spec: RobotSpec) -> None:
     """RobotFileError unless `spec` is a quadruped whose legs the controller can drive: four
-    legs (the crawl's gait, `planner`, steps four legs in turn), at least three joints a leg (a
-    foot placed in 3D), and a pitch joint with variable stiffness."""
+    legs (the crawl's gait, `planner`, steps four legs in turn) and at least three joints a leg (a
+    foot placed in 3D)."""
     if spec.n_legs != 4:
         raise RobotFileError(f"robot {spec.name!r}: {spec.n_legs} legs; the crawl steps four legs in turn")
     if len(spec.leg_joints) < 3:

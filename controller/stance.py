@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from vsloco.controller.model import RobotModel
+from vsloco.controller.robots import RobotFileError
 
 
 def _pattern(n_pitch: int) -> np.ndarray:
@@ -19,7 +20,7 @@ def _free_joints(model: RobotModel) -> list[int]:
     free = ([spec.leg_joints.index(spec.yaw_joints[0])] + list(spec.pitch_in_leg) if spec.shank_task
             else list(range(len(spec.leg_joints))))
     if len(free) != 3 + spec.shank_task:
-        raise RuntimeError(f"nominal_stance: robot {spec.name!r}: {len(free)} joints to solve a leg's stance, "
+        raise RobotFileError(f"nominal_stance: robot {spec.name!r}: {len(free)} joints to solve a leg's stance, "
                            f"{3 + spec.shank_task} equations")
     return free
 
@@ -64,8 +65,8 @@ def nominal_stance(model: RobotModel, base_height: float, knee_bend: float | Non
 
     `knee_bend` (rad, sign picks the branch; default the robot file's, per leg) is the initial
     guess of the knee's rotation about world y; the sign of each joint is derived from the model's
-    axes, never hard-coded per leg. A leg whose solution leaves its joint limits is solved again
-    from the other branch.
+    axes, never hard-coded per leg. The joint limits are checked by the caller
+    (`vsloco.sim.runner.build_initial_state`).
     """
     spec = model.spec
     bends = spec.knee_bend if knee_bend is None else (knee_bend,) * spec.n_legs
@@ -75,19 +76,9 @@ def nominal_stance(model: RobotModel, base_height: float, knee_bend: float | Non
         feet_xy = model.feet_positions()[:, :2].copy()
     feet_xy = np.asarray(feet_xy, dtype=float)
     q[2] = base_height
-    n = len(spec.leg_joints)
     free = _free_joints(model)
-    q_start = q.copy()
     for leg in range(spec.n_legs):
-        cols = slice(7 + leg * n, 7 + (leg + 1) * n)
-        lo, hi = model.q_min[leg * n:(leg + 1) * n], model.q_max[leg * n:(leg + 1) * n]
-        for bend in (bends[leg], -bends[leg]):
-            q[cols] = q_start[cols]
-            if _solve_leg(model, q, leg, feet_xy[leg], bend, free) and np.all(q[cols] >= lo - 1e-9) \
-                    and np.all(q[cols] <= hi + 1e-9):
-                break
-        else:
-            raise RuntimeError(f"nominal_stance: leg {spec.legs[leg]} did not converge within its joint limits "
-                               f"(height {base_height} m)")
+        if not _solve_leg(model, q, leg, feet_xy[leg], bends[leg], free):
+            raise RuntimeError(f"nominal_stance: leg {spec.legs[leg]} did not converge (height {base_height} m)")
     model.update(q, np.zeros(model.model.nv))
     return q

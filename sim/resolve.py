@@ -181,6 +181,9 @@ def resolve(cfg: RunConfig, given: Collection[str] | None = None, terrain=None) 
     _check_finite(cfg, "")
     _check_ranges(cfg)
     check_gain_lengths(cfg)
+    if robot_spec(cfg.robot).description != "table" and not cfg.sim.robot.is_nominal():
+        raise ValueError(f"sim.robot: the mass and CoM knobs act on the shipped table's description only, "
+                         f"not on robot {cfg.robot!r}")
     _check_rules(cfg)
     sp, pp, ctrl = cfg.sim, cfg.planner, cfg.controller
     spec = robot_spec(cfg.robot)

@@ -801,6 +801,26 @@ def _capped_jobs(jobs: int | None, address: str | None) -> int | None:
     return jobs
 
 
+ROBOT_SCALE_TOLERANCE = 0.1
+"""-. A study whose terrains are the default robot's (it does not scale them, `SCALES_TERRAINS`)
+runs another robot only if its leg length is within this fraction of the default robot's."""
+
+
+def unscaled_robot(name: str, module: ModuleType, base) -> str | None:
+    """The one line refusing `base`'s robot in study `name`, or None: a study that does not scale
+    its terrains to the robot (the module's SCALES_TERRAINS) takes a robot of the default robot's
+    size only (`ROBOT_SCALE_TOLERANCE`)."""
+    if getattr(module, "SCALES_TERRAINS", False):
+        return None
+    from vsloco.studies.experiments.robot_scale import for_config
+    scaling = for_config(base)
+    if scaling is None or abs(scaling.scale - 1.0) <= ROBOT_SCALE_TOLERANCE:
+        return None
+    takers = [n for n in STUDY_NAMES if getattr(_study(n), "SCALES_TERRAINS", False)]
+    return (f"--robot {base.robot}: the {name} study's terrains are the default robot's, and this robot's legs are "
+            f"{scaling.scale:g} of its; studies that scale their terrains to the robot: {', '.join(takers)}")
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     if args.name not in STUDY_NAMES:
         return _fail(f"study {args.name!r}: unknown (known: {', '.join(STUDY_NAMES)})")
@@ -834,6 +854,9 @@ def cmd_study(args: argparse.Namespace) -> int:
             sim_runner.check_start_state(base)
         except sim_runner.SetupError as exc:
             raise BadInput(f"config: {exc}") from None
+    refusal = unscaled_robot(args.name, module, base)
+    if refusal:
+        return _fail(refusal)
     try:
         check_engine(sweep)  # Ray missing or its address not answering: before any folder is made
     except SweepError as exc:

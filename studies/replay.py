@@ -500,8 +500,7 @@ def _write(rr, log: Mapping[str, Any], path: Path) -> None:
                 column = {"albedo_factor": colors} if arch is rr.Asset3D else {"colors": colors}
                 rec.send_columns(sp, indexes=change_times, columns=arch.columns(**column))
 
-        wheels = [lk.name for lk in links if lk.leg >= 0 and lk.parent is not None
-                  and not any(c.parent == lk.name for c in links)]
+        wheels = spec.foot_links()
         if "feet_pos" in log:
             feet = np.asarray(log["feet_pos"], float).reshape(n, 4, 3)
         else:  # the wheel spheres' lowest points

@@ -236,3 +236,32 @@ def test_pinocchios_joint_order_is_mapped_to_the_robot_files():
     q = model.neutral()
     q[7 + 3 * 2 + 2] = 1.0  # lh knee
     assert np.allclose(model.integrate(q, np.zeros(model.model.nv), 0.1), q)
+
+
+@pytest.mark.parametrize("text, words", [
+    ('joint_name = "{side}_{joint}"', "joint_name: '{side}_{joint}' may use only"),
+    ('legs = ["LF", "LF", "LB", "RB"]', "legs: names must be distinct"),
+    ("shank_task = true", "shank_task needs roles.yaw_joints"),
+])
+def test_a_robot_file_with_unusable_names_is_refused_in_one_line(tmp_path, text, words):
+    base = (Path(robots.robot_dir()) / "hyq.toml").read_text()
+    key = text.split(" = ")[0]
+    lines = [line for line in base.splitlines() if not line.startswith(f"{key} =")]
+    path = tmp_path / "mine.toml"
+    path.write_text(text + "\n" + "\n".join(lines) + "\n")
+    with pytest.raises(RobotFileError, match=re.escape(words)) as info:
+        read_robot_file(path)
+    assert "\n" not in str(info.value)
+
+
+@needs_extra
+def test_what_a_robot_cannot_take_is_refused_in_one_line(capsys):
+    from vsloco.studies import cli
+    assert cli.main(["sim", "--robot", "centauro_erd", "--set", "sim.robot.pelvis_mass_scale=1.1",
+                     "--duration", "0.1"]) == 2
+    assert "mass and CoM knobs" in capsys.readouterr().err
+    assert cli.main(["study", "paper", "--robot", "solo12", "--duration", "0.1", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "population, step-height" in err[0]
+    assert cli.main(["sim", "--robot", "hyq", "--set", "sim.contact.effective_mass=1.5", "--duration", "0.1"]) == 2
+    assert "present 0.2 kg" in capsys.readouterr().err

@@ -37,6 +37,9 @@ from vsloco.sim.runlog import SUMMARY_NAME
 from vsloco.studies.statistics import BOOTSTRAP_SAMPLES, bootstrap_interval, wilson_interval
 from vsloco.studies.sweep import StudyInputError, SweepOptions, SweepRun, run_sweep
 
+SCALES_TERRAINS = True
+"""The terrains follow the robot's legs (`robot_scale`): every robot may run this study."""
+
 MODES: dict[str, dict[str, Any]] = {
     "variable": {"mode": "variable", "touchdown_adaptation": True},
     "high": {"mode": "high", "touchdown_adaptation": True},

@@ -54,6 +54,9 @@ from vsloco.studies.experiments.population_study import MODES
 from vsloco.studies.statistics import wilson_interval
 from vsloco.studies.sweep import StudyInputError, SweepOptions, SweepRun, markdown_table, run_sweep
 
+SCALES_TERRAINS = True
+"""The terrains follow the robot's legs (`robot_scale`): every robot may run this study."""
+
 HEIGHTS_M = (0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.14, 0.16)
 """m. Step heights."""
 DIRECTIONS = ("up", "down")
@@ -409,7 +412,7 @@ def step_height_markdown(stats: Mapping[str, Any], plan: Plan, meta: Mapping[str
     lines = ["# Success against step height (vsloco study step-height)", "",
              f"Command: `{meta['command']}` (with --config and --set as each run's config.toml records).", "",
              f"One step of height h, up and down, h {', '.join(f'{100 * h:g}' for h in plan.heights_m)} cm; "
-             f"riser at x = {plan.riser0_m:.3g} m plus {len(plan.shifts_m)} shift(s) "
+             f"riser at x = {plan.riser0_m:.2f} m plus {len(plan.shifts_m)} shift(s) "
              f"({', '.join(f'{100 * s:g}' for s in plan.shifts_m)} cm, over one step length of "
              f"{100 * meta['step_length_m']:g} cm); {len(plan.seeds)} seed(s) ({', '.join(map(str, plan.seeds))}) "
              f"of {plan.torque_noise_std:g} Nm torque measurement noise; modes {', '.join(plan.modes)}. "
